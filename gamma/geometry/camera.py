@@ -1,0 +1,142 @@
+"""Pinhole cameras, depth back-projection and the region of interest of Eq. (1).
+
+Camera frames follow the OpenCV optical convention: x right, y down, z forward (along the
+optical axis). A depth image holds z-depth in metres (distance along the optical axis, not
+along the ray); 0, negative and non-finite pixels are "no return". MuJoCo and OpenGL cameras
+look along -z with y up: convert their poses with ``opengl_to_opencv``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gamma.geometry.rotations import _check_last_dim, _float_array
+from gamma.geometry.transforms import check_pose, transform_points
+
+#: Camera-frame change from OpenGL/MuJoCo (x right, y up, z backward) to OpenCV (x right,
+#: y down, z forward): ``T_world_cv = T_world_gl @ OPENGL_TO_OPENCV``.
+OPENGL_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+#: Radius of the region of interest around p_goal, metres (Eq. (1): tau = 10 cm).
+ROI_RADIUS = 0.10
+
+
+def intrinsics_from_fov(width: int, height: int, fovy_deg: float | None = None,
+                        *, fovx_deg: float | None = None) -> np.ndarray:
+    """Pinhole intrinsics with square pixels and the principal point at the image centre.
+
+    Give exactly one field of view. With square pixels ``fx == fy``, so the other field of
+    view follows from the aspect ratio (the paper's code got this wrong and stretched its
+    clouds 1.78x vertically).
+
+    Args:
+        width: image width in pixels.
+        height: image height in pixels.
+        fovy_deg: vertical field of view in degrees (MuJoCo's ``fovy``).
+        fovx_deg: horizontal field of view in degrees.
+
+    Returns:
+        (3, 3) intrinsic matrix ``K`` in pixels.
+    """
+    if width <= 0 or height <= 0:
+        raise ValueError(f"width, height: must be positive, got {width}x{height}")
+    if (fovy_deg is None) == (fovx_deg is None):
+        raise ValueError("give exactly one of fovy_deg or fovx_deg")
+    fov = fovy_deg if fovy_deg is not None else fovx_deg
+    if not 0 < fov < 180:
+        raise ValueError(f"field of view: must be in (0, 180) degrees, got {fov}")
+    half_extent = (height if fovy_deg is not None else width) / 2.0
+    f = half_extent / math.tan(math.radians(fov) / 2.0)
+    return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def _check_intrinsics(K) -> np.ndarray:
+    K = _float_array(K, "K")
+    if K.shape != (3, 3):
+        raise ValueError(f"K: expected shape (3, 3), got {K.shape}")
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError("K: focal lengths must be positive")
+    return K
+
+
+def pixel_rays(width: int, height: int, K) -> np.ndarray:
+    """Camera-frame directions with unit z of every pixel centre.
+
+    Args:
+        width, height: image size in pixels.
+        K: (3, 3) intrinsics.
+
+    Returns:
+        (height, width, 3) directions ``((u - cx)/fx, (v - cy)/fy, 1)``; pixel (v, u) has its
+        centre at (u + 0.5, v + 0.5).
+    """
+    K = _check_intrinsics(K)
+    u = (np.arange(width) + 0.5 - K[0, 2]) / K[0, 0]
+    v = (np.arange(height) + 0.5 - K[1, 2]) / K[1, 1]
+    uu, vv = np.meshgrid(u, v)
+    return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
+
+
+def depth_to_camera_points(depth, K) -> tuple[np.ndarray, np.ndarray]:
+    """Back-project a z-depth image to camera-frame points.
+
+    Args:
+        depth: (H, W) z-depth in metres; 0, negative or non-finite pixels have no return.
+        K: (3, 3) intrinsics.
+
+    Returns:
+        points: (M, 3) camera-frame (OpenCV) points in metres, one per valid pixel, in
+            row-major pixel order.
+        valid: (H, W) bool mask of the pixels that produced a point.
+    """
+    depth = _float_array(depth, "depth")
+    if depth.ndim != 2:
+        raise ValueError(f"depth: expected shape (H, W), got {depth.shape}")
+    rays = pixel_rays(depth.shape[1], depth.shape[0], K).astype(depth.dtype)
+    valid = np.isfinite(depth) & (depth > 0)
+    return rays[valid] * depth[valid][:, None], valid
+
+
+def depth_to_world_points(depth, K, camera_pose) -> tuple[np.ndarray, np.ndarray]:
+    """Back-project a z-depth image to world-frame points.
+
+    Args:
+        depth: (H, W) z-depth in metres.
+        K: (3, 3) intrinsics.
+        camera_pose: (4, 4) ``T_world_camera`` of the OpenCV optical frame.
+
+    Returns:
+        points: (M, 3) world-frame points in metres.
+        valid: (H, W) bool mask of the pixels that produced a point.
+    """
+    points, valid = depth_to_camera_points(depth, K)
+    return transform_points(check_pose(camera_pose, "camera_pose"), points), valid
+
+
+def roi_mask(points, center, radius: float = ROI_RADIUS) -> np.ndarray:
+    """Points strictly within ``radius`` of ``center`` (Eq. (1)).
+
+    Args:
+        points: (N, 3) points, metres, any frame.
+        center: (3,) p_goal in the same frame.
+        radius: tau in metres (default 0.10).
+
+    Returns:
+        (N,) bool mask.
+    """
+    points = _float_array(points, "points")
+    _check_last_dim(points, 3, "points")
+    center = _float_array(center, "center")
+    if center.shape != (3,):
+        raise ValueError(f"center: expected shape (3,), got {center.shape}")
+    if radius <= 0:
+        raise ValueError(f"radius: must be positive, got {radius}")
+    return np.sum((points - center) ** 2, axis=-1) < radius * radius
+
+
+def extract_roi(points, center, radius: float = ROI_RADIUS) -> np.ndarray:
+    """The region-of-interest cloud of Eq. (1): (N, 3) points -> (M, 3) points within radius."""
+    points = _float_array(points, "points")
+    return points[roi_mask(points, center, radius)]

@@ -1,0 +1,75 @@
+"""Rigid transforms as 4x4 homogeneous matrices ``T_parent_child`` (child -> parent)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gamma.geometry.rotations import _check_last_dim, _float_array, matrix_to_quat, quat_to_matrix
+
+
+def check_pose(pose, name: str = "pose") -> np.ndarray:
+    """Validate (..., 4, 4) homogeneous transforms and return them as a float array."""
+    pose = _float_array(pose, name)
+    if pose.ndim < 2 or pose.shape[-2:] != (4, 4):
+        raise ValueError(f"{name}: expected shape (..., 4, 4), got {pose.shape}")
+    if not np.all(np.isfinite(pose)):
+        raise ValueError(f"{name}: must be finite")
+    R = pose[..., :3, :3]
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max() if R.size else 0.0
+    if err > 1e-3:
+        raise ValueError(f"{name}: rotation block is not orthonormal (max error {err:.2e})")
+    return pose
+
+
+def make_pose(rotation=None, translation=None, *, quaternion=None) -> np.ndarray:
+    """Build a 4x4 transform from a rotation matrix or quaternion and a translation.
+
+    Args:
+        rotation: (..., 3, 3) rotation matrix, or None.
+        translation: (..., 3) translation in metres, or None for zero.
+        quaternion: (..., 4) (w, x, y, z), alternative to ``rotation``.
+
+    Returns:
+        (..., 4, 4) transforms.
+    """
+    if rotation is not None and quaternion is not None:
+        raise ValueError("pass rotation or quaternion, not both")
+    R = quat_to_matrix(quaternion) if quaternion is not None else (
+        np.eye(3) if rotation is None else _float_array(rotation, "rotation"))
+    t = np.zeros(3) if translation is None else _float_array(translation, "translation")
+    _check_last_dim(t, 3, "translation")
+    batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    T = np.zeros((*batch, 4, 4), dtype=np.result_type(R, t))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def invert_pose(pose) -> np.ndarray:
+    """Inverse of rigid transforms: (..., 4, 4) -> (..., 4, 4)."""
+    pose = check_pose(pose)
+    R = np.swapaxes(pose[..., :3, :3], -1, -2)
+    return make_pose(R, -(R @ pose[..., :3, 3:])[..., 0])
+
+
+def transform_points(pose, points) -> np.ndarray:
+    """Apply a 4x4 transform to points.
+
+    Args:
+        pose: (4, 4) transform ``T_target_source``.
+        points: (N, 3) points in the source frame, metres.
+
+    Returns:
+        (N, 3) points in the target frame.
+    """
+    pose = check_pose(pose)
+    points = _float_array(points, "points")
+    _check_last_dim(points, 3, "points")
+    return points @ pose[:3, :3].T + pose[:3, 3]
+
+
+def pose_to_quat_pos(pose) -> tuple[np.ndarray, np.ndarray]:
+    """Split (..., 4, 4) transforms into (..., 4) quaternions (w, x, y, z) and (..., 3) positions."""
+    pose = check_pose(pose)
+    return matrix_to_quat(pose[..., :3, :3]), pose[..., :3, 3].copy()

@@ -1,0 +1,259 @@
+"""``GraspSet``: a batch of 6-DoF parallel-jaw grasps, the project's interchange type.
+
+A grasp's rotation has the GraspNet-1Billion axes as columns: x = approach (from the palm
+towards the object), y = closing (the direction the fingers move), z = height. Its position
+is the grasp point between the fingers, metres, in the frame the set is expressed in
+(world frame unless a docstring says otherwise).
+
+GraspNet ``GraspGroup`` arrays are (N, 17) float arrays
+``[score, width, height, depth, R (3x3, row-major), t (3), object_id]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from gamma.geometry.conventions import graspnet_rotation_to_quat, quat_to_graspnet_rotation
+from gamma.geometry.rotations import matrix_to_quat, quat_multiply, quat_normalize, quat_to_matrix
+from gamma.geometry.transforms import check_pose
+
+#: Values written to GraspNet arrays for fields a GraspSet does not carry (GraspNet's usual
+#: gripper: 2 cm finger height, 2 cm approach depth; object id -1 = unknown).
+GRASPNET_DEFAULT_WIDTH = 0.08
+GRASPNET_DEFAULT_HEIGHT = 0.02
+GRASPNET_DEFAULT_DEPTH = 0.02
+GRASPNET_DEFAULT_OBJECT_ID = -1
+
+_OPTIONAL = ("widths", "heights", "depths", "object_ids", "support")
+
+
+def _as_rows(x, width: int, dtype) -> np.ndarray:
+    """A copy of ``x`` as an array; an empty input becomes (0, width)."""
+    a = np.array(x, dtype=dtype)
+    return a.reshape(0, width) if a.size == 0 else a
+
+
+@dataclass(frozen=True, eq=False)
+class GraspSet:
+    """N grasps with orientation, position, score and optional per-grasp attributes.
+
+    Attributes:
+        quaternions: (N, 4) float64 unit quaternions (w, x, y, z); columns of the rotation are
+            approach, closing and height axes. Normalized on construction.
+        positions: (N, 3) float64 grasp points, metres.
+        scores: (N,) float64 non-negative quality scores (detector scores are in [0, 1]; fused
+            scores are sums and grow with every merge).
+        widths: (N,) float64 gripper opening in metres, or None.
+        heights: (N,) float64 finger height in metres (GraspNet field), or None.
+        depths: (N,) float64 approach depth in metres (GraspNet field), or None.
+        object_ids: (N,) int64 object ids (GraspNet field), or None.
+        support: (N,) int64 number of distinct fusion updates (frames) merged into each grasp,
+            for fused grasps; None otherwise.
+
+    Raises:
+        ValueError: on mismatched shapes, non-finite values, zero-norm quaternions or negative
+            scores, naming the offending argument.
+    """
+
+    quaternions: np.ndarray
+    positions: np.ndarray
+    scores: np.ndarray
+    widths: np.ndarray | None = None
+    heights: np.ndarray | None = None
+    depths: np.ndarray | None = None
+    object_ids: np.ndarray | None = None
+    support: np.ndarray | None = None
+
+    def __post_init__(self):
+        q = _as_rows(self.quaternions, 4, np.float64)
+        if q.ndim != 2 or q.shape[1] != 4:
+            raise ValueError(f"quaternions: expected shape (N, 4), got {q.shape}")
+        n = q.shape[0]
+        p = _as_rows(self.positions, 3, np.float64)
+        if p.shape != (n, 3):
+            raise ValueError(f"positions: expected shape ({n}, 3), got {p.shape}")
+        s = np.array(self.scores, dtype=np.float64)
+        if s.shape != (n,):
+            raise ValueError(f"scores: expected shape ({n},), got {s.shape}")
+        for name, arr in (("quaternions", q), ("positions", p), ("scores", s)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name}: contains NaN or infinite values")
+        if np.any(np.linalg.norm(q, axis=1) < 1e-9):
+            raise ValueError("quaternions: contains zero-norm quaternions")
+        if np.any(s < 0):
+            raise ValueError(f"scores: must be non-negative, min is {s.min()}")
+        object.__setattr__(self, "quaternions", quat_normalize(q) if n else q)
+        object.__setattr__(self, "positions", p)
+        object.__setattr__(self, "scores", s)
+        for name in _OPTIONAL:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            dtype = np.int64 if name in ("object_ids", "support") else np.float64
+            a = np.array(value, dtype=dtype)
+            if a.shape != (n,):
+                raise ValueError(f"{name}: expected shape ({n},), got {a.shape}")
+            if dtype is np.float64 and not np.all(np.isfinite(a)):
+                raise ValueError(f"{name}: contains NaN or infinite values")
+            if np.any(a < 0) and name != "object_ids":
+                raise ValueError(f"{name}: must be non-negative")
+            object.__setattr__(self, name, a)
+
+    # -- construction -------------------------------------------------------------------------
+
+    @classmethod
+    def empty(cls) -> GraspSet:
+        """A set of zero grasps."""
+        return cls(np.zeros((0, 4)), np.zeros((0, 3)), np.zeros(0))
+
+    @classmethod
+    def from_matrices(cls, rotations, positions, scores, **optional) -> GraspSet:
+        """Build from (N, 3, 3) rotation matrices (columns approach, closing, height)."""
+        rotations = np.asarray(rotations, dtype=np.float64)
+        return cls(matrix_to_quat(rotations) if len(rotations) else np.zeros((0, 4)),
+                   positions, scores, **optional)
+
+    @classmethod
+    def concatenate(cls, sets) -> GraspSet:
+        """Join grasp sets; an optional field is kept only if every non-empty set has it."""
+        sets = [s for s in sets if len(s)]
+        if not sets:
+            return cls.empty()
+        kwargs = {}
+        for f in fields(cls):
+            values = [getattr(s, f.name) for s in sets]
+            if f.name in _OPTIONAL and any(v is None for v in values):
+                if any(v is not None for v in values):
+                    raise ValueError(
+                        f"{f.name}: present in some sets and missing in others; "
+                        "drop it or fill it before concatenating")
+                continue
+            kwargs[f.name] = np.concatenate(values)
+        return cls(**kwargs)
+
+    # -- GraspNet interchange -----------------------------------------------------------------
+
+    @classmethod
+    def from_graspnet_array(cls, array) -> GraspSet:
+        """Build from a GraspNet ``GraspGroup`` array.
+
+        Args:
+            array: (N, 17) ``[score, width, height, depth, R row-major (9), t (3), object_id]``
+                in the frame the detector reported (usually the camera frame).
+
+        Returns:
+            GraspSet with widths, heights, depths and object_ids filled.
+        """
+        a = np.asarray(array, dtype=np.float64)
+        if a.size == 0:
+            a = a.reshape(0, 17)
+        if a.ndim != 2 or a.shape[1] != 17:
+            raise ValueError(f"array: expected GraspNet shape (N, 17), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("array: contains NaN or infinite values")
+        q = graspnet_rotation_to_quat(a[:, 4:13]) if len(a) else np.zeros((0, 4))
+        return cls(q, a[:, 13:16], a[:, 0], widths=a[:, 1], heights=a[:, 2], depths=a[:, 3],
+                   object_ids=np.rint(a[:, 16]).astype(np.int64))
+
+    def to_graspnet_array(self) -> np.ndarray:
+        """(N, 17) GraspNet ``GraspGroup`` array; missing fields take the GRASPNET_DEFAULT_* values."""
+        n = len(self)
+        out = np.empty((n, 17), dtype=np.float64)
+        out[:, 0] = self.scores
+        out[:, 1] = self.widths if self.widths is not None else GRASPNET_DEFAULT_WIDTH
+        out[:, 2] = self.heights if self.heights is not None else GRASPNET_DEFAULT_HEIGHT
+        out[:, 3] = self.depths if self.depths is not None else GRASPNET_DEFAULT_DEPTH
+        out[:, 4:13] = quat_to_graspnet_rotation(self.quaternions) if n else 0.0
+        out[:, 13:16] = self.positions
+        out[:, 16] = self.object_ids if self.object_ids is not None else GRASPNET_DEFAULT_OBJECT_ID
+        return out
+
+    # -- access -------------------------------------------------------------------------------
+
+    def __len__(self) -> int:
+        return self.quaternions.shape[0]
+
+    def __getitem__(self, index) -> GraspSet:
+        """Index with an int, slice, integer array or (N,) bool mask; always returns a GraspSet."""
+        if isinstance(index, (int, np.integer)):
+            index = [index]
+        index = np.asarray(index) if not isinstance(index, slice) else index
+        if isinstance(index, np.ndarray) and index.dtype == bool and index.shape != (len(self),):
+            raise ValueError(f"index: bool mask must have shape ({len(self)},), got {index.shape}")
+        return self._map(lambda a: a[index])
+
+    def _map(self, fn) -> GraspSet:
+        kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
+        return GraspSet(**{k: (None if v is None else fn(v)) for k, v in kwargs.items()})
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """(N, 3, 3) rotation matrices; columns approach, closing, height."""
+        return quat_to_matrix(self.quaternions) if len(self) else np.zeros((0, 3, 3))
+
+    @property
+    def approach(self) -> np.ndarray:
+        """(N, 3) unit approach axes (palm towards object)."""
+        return self.rotations[:, :, 0]
+
+    @property
+    def closing(self) -> np.ndarray:
+        """(N, 3) unit closing axes."""
+        return self.rotations[:, :, 1]
+
+    def transform(self, pose) -> GraspSet:
+        """Express the grasps in another frame.
+
+        Args:
+            pose: (4, 4) ``T_new_old``, e.g. ``T_world_camera`` to bring camera-frame grasps into
+                the world frame.
+
+        Returns:
+            GraspSet with rotated quaternions and transformed positions; other fields unchanged.
+        """
+        pose = check_pose(pose)
+        kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
+        if len(self):
+            q_pose = matrix_to_quat(pose[:3, :3])
+            kwargs["quaternions"] = quat_multiply(q_pose, self.quaternions)
+            kwargs["positions"] = self.positions @ pose[:3, :3].T + pose[:3, 3]
+        return GraspSet(**kwargs)
+
+    def sorted_by_score(self) -> GraspSet:
+        """The same grasps, best score first (stable)."""
+        return self[np.argsort(-self.scores, kind="stable")]
+
+    # -- files --------------------------------------------------------------------------------
+
+    def save(self, path) -> Path:
+        """Write to ``.npz`` (every field, lossless) or GraspNet ``.npy`` ((N, 17) array; the
+        support count is not part of that format and is lost)."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            arrays = {f.name: getattr(self, f.name) for f in fields(self)
+                      if getattr(self, f.name) is not None}
+            np.savez(path, **arrays)
+        elif path.suffix == ".npy":
+            np.save(path, self.to_graspnet_array())
+        else:
+            raise ValueError(f"path: expected a .npz or .npy file, got {path.name!r}")
+        return path
+
+    @classmethod
+    def load(cls, path) -> GraspSet:
+        """Read a file written by ``save`` (``.npz``) or a GraspNet ``.npy`` array."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            with np.load(path) as data:
+                return cls(**{k: data[k] for k in data.files})
+        if path.suffix == ".npy":
+            return cls.from_graspnet_array(np.load(path))
+        raise ValueError(f"path: expected a .npz or .npy file, got {path.name!r}")
+
+    def __repr__(self) -> str:
+        extra = [n for n in _OPTIONAL if getattr(self, n) is not None]
+        score = f", scores in [{self.scores.min():.3g}, {self.scores.max():.3g}]" if len(self) else ""
+        return f"GraspSet(n={len(self)}{score}{', with ' + ', '.join(extra) if extra else ''})"
