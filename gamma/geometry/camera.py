@@ -56,6 +56,8 @@ def _check_intrinsics(K) -> np.ndarray:
     K = _float_array(K, "K")
     if K.shape != (3, 3):
         raise ValueError(f"K: expected shape (3, 3), got {K.shape}")
+    if not np.all(np.isfinite(K)):
+        raise ValueError("K: must be finite")
     if K[0, 0] <= 0 or K[1, 1] <= 0:
         raise ValueError("K: focal lengths must be positive")
     return K
@@ -111,8 +113,11 @@ def depth_to_world_points(depth, K, camera_pose) -> tuple[np.ndarray, np.ndarray
         points: (M, 3) world-frame points in metres.
         valid: (H, W) bool mask of the pixels that produced a point.
     """
+    camera_pose = check_pose(camera_pose, "camera_pose")
+    if camera_pose.shape != (4, 4):
+        raise ValueError(f"camera_pose: expected shape (4, 4), got {camera_pose.shape}")
     points, valid = depth_to_camera_points(depth, K)
-    return transform_points(check_pose(camera_pose, "camera_pose"), points), valid
+    return transform_points(camera_pose, points), valid
 
 
 def roi_mask(points, center, radius: float = ROI_RADIUS) -> np.ndarray:
@@ -131,7 +136,7 @@ def roi_mask(points, center, radius: float = ROI_RADIUS) -> np.ndarray:
     center = _float_array(center, "center")
     if center.shape != (3,):
         raise ValueError(f"center: expected shape (3,), got {center.shape}")
-    if radius <= 0:
+    if not radius > 0:  # also rejects NaN, which would silently select nothing
         raise ValueError(f"radius: must be positive, got {radius}")
     return np.sum((points - center) ** 2, axis=-1) < radius * radius
 

@@ -184,7 +184,8 @@ def quat_from_axis_angle(axis, angle) -> np.ndarray:
 
     Args:
         axis: (..., 3) rotation axes, any non-zero length.
-        angle: (...) angles in radians (right-hand rule).
+        angle: (...) angles in radians (right-hand rule), broadcastable against
+            ``axis[..., 0]``.
 
     Returns:
         (..., 4) unit quaternions (w, x, y, z).
@@ -195,7 +196,10 @@ def quat_from_axis_angle(axis, angle) -> np.ndarray:
     if np.any(norm < _EPS_NORM):
         raise ValueError("axis: zero-length rotation axis")
     half = 0.5 * np.asarray(angle, dtype=axis.dtype)[..., None]
-    return np.concatenate([np.cos(half), np.sin(half) * axis / norm], axis=-1)
+    # Broadcast first: a scalar angle with (N, 3) axes (or one axis with (N,) angles) would
+    # otherwise give parts of different rank, which concatenate rejects.
+    half, unit = np.broadcast_arrays(half, axis / norm)
+    return np.concatenate([np.cos(half[..., :1]), np.sin(half) * unit], axis=-1)
 
 
 def quat_angle(a, b) -> np.ndarray:

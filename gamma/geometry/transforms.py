@@ -18,6 +18,11 @@ def check_pose(pose, name: str = "pose") -> np.ndarray:
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max() if R.size else 0.0
     if err > 1e-3:
         raise ValueError(f"{name}: rotation block is not orthonormal (max error {err:.2e})")
+    # An orthonormal block can still be a reflection (det -1), which no quaternion represents.
+    if R.size and np.any(np.linalg.det(R) < 0):
+        raise ValueError(f"{name}: rotation block is a reflection (determinant -1)")
+    if R.size and np.abs(pose[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max() > 1e-6:
+        raise ValueError(f"{name}: last row must be [0, 0, 0, 1]")
     return pose
 
 
@@ -35,8 +40,15 @@ def make_pose(rotation=None, translation=None, *, quaternion=None) -> np.ndarray
     if rotation is not None and quaternion is not None:
         raise ValueError("pass rotation or quaternion, not both")
     R = quat_to_matrix(quaternion) if quaternion is not None else (
-        np.eye(3) if rotation is None else _float_array(rotation, "rotation"))
-    t = np.zeros(3) if translation is None else _float_array(translation, "translation")
+        None if rotation is None else _float_array(rotation, "rotation"))
+    if R is not None and (R.ndim < 2 or R.shape[-2:] != (3, 3)):
+        raise ValueError(f"rotation: expected shape (..., 3, 3), got {R.shape}")
+    t = None if translation is None else _float_array(translation, "translation")
+    # Defaults take the other argument's dtype so that float32 inputs give a float32 pose.
+    if R is None:
+        R = np.eye(3, dtype=np.float64 if t is None else t.dtype)
+    if t is None:
+        t = np.zeros(3, dtype=R.dtype)
     _check_last_dim(t, 3, "translation")
     batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
     T = np.zeros((*batch, 4, 4), dtype=np.result_type(R, t))
@@ -64,12 +76,16 @@ def transform_points(pose, points) -> np.ndarray:
         (N, 3) points in the target frame.
     """
     pose = check_pose(pose)
+    # One transform only: pose[:3, :3] of a stacked (B, 4, 4) input would slice the batch axis.
+    if pose.shape != (4, 4):
+        raise ValueError(f"pose: expected shape (4, 4), got {pose.shape}")
     points = _float_array(points, "points")
     _check_last_dim(points, 3, "points")
     return points @ pose[:3, :3].T + pose[:3, 3]
 
 
 def pose_to_quat_pos(pose) -> tuple[np.ndarray, np.ndarray]:
-    """Split (..., 4, 4) transforms into (..., 4) quaternions (w, x, y, z) and (..., 3) positions."""
+    """Split (..., 4, 4) transforms into (..., 4) quaternions (w, x, y, z), w >= 0, and (..., 3)
+    positions (a copy)."""
     pose = check_pose(pose)
     return matrix_to_quat(pose[..., :3, :3]), pose[..., :3, 3].copy()

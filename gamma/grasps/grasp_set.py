@@ -85,7 +85,13 @@ class GraspSet:
             raise ValueError("quaternions: contains zero-norm quaternions")
         if np.any(s < 0):
             raise ValueError(f"scores: must be non-negative, min is {s.min()}")
-        object.__setattr__(self, "quaternions", quat_normalize(q) if n else q)
+        if n:
+            # Rows already unit to rounding are kept bit for bit: dividing again would move them
+            # by an ulp on every derived set (indexing, transform, load), so a save/load round
+            # trip would not be lossless.
+            norm = np.linalg.norm(q, axis=1, keepdims=True)
+            q = np.where(np.abs(norm - 1.0) <= 1e-12, q, quat_normalize(q))
+        object.__setattr__(self, "quaternions", q)
         object.__setattr__(self, "positions", p)
         object.__setattr__(self, "scores", s)
         for name in _OPTIONAL:
@@ -93,7 +99,17 @@ class GraspSet:
             if value is None:
                 continue
             dtype = np.int64 if name in ("object_ids", "support") else np.float64
-            a = np.array(value, dtype=dtype)
+            if dtype is np.int64:
+                a = np.asarray(value)
+                # Integer fields often arrive as floats (GraspNet arrays, files): NaN/inf would
+                # become INT64_MIN (or raise an unnamed error) and 1.5 would silently truncate.
+                if a.dtype.kind not in "iub":
+                    a = a.astype(np.float64)
+                    if not np.all(np.isfinite(a)) or np.any(a != np.rint(a)):
+                        raise ValueError(f"{name}: must be finite integers")
+                a = a.astype(np.int64)
+            else:
+                a = np.array(value, dtype=dtype)
             if a.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},), got {a.shape}")
             if dtype is np.float64 and not np.all(np.isfinite(a)):
@@ -159,7 +175,7 @@ class GraspSet:
                    object_ids=np.rint(a[:, 16]).astype(np.int64))
 
     def to_graspnet_array(self) -> np.ndarray:
-        """(N, 17) GraspNet ``GraspGroup`` array; missing fields take the GRASPNET_DEFAULT_* values."""
+        """(N, 17) GraspNet ``GraspGroup`` array; missing fields take GRASPNET_DEFAULT_* values."""
         n = len(self)
         out = np.empty((n, 17), dtype=np.float64)
         out[:, 0] = self.scores
@@ -215,6 +231,8 @@ class GraspSet:
             GraspSet with rotated quaternions and transformed positions; other fields unchanged.
         """
         pose = check_pose(pose)
+        if pose.shape != (4, 4):
+            raise ValueError(f"pose: expected shape (4, 4), got {pose.shape}")
         kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
         if len(self):
             q_pose = matrix_to_quat(pose[:3, :3])
@@ -248,6 +266,14 @@ class GraspSet:
         path = Path(path)
         if path.suffix == ".npz":
             with np.load(path) as data:
+                known = {f.name for f in fields(cls)}
+                unknown = sorted(set(data.files) - known)
+                if unknown:
+                    raise ValueError(f"path: {path.name!r} holds arrays {unknown} that are not "
+                                     f"GraspSet fields {sorted(known)}")
+                missing = [k for k in ("quaternions", "positions", "scores") if k not in data.files]
+                if missing:
+                    raise ValueError(f"path: {path.name!r} lacks the arrays {missing}")
                 return cls(**{k: data[k] for k in data.files})
         if path.suffix == ".npy":
             return cls.from_graspnet_array(np.load(path))
@@ -255,5 +281,6 @@ class GraspSet:
 
     def __repr__(self) -> str:
         extra = [n for n in _OPTIONAL if getattr(self, n) is not None]
-        score = f", scores in [{self.scores.min():.3g}, {self.scores.max():.3g}]" if len(self) else ""
+        score = (f", scores in [{self.scores.min():.3g}, {self.scores.max():.3g}]"
+                 if len(self) else "")
         return f"GraspSet(n={len(self)}{score}{', with ' + ', '.join(extra) if extra else ''})"
