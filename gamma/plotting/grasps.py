@@ -1,0 +1,77 @@
+"""Grasps drawn as parallel-jaw gripper outlines in 3-D matplotlib axes (as the paper's Fig. 5)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gamma.grasps import GraspSet
+
+#: Outline dimensions, metres: fingers reach ``FINGER_DEPTH`` past the grasp point along the
+#: approach axis, the palm sits ``PALM_OFFSET`` behind it, the stem is ``STEM`` long.
+FINGER_DEPTH = 0.02
+PALM_OFFSET = 0.02
+STEM = 0.03
+DEFAULT_WIDTH = 0.06
+
+
+def gripper_outlines(grasps: GraspSet, default_width: float = DEFAULT_WIDTH) -> np.ndarray:
+    """Polyline segments of each grasp's gripper outline.
+
+    Args:
+        grasps: N grasps (GraspNet axes: x approach, y closing), any frame, metres.
+        default_width: opening drawn when the set has no widths, metres.
+
+    Returns:
+        (N, 4, 2, 3) segments (left finger, palm, right finger, stem), each two 3-D points in
+        the grasps' frame.
+    """
+    n = len(grasps)
+    widths = grasps.widths if grasps.widths is not None else np.full(n, default_width)
+    half = widths / 2
+    d, b = FINGER_DEPTH, -PALM_OFFSET
+    # points in the grasp frame: (N, 6, 3)
+    zero = np.zeros(n)
+    local = np.stack([
+        np.stack([np.full(n, d), -half, zero], -1),
+        np.stack([np.full(n, b), -half, zero], -1),
+        np.stack([np.full(n, b), half, zero], -1),
+        np.stack([np.full(n, d), half, zero], -1),
+        np.stack([np.full(n, b), zero, zero], -1),
+        np.stack([np.full(n, b - STEM), zero, zero], -1),
+    ], axis=1)
+    world = np.einsum("nij,nkj->nki", grasps.rotations, local) + grasps.positions[:, None]
+    pairs = [(0, 1), (1, 2), (2, 3), (4, 5)]
+    return np.stack([world[:, [a, c]] for a, c in pairs], axis=1)
+
+
+def draw_grasps(ax, grasps: GraspSet, values=None, *, cmap: str = "jet", vmin=None, vmax=None,
+                linewidth: float = 1.2, default_width: float = DEFAULT_WIDTH):
+    """Draw grasps on a 3-D axes, coloured by ``values`` (default: score; red is better).
+
+    Args:
+        ax: a matplotlib ``Axes3D``.
+        grasps: N grasps in the axes' frame, metres.
+        values: (N,) colour values, or None for ``grasps.scores``.
+        cmap, vmin, vmax: colour map and its range (default: the values' range).
+
+    Returns:
+        The ``Line3DCollection`` (pass it to ``fig.colorbar``), or None for an empty set.
+    """
+    import matplotlib as mpl
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    if len(grasps) == 0:
+        return None
+    values = grasps.scores if values is None else np.asarray(values, dtype=float)
+    if values.shape != (len(grasps),):
+        raise ValueError(f"values: expected shape ({len(grasps)},), got {values.shape}")
+    norm = mpl.colors.Normalize(values.min() if vmin is None else vmin,
+                                values.max() if vmax is None else vmax)
+    segments = gripper_outlines(grasps, default_width).reshape(-1, 2, 3)
+    colors = mpl.colormaps[cmap](norm(np.repeat(values, 4)))
+    lines = Line3DCollection(segments, colors=colors, linewidths=linewidth)
+    lines.set_array(np.repeat(values, 4))
+    lines.set_cmap(cmap)
+    lines.set_norm(norm)
+    ax.add_collection3d(lines)
+    return lines

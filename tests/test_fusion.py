@@ -1,0 +1,387 @@
+"""The fusion map of Sec. IV-B against hand-computed cases, its invariants and a plain-Python
+reference implementation of the same algorithm."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from gamma.fusion import BatchedGraspFusion, FusionConfig, GraspFusion
+from gamma.fusion.reference import ReferenceGraspFusion
+from gamma.geometry import from_scipy, quat_from_axis_angle, quat_multiply, random_quaternions
+from gamma.grasps import GraspSet
+
+CENTER = np.array([1.0, -2.0, 0.5])
+FLIP = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def rot_z(deg):
+    return quat_from_axis_angle([0.0, 0.0, 1.0], math.radians(deg))
+
+
+def gs(quats, positions, scores, **kw):
+    return GraspSet(np.atleast_2d(quats), np.atleast_2d(positions), np.atleast_1d(scores), **kw)
+
+
+def voxel_center(ix, iy, iz, voxel_size=0.03):
+    """World position of the centre of voxel (ix, iy, iz) relative to the grid index 32."""
+    return CENTER + (np.array([ix, iy, iz]) + 0.5) * voxel_size
+
+
+def scipy_angle(q1, q2):
+    r1 = Rotation.from_quat(np.roll(q1, -1))
+    r2 = Rotation.from_quat(np.roll(q2, -1))
+    return (r1.inv() * r2).magnitude()
+
+
+def open_map(**cfg):
+    return GraspFusion(FusionConfig(**cfg), center=CENTER)
+
+
+# -- Eq. (3): merging ---------------------------------------------------------------------------
+
+def test_merge_follows_eq3():
+    f = open_map(min_support=1, min_cluster_size=1)
+    p1 = voxel_center(0, 0, 0) + [-0.005, 0.0, 0.0]
+    p2 = voxel_center(0, 0, 0) + [0.007, 0.004, -0.002]
+    f.update(gs(rot_z(0), p1, 1.0))
+    st = f.update(gs(rot_z(30), p2, 3.0))
+    assert (st.n_merged, st.n_added) == (1, 0)
+    g = f.all()
+    assert len(g) == 1
+    w = 3.0 / 4.0
+    np.testing.assert_allclose(g.positions[0], (1 - w) * p1 + w * p2, atol=1e-12)
+    assert scipy_angle(g.quaternions[0], rot_z(0)) == pytest.approx(math.radians(30 * w))
+    assert scipy_angle(g.quaternions[0], rot_z(30 * w)) < 1e-9
+    assert g.scores[0] == pytest.approx(4.0)
+    assert g.support[0] == 2
+
+
+def test_angle_at_or_above_threshold_adds_a_grasp():
+    f = open_map(min_support=1)
+    p = voxel_center(1, 1, 1)
+    f.update(gs(rot_z(0), p, 1.0))
+    st = f.update(gs(rot_z(46), p, 1.0))
+    assert (st.n_added, st.n_merged) == (1, 0)
+    assert len(f) == 2
+
+
+def test_merges_into_the_nearest_fused_grasp_of_the_voxel():
+    f = open_map(min_support=1)
+    p = voxel_center(2, 0, -3)
+    f.update(gs([rot_z(0), rot_z(90)], [p, p], [1.0, 1.0]))
+    f.update(gs(rot_z(60), p, 1.0))  # 60 deg from A, 30 from B -> B
+    g = f.all()
+    angles = sorted(scipy_angle(q, rot_z(0)) for q in g.quaternions)
+    assert len(g) == 2
+    assert angles[0] == pytest.approx(0.0, abs=1e-9)
+    assert angles[1] == pytest.approx(math.radians(75.0))
+
+
+def test_recursive_remerge_keeps_voxel_grasps_apart():
+    f = open_map(min_support=1)
+    p = voxel_center(0, 0, 0)
+    f.update(gs([rot_z(0), rot_z(50)], [p, p], [1.0, 1.0]))
+    assert len(f) == 2
+    # nearest is B (20 deg); B moves to ~30 deg, within 45 of A -> A is merged too
+    st = f.update(gs(rot_z(30), p, 1000.0))
+    assert (st.n_merged, st.n_remerged) == (1, 1)
+    g = f.all()
+    assert len(g) == 1
+    assert g.scores[0] == pytest.approx(1002.0)
+
+
+def test_duplicates_in_one_frame_do_not_add_support():
+    f = open_map(min_support=1)
+    p = voxel_center(0, 0, 0)
+    f.update(gs([rot_z(0), rot_z(5), rot_z(-5)], [p, p, p], [1.0, 1.0, 1.0]))
+    assert f.all().support.tolist() == [1]
+    f.update(gs(rot_z(2), p, 1.0))
+    assert f.all().support.tolist() == [2]
+
+
+def test_zero_scores_average_equally():
+    f = open_map(min_support=1)
+    p1, p2 = voxel_center(0, 0, 0), voxel_center(0, 0, 0) + 0.01
+    f.update(gs(rot_z(0), p1, 0.0))
+    f.update(gs(rot_z(20), p2, 0.0))
+    g = f.all()
+    np.testing.assert_allclose(g.positions[0], (p1 + p2) / 2)
+    assert scipy_angle(g.quaternions[0], rot_z(10)) < 1e-9
+
+
+# -- voxels and the grid ------------------------------------------------------------------------
+
+def test_voxel_boundaries_and_grid_extent():
+    cfg = FusionConfig(min_support=1)
+    f = GraspFusion(cfg, center=CENTER)
+    half = cfg.grid_size * cfg.voxel_size / 2  # 0.96 m
+    q = rot_z(0)
+    st = f.update(gs([q, q, q, q], [CENTER + [0.001, 0, 0], CENTER + [-0.001, 0, 0],
+                                    CENTER + [-half + 1e-9, 0, 0], CENTER + [half, 0, 0]],
+                     [1, 1, 1, 1]))
+    assert st.n_added == 3  # +-1 mm are in different voxels; +half is outside
+    assert st.n_out_of_grid == 1
+    assert f.out_of_grid == 1
+    f.update(gs(q, CENTER + [0, 0, 5.0], 1.0))
+    assert f.out_of_grid == 2
+    assert len(f) == 3
+
+
+def test_grasps_of_a_voxel_end_at_least_threshold_apart():
+    cfg = FusionConfig(symmetric=False)
+    f = GraspFusion(cfg, center=CENTER)
+    rng = np.random.default_rng(3)
+    for _ in range(15):
+        n = 300
+        f.update(GraspSet(random_quaternions(n, rng), CENTER + rng.uniform(-0.05, 0.05, (n, 3)),
+                          rng.uniform(0, 1, n)))
+    g = f.all()
+    keys = np.floor((g.positions - CENTER) / cfg.voxel_size).astype(int)
+    checked = 0
+    for key in np.unique(keys, axis=0):
+        idx = np.flatnonzero((keys == key).all(axis=1))
+        for a in idx:
+            for b in idx[idx > a]:
+                assert scipy_angle(g.quaternions[a], g.quaternions[b]) >= cfg.angle_threshold
+                checked += 1
+    assert checked > 100
+
+
+# -- valid grasp identification -----------------------------------------------------------------
+
+def _observe_twice(f, quats, positions):
+    for _ in range(2):
+        f.update(gs(quats, positions, np.ones(len(positions))))
+
+
+def test_clusters_need_min_cluster_size_members():
+    f = open_map(min_cluster_size=3, min_support=1)
+    q = rot_z(0)
+    line3 = [voxel_center(i, 0, 0) for i in range(3)]
+    line2 = [voxel_center(i, 10, 0) for i in range(2)]
+    lone = [voxel_center(-10, -10, -10)]
+    f.update(gs([q] * 6, line3 + line2 + lone, np.ones(6)))
+    valid = f.valid()
+    assert len(valid) == 3
+    np.testing.assert_allclose(np.sort(valid.positions[:, 0]), np.sort(np.array(line3)[:, 0]))
+
+
+def test_cluster_links_need_adjacent_voxels_and_close_angles():
+    q = rot_z(0)
+    # diagonal neighbours (1, 1, 1) are adjacent
+    f = open_map(min_cluster_size=2, min_support=1)
+    f.update(gs([q, q], [voxel_center(0, 0, 0), voxel_center(1, 1, 1)], [1, 1]))
+    assert len(f.valid()) == 2
+    # two voxels apart: not adjacent
+    f = open_map(min_cluster_size=2, min_support=1)
+    f.update(gs([q, q], [voxel_center(0, 0, 0), voxel_center(2, 0, 0)], [1, 1]))
+    assert len(f.valid()) == 0
+    # adjacent, 60 deg < 1.5 * 45 = 67.5 deg: linked; 70 deg: not linked
+    for deg, expected in ((60, 2), (70, 0)):
+        f = open_map(min_cluster_size=2, min_support=1)
+        f.update(gs([q, rot_z(deg)], [voxel_center(0, 0, 0), voxel_center(1, 0, 0)], [1, 1]))
+        assert len(f.valid()) == expected, deg
+
+
+def test_min_support_drops_single_frame_grasps():
+    q = rot_z(0)
+    line = [voxel_center(i, 0, 0) for i in range(3)]
+    f = open_map(min_cluster_size=3, min_support=2)
+    f.update(gs([q] * 3, line, np.ones(3)))
+    assert len(f.valid()) == 0
+    assert f.summary().n_valid == 0
+    f.update(gs([q] * 3, line, np.ones(3)))
+    assert len(f.valid()) == 3
+    assert f.summary().score_sum == pytest.approx(6.0)
+
+
+# -- parallel-jaw symmetry ----------------------------------------------------------------------
+
+def test_symmetric_option_merges_flipped_grasps():
+    q = rot_z(20)
+    flipped = quat_multiply(q, FLIP)
+    p = voxel_center(0, 0, 0)
+    assert scipy_angle(q, flipped) == pytest.approx(math.pi)
+    f = open_map(symmetric=False, min_support=1)
+    f.update(gs([q, flipped], [p, p], [1, 1]))
+    assert len(f) == 2
+    f = open_map(symmetric=True, min_support=1)
+    f.update(gs(q, p, 1.0))
+    f.update(gs(quat_multiply(rot_z(10), flipped), p, 1.0))  # flipped and 10 deg off
+    g = f.all()
+    assert len(g) == 1
+    # the average of q and (10 deg off q), not of q and its flip
+    r = min(scipy_angle(g.quaternions[0], rot_z(25)),
+            scipy_angle(quat_multiply(g.quaternions[0], FLIP), rot_z(25)))
+    assert r < 1e-9
+
+
+# -- D_gg (Eq. (7)) -----------------------------------------------------------------------------
+
+def test_distance_to_grasps_matches_eq7():
+    for dgg_score in ("fused", "mean"):
+        f = open_map(min_cluster_size=1, min_support=1, dgg_score=dgg_score)
+        assert f.distance_to_grasps(rot_z(0), CENTER) == math.inf
+        pa, pb = voxel_center(0, 0, 0), voxel_center(5, 0, 0)
+        f.update(gs([rot_z(0), rot_z(0)], [pa, pb], [0.5, 0.9]))
+        f.update(gs([rot_z(0)], [pa], [0.7]))  # A: fused 1.2 over 2 predictions
+        grip_q, grip_p = rot_z(30), CENTER + [0.3, 0.1, 0.0]
+        s = {"fused": (1.2, 0.9), "mean": (0.6, 0.9)}[dgg_score]
+        expect = min(
+            math.exp(-s[0]) * (0.3 * np.linalg.norm(grip_p - pa) + 0.2 * math.radians(30)),
+            math.exp(-s[1]) * (0.3 * np.linalg.norm(grip_p - pb) + 0.2 * math.radians(30)))
+        assert f.distance_to_grasps(grip_q, grip_p) == pytest.approx(expect, rel=1e-12)
+
+
+def test_distance_to_grasps_honours_symmetry():
+    f = open_map(min_cluster_size=1, min_support=1, symmetric=True)
+    p = voxel_center(0, 0, 0)
+    f.update(gs(rot_z(0), p, 1.0))
+    d_same = f.distance_to_grasps(rot_z(0), p + 0.1)
+    d_flip = f.distance_to_grasps(quat_multiply(rot_z(0), FLIP), p + 0.1)
+    assert d_flip == pytest.approx(d_same)
+
+
+# -- bad input, empty updates, reset ------------------------------------------------------------
+
+def test_bad_input_raises_and_leaves_the_map_intact():
+    maps = BatchedGraspFusion(FusionConfig(min_support=1), np.zeros((2, 3)))
+    maps.update_arrays([0, 1], random_quaternions(2, 0), np.zeros((2, 3)), [0.5, 0.5])
+    before = maps.grasps(0, valid_only=False).positions.copy()
+    q = random_quaternions(2, 1)
+    with pytest.raises(ValueError, match="positions"):
+        maps.update_arrays([0, 1], q, [[0, 0, 0], [np.nan, 0, 0]], [1, 1])
+    with pytest.raises(ValueError, match="quaternions"):
+        maps.update_arrays([0, 1], [[0, 0, 0, 0], [1, 0, 0, 0]], np.zeros((2, 3)), [1, 1])
+    with pytest.raises(ValueError, match="scores"):
+        maps.update_arrays([0, 1], q, np.zeros((2, 3)), [1, -1])
+    with pytest.raises(ValueError, match="env"):
+        maps.update_arrays([0, 2], q, np.zeros((2, 3)), [1, 1])
+    with pytest.raises(ValueError, match="positions"):
+        maps.update_arrays([0, 1], q, np.zeros((3, 3)), [1, 1])
+    with pytest.raises(ValueError, match="grasps"):
+        maps.update([GraspSet.empty()])
+    with pytest.raises(ValueError, match="center"):
+        GraspFusion(FusionConfig(), center=[0, 0])
+    with pytest.raises(ValueError, match="angle_threshold"):
+        FusionConfig(angle_threshold=0.0)
+    np.testing.assert_array_equal(maps.grasps(0, valid_only=False).positions, before)
+    assert maps.counts.tolist() == [1, 1]
+
+
+def test_empty_update_changes_nothing():
+    f = open_map(min_support=1)
+    p = voxel_center(0, 0, 0)
+    f.update(gs(rot_z(0), p, 1.0))
+    st = f.update(GraspSet.empty())
+    assert st.n_input == 0
+    f.update(gs(rot_z(1), p, 1.0))  # the empty update was not a frame: same support as
+    assert f.all().support.tolist() == [2]  # two consecutive frames
+
+
+def test_reset_clears_and_moves_the_grid():
+    f = open_map(min_support=1, min_cluster_size=1)
+    f.update(gs(rot_z(0), voxel_center(0, 0, 0), 1.0))
+    f.update(gs(rot_z(0), CENTER + 10.0, 1.0))
+    assert (len(f), f.out_of_grid) == (1, 1)
+    f.reset(center=CENTER + 10.0)
+    assert (len(f), f.out_of_grid, len(f.valid())) == (0, 0, 0)
+    f.update(gs(rot_z(0), CENTER + 10.0, 1.0))
+    assert len(f.valid()) == 1
+    np.testing.assert_allclose(f.center, CENTER + 10.0)
+
+
+def test_widths_are_fused_and_dropped_honestly():
+    f = open_map(min_support=1, min_cluster_size=1)
+    p = voxel_center(0, 0, 0)
+    f.update(gs(rot_z(0), p, 1.0, widths=[0.04]))
+    f.update(gs(rot_z(0), p, 3.0, widths=[0.08]))
+    assert f.all().widths[0] == pytest.approx(0.07)
+    f.update(gs(rot_z(0), p, 1.0))  # no width: fused widths are no longer known
+    assert f.all().widths is None
+
+
+# -- equivalence with the reference, batching, growth -------------------------------------------
+
+def _random_frames(seed, n_frames=12, n=150, spread=0.12):
+    rng = np.random.default_rng(seed)
+    return [GraspSet(random_quaternions(n, rng), CENTER + rng.uniform(-spread, spread, (n, 3)),
+                     rng.uniform(0, 1, n)) for _ in range(n_frames)]
+
+
+def _canonical(g: GraspSet):
+    order = np.lexsort(g.positions.T)
+    return g.positions[order], g.scores[order], g.support[order]
+
+
+@pytest.mark.parametrize("config", [FusionConfig(), FusionConfig.paper(),
+                                    FusionConfig(min_support=3, min_cluster_size=2)])
+def test_matches_plain_python_reference(config):
+    f = GraspFusion(config, center=CENTER)
+    ref = ReferenceGraspFusion(config, CENTER)
+    for frame in _random_frames(7, spread=0.05):
+        f.update(frame)
+        ref.update(frame)
+    for ours, theirs in ((f.all(), ref.all()), (f.valid(), ref.valid())):
+        assert len(ours) == len(theirs) > 0
+        for a, b in zip(_canonical(ours), _canonical(theirs)):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+
+
+def test_batched_equals_independent_maps_with_partial_reset():
+    cfg = FusionConfig(initial_capacity=4)  # forces slab and hash growth
+    centers = np.array([CENTER, CENTER + 0.05, CENTER - 0.05])
+    maps = BatchedGraspFusion(cfg, centers)
+    singles = [GraspFusion(cfg, center=c) for c in centers]
+    streams = [_random_frames(s, n_frames=8) for s in range(3)]
+    for t in range(8):
+        if t == 4:
+            maps.reset([1], centers=[CENTER])
+            singles[1].reset(CENTER)
+        frames = [streams[e][t] if (e + t) % 3 else None for e in range(3)]
+        maps.update(frames)
+        for e, fr in enumerate(frames):
+            if fr is not None:
+                singles[e].update(fr)
+    summary = maps.summary()
+    for e, single in enumerate(singles):
+        for a, b in zip(_canonical(maps.grasps(e)), _canonical(single.valid())):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+        assert summary.n_valid[e] == len(single.valid())
+        assert summary.score_sum[e] == pytest.approx(single.valid().scores.sum())
+    gq = random_quaternions(3, 5)
+    gp = centers + 0.2
+    d = maps.distance_to_grasps(gq, gp)
+    np.testing.assert_allclose(d, [s.distance_to_grasps(q, p) for s, q, p in zip(singles, gq, gp)])
+
+
+def test_capacity_growth_does_not_change_results():
+    frames = _random_frames(11)
+    small = GraspFusion(FusionConfig(initial_capacity=1), center=CENTER)
+    big = GraspFusion(FusionConfig(initial_capacity=8192), center=CENTER)
+    for fr in frames:
+        small.update(fr)
+        big.update(fr)
+    for a, b in zip(_canonical(small.valid()), _canonical(big.valid())):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_memory_follows_what_is_observed():
+    f = open_map()
+    empty = f.memory_bytes()
+    assert empty < 64 * 1024
+    rng = np.random.default_rng(0)
+    q = from_scipy(Rotation.random(2000, random_state=1))
+    f.update(GraspSet(q, CENTER + rng.uniform(-0.15, 0.15, (2000, 3)), np.ones(2000)))
+    assert len(f) > 1500
+    assert f.memory_bytes() < 1_000_000
+
+
+def test_paper_preset_is_sec_iv_b():
+    cfg = FusionConfig.paper()
+    assert (cfg.voxel_size, cfg.grid_size, cfg.angle_threshold, cfg.cluster_angle_factor) == (
+        0.03, 64, math.pi / 4, 1.5)
+    assert (cfg.min_support, cfg.symmetric, cfg.dgg_score) == (1, False, "fused")
+    assert (cfg.beta1, cfg.beta2) == (0.3, 0.2)
