@@ -204,7 +204,6 @@ class BatchedGraspFusion:
         self._frame[touched] += 1
         stats = np.zeros((self.n_envs, 4), dtype=np.int64)
         cfg = self.config
-        cos_half = math.cos(cfg.angle_threshold / 2.0)
         start = 0
         while True:
             start, status = kernels.insert_grasps(
@@ -212,7 +211,7 @@ class BatchedGraspFusion:
                 self._last_frame, self._vkey, self._nxt, self._count,
                 self._hkeys, self._hheads, self._hcount, self._centers, self._frame,
                 env, q, p, s, w, start,
-                cfg.voxel_size, cfg.grid_size, cos_half, cfg.symmetric, stats)
+                cfg.voxel_size, cfg.grid_size, cfg.angle_threshold, cfg.symmetric, stats)
             if status == kernels.STATUS_DONE:
                 break
             if status == kernels.STATUS_GROW_GRASPS:
@@ -279,8 +278,8 @@ class BatchedGraspFusion:
             cfg = self.config
             cos_half = math.cos(min(cfg.cluster_angle_factor * cfg.angle_threshold, math.pi) / 2)
             self._valid[dirty] = False
-            kernels.valid_masks(self._q, self._support, self._vkey, self._nxt, self._count,
-                                self._hkeys, self._hheads, dirty, cfg.grid_size, cos_half,
+            kernels.valid_masks(self._q, self._support, self._vkey, self._count,
+                                self._hkeys, dirty, cfg.grid_size, cos_half,
                                 cfg.symmetric, cfg.min_support, cfg.min_cluster_size,
                                 self._valid)
             self._dirty[dirty] = False
@@ -377,8 +376,17 @@ class GraspFusion:
         """Fuse one frame of world-frame predictions; an empty set changes nothing."""
         if not isinstance(grasps, GraspSet):
             raise ValueError(f"grasps: expected a GraspSet, got {type(grasps)}")
-        st = self._maps.update([grasps])
-        return UpdateStats(*(int(getattr(st, f)[0]) for f in UpdateStats.__dataclass_fields__))
+        n = len(grasps)
+        if n == 0:
+            return UpdateStats(0, 0, 0, 0, 0)
+        maps = self._maps
+        if grasps.widths is None:
+            maps._has_widths[0] = False
+        widths = grasps.widths if grasps.widths is not None else np.zeros(n)
+        st = maps._insert(np.zeros(n, dtype=np.int64), grasps.quaternions, grasps.positions,
+                          grasps.scores, widths, np.array([n], dtype=np.int64))
+        return UpdateStats(n, int(st.n_added[0]), int(st.n_merged[0]), int(st.n_remerged[0]),
+                           int(st.n_out_of_grid[0]))
 
     def valid(self) -> GraspSet:
         """Valid fused grasps (passing the support and cluster tests), world frame."""

@@ -30,17 +30,23 @@ _HASH_MULT = np.int64(2654435761)
 
 
 @nb.njit(cache=True, inline="always")
-def _closeness(q, i, qb, symmetric):
-    """|cos(angle/2)| between stored grasp q[i] and quaternion qb (max over the flip if
-    symmetric); returns (closeness, use_flip)."""
-    w1, x1, y1, z1 = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-    d = abs(w1 * qb[0] + x1 * qb[1] + y1 * qb[2] + z1 * qb[3])
+def _closeness4(w1, x1, y1, z1, w2, x2, y2, z2, symmetric):
+    """|cos(angle/2)| between two quaternions (max over the flip of the second if symmetric);
+    returns (closeness, use_flip)."""
+    d = abs(w1 * w2 + x1 * x2 + y1 * y2 + z1 * z2)
     if symmetric:
-        # <q1, flip(qb)>, flip(qb) = (-x, w, z, -y)
-        df = abs(-w1 * qb[1] + x1 * qb[0] + y1 * qb[3] - z1 * qb[2])
+        # <q1, flip(q2)>, flip(q2) = (-x, w, z, -y)
+        df = abs(-w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2)
         if df > d:
             return df, True
     return d, False
+
+
+@nb.njit(cache=True, inline="always")
+def _closeness(q, i, qb, symmetric):
+    """_closeness4 of stored grasp q[i] and quaternion qb."""
+    return _closeness4(q[i, 0], q[i, 1], q[i, 2], q[i, 3], qb[0], qb[1], qb[2], qb[3],
+                       symmetric)
 
 
 @nb.njit(cache=True)
@@ -83,9 +89,9 @@ def _slerp_into(q, i, qb, w):
 
 
 @nb.njit(cache=True)
-def _merge_into(q, p, s, width, e, i, qb, pb, sb, wb, use_flip):
-    """Merge a grasp (qb, pb, sb, wb) into stored grasp (e, i) by Eq. (3)."""
-    qm = np.empty(4)
+def _merge_into(q, p, s, width, e, i, qb, pb, sb, wb, use_flip, qm):
+    """Merge a grasp (qb, pb, sb, wb) into stored grasp (e, i) by Eq. (3); qm is a (4,)
+    scratch buffer."""
     if use_flip:
         qm[0], qm[1], qm[2], qm[3] = -qb[1], qb[0], qb[3], -qb[2]
     else:
@@ -150,7 +156,7 @@ def _remove(q, p, s, width, support, members, last_frame, vkey, nxt, hkeys, hhea
 def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count,
                   hkeys, hheads, hcount, centers, frame,
                   env, qn, pn, sn, wn, start,
-                  voxel_size, grid_size, cos_half_angle, symmetric, stats):
+                  voxel_size, grid_size, angle_threshold, symmetric, stats):
     """Insert predictions ``start ..`` into their maps, in order.
 
     Args (new grasps): env (M,) map index; qn (M, 4) unit quaternions; pn (M, 3) world positions;
@@ -162,10 +168,14 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
         enlarge the grasp slab or the hash table and call again from that index; nothing of
         that grasp has been applied yet.
     """
+    cos_half_angle = math.cos(angle_threshold / 2.0)
     cap = q.shape[1]
     hsize = hkeys.shape[1]
     half = grid_size // 2
     m = env.shape[0]
+    qm = np.empty(4)
+    qo = np.empty(4)
+    po = np.empty(3)
     for g in range(start, m):
         e = env[g]
         # Voxel of the grasp: v_min <= p < v_max per axis, grid centred at p_goal.
@@ -188,14 +198,20 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
         # The fused grasp of this voxel with the smallest angle to the new one.
         best = -1
         best_c = -1.0
+        second_c = -1.0
         best_flip = False
         j = hheads[e, slot]
+        nw, nx, ny, nz = qn[g, 0], qn[g, 1], qn[g, 2], qn[g, 3]
         while j != -1:
-            c, fl = _closeness(q[e], j, qn[g], symmetric)
+            c, fl = _closeness4(q[e, j, 0], q[e, j, 1], q[e, j, 2], q[e, j, 3],
+                                nw, nx, ny, nz, symmetric)
             if c > best_c:
+                second_c = best_c
                 best_c = c
                 best = j
                 best_flip = fl
+            elif c > second_c:
+                second_c = c
             j = nxt[e, j]
         if best == -1 or best_c <= cos_half_angle:
             i = count[e]
@@ -213,7 +229,7 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
             stats[e, 1] += 1
             continue
         f = best
-        _merge_into(q, p, s, width, e, f, qn[g], pn[g], sn[g], wn[g], best_flip)
+        _merge_into(q, p, s, width, e, f, qn[g], pn[g], sn[g], wn[g], best_flip, qm)
         members[e, f] += 1
         if last_frame[e, f] != frame[e]:
             support[e, f] += 1
@@ -221,14 +237,26 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
         stats[e, 2] += 1
         # The merged orientation may now be within the threshold of another grasp of the
         # voxel: merge again until all grasps of the voxel are >= tau_angle apart.
+        # Shortcut: the merge moved f to within (1 - w) theta of the prediction, so by the
+        # triangle inequality every other grasp o stays >= theta_2 - (1 - w) theta from it,
+        # theta_2 being the prediction's second-smallest angle in the voxel.
+        if second_c < 0.0:
+            continue
+        w_new = sn[g] / s[e, f] if s[e, f] > 0.0 else 0.5
+        theta = 2.0 * math.acos(min(best_c, 1.0))
+        theta2 = 2.0 * math.acos(min(second_c, 1.0))
+        if theta2 - (1.0 - w_new) * theta > angle_threshold + 1e-9:
+            continue
         while True:
             other = -1
             other_c = -1.0
             other_flip = False
             j = hheads[e, slot]
+            fw, fx, fy, fz = q[e, f, 0], q[e, f, 1], q[e, f, 2], q[e, f, 3]
             while j != -1:
                 if j != f:
-                    c, fl = _closeness(q[e], j, q[e, f], symmetric)
+                    c, fl = _closeness4(q[e, j, 0], q[e, j, 1], q[e, j, 2], q[e, j, 3],
+                                        fw, fx, fy, fz, symmetric)
                     if c > other_c:
                         other_c = c
                         other = j
@@ -236,10 +264,11 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
                 j = nxt[e, j]
             if other == -1 or other_c <= cos_half_angle:
                 break
-            qo = q[e, other].copy()
-            po = p[e, other].copy()
+            qo[:] = q[e, other]
+            po[:] = p[e, other]
             # flip is symmetric in its arguments: closeness(f, flip(o)) == closeness(o, flip(f))
-            _merge_into(q, p, s, width, e, f, qo, po, s[e, other], width[e, other], other_flip)
+            _merge_into(q, p, s, width, e, f, qo, po, s[e, other], width[e, other], other_flip,
+                        qm)
             members[e, f] += members[e, other]
             # Distinct frames of the union are unknown; the larger count is a lower bound.
             support[e, f] = max(support[e, f], support[e, other])
@@ -264,28 +293,41 @@ def rehash(hkeys, hheads, new_keys, new_heads):
                 new_heads[e, slot] = hheads[e, h]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
+def _pair_closeness(qs, u, v, symmetric):
+    """|cos(angle/2)| between rows u and v of qs (max over the flip if symmetric)."""
+    d = abs(qs[u, 0] * qs[v, 0] + qs[u, 1] * qs[v, 1] + qs[u, 2] * qs[v, 2]
+            + qs[u, 3] * qs[v, 3])
+    if symmetric:
+        df = abs(-qs[u, 0] * qs[v, 1] + qs[u, 1] * qs[v, 0] + qs[u, 2] * qs[v, 3]
+                 - qs[u, 3] * qs[v, 2])
+        if df > d:
+            return df
+    return d
+
+
+@nb.njit(cache=True, inline="always")
 def _find(parent, i):
-    root = i
-    while parent[root] != root:
-        root = parent[root]
-    while parent[i] != root:  # path compression
-        nxt_i = parent[i]
-        parent[i] = root
-        i = nxt_i
-    return root
+    while parent[i] != i:  # path halving
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
 
 
 @nb.njit(cache=True)
-def _union(parent, i, j):
-    ri = _find(parent, i)
-    rj = _find(parent, j)
-    if ri != rj:
-        parent[ri] = rj
+def _link_rows(qs, parent, a, b, c, d, same, symmetric, threshold):
+    """Union rows u in [a, b) with rows v in [c, d) (only v > u when ``same``) closer than the
+    cluster angle; pairs already in one cluster skip the angle test."""
+    for u in range(a, b):
+        for v in range(u + 1 if same else c, d):
+            ru = _find(parent, u)
+            rv = _find(parent, v)
+            if ru != rv and _pair_closeness(qs, u, v, symmetric) > threshold:
+                parent[rv] = ru
 
 
 @nb.njit(cache=True)
-def valid_masks(q, support, vkey, nxt, count, hkeys, hheads, envs,
+def valid_masks(q, support, vkey, count, hkeys, envs,
                 grid_size, cos_half_cluster_angle, symmetric, min_support, min_cluster_size,
                 out):
     """Valid-grasp identification for the maps in ``envs``; writes out[e, :count[e]].
@@ -293,36 +335,47 @@ def valid_masks(q, support, vkey, nxt, count, hkeys, hheads, envs,
     A grasp is a candidate when its support (distinct frames) reaches ``min_support``.
     Candidates in the same or 26-adjacent voxels whose angle is below the cluster angle are
     connected; candidates in connected clusters of fewer than ``min_cluster_size`` are invalid.
-    Each pair of voxels is visited once, from the one with the smaller linear index.
+    Candidates are first sorted by voxel into contiguous rows, and each pair of voxels is
+    visited once, from the one with the smaller linear index.
     """
     g3 = grid_size
+    hsize = hkeys.shape[1]
     for e in envs:
         n = count[e]
-        parent = np.arange(n)
-        cand = np.empty(n, dtype=np.bool_)
+        slot_of = np.empty(n, dtype=np.int64)
+        start = np.zeros(hsize + 1, dtype=np.int64)
         for i in range(n):
-            cand[i] = support[e, i] >= min_support
-        for h in range(hkeys.shape[1]):
-            key = hkeys[e, h]
-            if key == -1 or hheads[e, h] == -1:
+            if support[e, i] >= min_support:
+                h = _hash_slot(hkeys[e], vkey[e, i])
+                slot_of[i] = h
+                start[h + 1] += 1
+            else:
+                slot_of[i] = -1
+        for h in range(hsize):
+            start[h + 1] += start[h]
+        fill = start[:-1].copy()
+        m = start[hsize]
+        order = np.empty(m, dtype=np.int64)
+        qs = np.empty((m, 4))
+        for i in range(n):
+            h = slot_of[i]
+            if h >= 0:
+                k = fill[h]
+                fill[h] += 1
+                order[k] = i
+                for c in range(4):
+                    qs[k, c] = q[e, i, c]
+        parent = np.arange(m)
+        for h in range(hsize):
+            a, b = start[h], start[h + 1]
+            if a == b:
                 continue
-            # pairs inside the voxel
-            i = hheads[e, h]
-            while i != -1:
-                if cand[i]:
-                    j = nxt[e, i]
-                    while j != -1:
-                        if cand[j]:
-                            c, _ = _closeness(q[e], i, q[e, j], symmetric)
-                            if c > cos_half_cluster_angle:
-                                _union(parent, i, j)
-                        j = nxt[e, j]
-                i = nxt[e, i]
-            # pairs with the 13 neighbours of larger linear index
+            _link_rows(qs, parent, a, b, a, b, True, symmetric, cos_half_cluster_angle)
+            key = hkeys[e, h]
             iz = key % g3
             iy = (key // g3) % g3
             ix = key // (g3 * g3)
-            for dx in range(0, 2):
+            for dx in range(0, 2):  # the 13 neighbours with a larger linear index
                 x = ix + dx
                 if x >= g3:
                     continue
@@ -335,25 +388,18 @@ def valid_masks(q, support, vkey, nxt, count, hkeys, hheads, envs,
                         if z < 0 or z >= g3 or (dx == 0 and dy == 0 and dz <= 0):
                             continue
                         nslot = _hash_slot(hkeys[e], (x * g3 + y) * g3 + z)
-                        if hkeys[e, nslot] == -1:
+                        c, d = start[nslot], start[nslot + 1]
+                        if hkeys[e, nslot] == -1 or c == d:
                             continue
-                        i = hheads[e, h]
-                        while i != -1:
-                            if cand[i]:
-                                j = hheads[e, nslot]
-                                while j != -1:
-                                    if cand[j]:
-                                        c, _ = _closeness(q[e], i, q[e, j], symmetric)
-                                        if c > cos_half_cluster_angle:
-                                            _union(parent, i, j)
-                                    j = nxt[e, j]
-                            i = nxt[e, i]
-        size = np.zeros(n, dtype=np.int64)
+                        _link_rows(qs, parent, a, b, c, d, False, symmetric,
+                                   cos_half_cluster_angle)
+        size = np.zeros(m, dtype=np.int64)
+        for k in range(m):
+            size[_find(parent, k)] += 1
         for i in range(n):
-            if cand[i]:
-                size[_find(parent, i)] += 1
-        for i in range(n):
-            out[e, i] = cand[i] and size[_find(parent, i)] >= min_cluster_size
+            out[e, i] = False
+        for k in range(m):
+            out[e, order[k]] = size[_find(parent, k)] >= min_cluster_size
 
 
 @nb.njit(cache=True)
