@@ -20,12 +20,10 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from gamma.fusion import BatchedGraspFusion, FusionConfig, GraspFusion  # noqa: E402
-from gamma.fusion.reference import ReferenceGraspFusion  # noqa: E402
-from gamma.geometry import quat_from_axis_angle, quat_multiply, random_quaternions  # noqa: E402
-from gamma.grasps import GraspSet  # noqa: E402
+from gamma.fusion import BatchedGraspFusion, FusionConfig, GraspFusion
+from gamma.fusion.reference import ReferenceGraspFusion
+from gamma.geometry import quat_from_axis_angle, quat_multiply, random_quaternions
+from gamma.grasps import GraspSet
 
 
 def hardware() -> str:

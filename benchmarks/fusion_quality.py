@@ -11,17 +11,14 @@ the streams (sums of counts, not means of ratios).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
-
-from gamma.fusion import FusionConfig, GraspFusion  # noqa: E402
-from gamma.fusion.quality import match_matrix  # noqa: E402
-from gamma.fusion.synthetic import generate_stream  # noqa: E402
+from gamma.fusion import FusionConfig, GraspFusion
+from gamma.fusion.quality import match_matrix
+from gamma.fusion.synthetic import generate_stream
 
 
 def pooled(config: FusionConfig, streams) -> tuple[float, float, float, float]:

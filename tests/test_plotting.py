@@ -5,14 +5,14 @@ import math
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
 
-from gamma.geometry import quat_from_axis_angle  # noqa: E402
-from gamma.grasps import GraspSet  # noqa: E402
-from gamma.plotting import draw_grasps, gripper_outlines  # noqa: E402
-from gamma.plotting.grasps import FINGER_DEPTH, PALM_OFFSET, STEM  # noqa: E402
+from gamma.geometry import quat_from_axis_angle
+from gamma.grasps import GraspSet
+from gamma.plotting import draw_grasps, gripper_outlines
+from gamma.plotting.grasps import FINGER_DEPTH, PALM_OFFSET, STEM
 
 
 def test_identity_grasp_outline():
