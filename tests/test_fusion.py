@@ -195,6 +195,7 @@ def test_min_support_drops_single_frame_grasps():
     f.update(gs([q] * 3, line, np.ones(3)))
     assert len(f.valid()) == 3
     assert f.summary().score_sum == pytest.approx(6.0)
+    assert f.summary().mean_score_sum == pytest.approx(3.0)  # three grasps of mean score 1
 
 
 # -- parallel-jaw symmetry ----------------------------------------------------------------------
@@ -385,3 +386,21 @@ def test_paper_preset_is_sec_iv_b():
         0.03, 64, math.pi / 4, 1.5)
     assert (cfg.min_support, cfg.symmetric, cfg.dgg_score) == (1, False, "fused")
     assert (cfg.beta1, cfg.beta2) == (0.3, 0.2)
+
+
+@pytest.mark.parametrize("config", [FusionConfig(), FusionConfig.paper()])
+def test_kernel_dgg_matches_the_numpy_formula(config):
+    from gamma.fusion.distance import distance_to_grasps
+
+    f = GraspFusion(config, center=CENTER)
+    for frame in _random_frames(2, spread=0.05):
+        f.update(frame)
+    valid = f.valid()
+    assert len(valid) > 10
+    maps = f._maps
+    scores = valid.scores if config.dgg_score == "fused" else \
+        maps.mean_scores()[0, maps.valid_mask()[0, : len(f)]]
+    for q, p in zip(random_quaternions(5, 3), CENTER + np.random.default_rng(1).normal(
+            scale=0.1, size=(5, 3))):
+        expect = distance_to_grasps(valid, q, p, symmetric=config.symmetric, scores=scores)
+        assert f.distance_to_grasps(q, p) == pytest.approx(expect, rel=1e-9)

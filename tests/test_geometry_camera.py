@@ -377,3 +377,17 @@ def test_roi_errors_name_the_argument():
     for radius in (0.0, -0.1, float("nan")):
         with pytest.raises(ValueError, match="radius"):
             cam.roi_mask(np.zeros((3, 3)), np.zeros(3), radius)
+
+
+def test_look_at_points_the_optical_axis_at_the_target():
+    from gamma.geometry import look_at
+
+    eye, target = np.array([1.0, 2.0, 1.5]), np.array([0.2, -0.3, 0.4])
+    T = look_at(eye, target)
+    np.testing.assert_allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
+    assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+    z = (target - eye) / np.linalg.norm(target - eye)
+    np.testing.assert_allclose(T[:3, 2], z)
+    assert T[2, 1] < 0  # image y (down) points away from world up
+    with pytest.raises(ValueError, match="up"):
+        look_at([0, 0, 1.0], [0, 0, 0.0])

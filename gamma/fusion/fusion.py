@@ -30,11 +30,15 @@ class FusionSummary:
         n_valid: (E,) int64 number of valid fused grasps.
         score_sum: (E,) float64 sum of the valid grasps' fused scores.
         n_fused: (E,) int64 number of fused grasps, valid or not.
+        mean_score_sum: (E,) float64 sum over the valid grasps of their mean score (fused score
+            over the number of merged predictions, in the detector's [0, 1] range): grows with
+            the number and quality of valid grasps, not with how often each was re-observed.
     """
 
     n_valid: np.ndarray
     score_sum: np.ndarray
     n_fused: np.ndarray
+    mean_score_sum: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -121,6 +125,12 @@ class BatchedGraspFusion:
     def counts(self) -> np.ndarray:
         """(E,) number of fused grasps per map (a copy)."""
         return self._count.copy()
+
+    @property
+    def frames(self) -> np.ndarray:
+        """(E,) number of non-empty updates (frames) since the last reset: changes whenever a
+        map may have changed."""
+        return self._frame.copy()
 
     @property
     def out_of_grid(self) -> np.ndarray:
@@ -289,8 +299,10 @@ class BatchedGraspFusion:
         """Per-map number of valid grasps and their fused score sum (r_go of Eq. (6))."""
         valid = self._valid_mask()
         n_valid = valid.sum(axis=1).astype(np.int64)
-        score_sum = np.where(valid, self._s[:, : valid.shape[1]], 0.0).sum(axis=1)
-        return FusionSummary(n_valid=n_valid, score_sum=score_sum, n_fused=self._count.copy())
+        score_sum = np.where(valid, self._s, 0.0).sum(axis=1)
+        mean_sum = np.where(valid, self.mean_scores(), 0.0).sum(axis=1)
+        return FusionSummary(n_valid=n_valid, score_sum=score_sum, n_fused=self._count.copy(),
+                             mean_score_sum=mean_sum)
 
     def grasps(self, env: int, *, valid_only: bool = True) -> GraspSet:
         """Fused grasps of one map as a GraspSet (world frame).
@@ -400,7 +412,8 @@ class GraspFusion:
         """Number of valid grasps and their fused score sum, as scalars."""
         sm = self._maps.summary()
         return FusionSummary(n_valid=int(sm.n_valid[0]), score_sum=float(sm.score_sum[0]),
-                             n_fused=int(sm.n_fused[0]))
+                             n_fused=int(sm.n_fused[0]),
+                             mean_score_sum=float(sm.mean_score_sum[0]))
 
     def distance_to_grasps(self, gripper_q, gripper_p) -> float:
         """D_gg of Eq. (7) for one gripper pose.

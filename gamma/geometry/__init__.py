@@ -7,6 +7,7 @@ from gamma.geometry.camera import (
     depth_to_world_points,
     extract_roi,
     intrinsics_from_fov,
+    look_at,
     pixel_rays,
     roi_mask,
 )
@@ -43,7 +44,8 @@ from gamma.geometry.transforms import (
 __all__ = [
     "OPENGL_TO_OPENCV", "ROI_RADIUS", "check_pose", "depth_to_camera_points",
     "depth_to_world_points", "extract_roi", "from_scipy", "graspnet_rotation_to_quat",
-    "intrinsics_from_fov", "invert_pose", "make_pose", "matrix_to_quat", "matrix_to_rot6d",
+    "intrinsics_from_fov", "invert_pose", "look_at", "make_pose", "matrix_to_quat",
+    "matrix_to_rot6d",
     "pixel_rays", "pose_to_quat_pos", "quat_angle", "quat_apply", "quat_canonical",
     "quat_conjugate", "quat_from_axis_angle", "quat_multiply", "quat_normalize",
     "quat_to_graspnet_rotation", "quat_to_matrix", "quat_to_rot6d", "random_quaternions",

@@ -52,6 +52,35 @@ def intrinsics_from_fov(width: int, height: int, fovy_deg: float | None = None,
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
 
 
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Pose of an OpenCV camera at ``eye`` looking at ``target``.
+
+    Args:
+        eye: (3,) camera position, world frame, metres.
+        target: (3,) point on the optical axis, world frame.
+        up: (3,) world direction that appears upwards in the image (image y points away).
+
+    Returns:
+        (4, 4) ``T_world_camera``: z towards the target, x to the right, y down.
+    """
+    eye = _float_array(eye, "eye")
+    target = _float_array(target, "target")
+    up = _float_array(up, "up")
+    z = target - eye
+    if np.linalg.norm(z) < 1e-12:
+        raise ValueError("eye, target: must differ")
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        raise ValueError("up: must not be parallel to the viewing direction")
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, y, z], axis=1)
+    T[:3, 3] = eye
+    return T
+
+
 def _check_intrinsics(K) -> np.ndarray:
     K = _float_array(K, "K")
     if K.shape != (3, 3):

@@ -1,0 +1,181 @@
+"""The graspability state input of Eq. (4) and its reachability fallback of Eq. (5).
+
+Each of the K = 128 rows of the state is one grasp: ``[position (3), 6D rotation (6), score]``,
+10 features. The PointNet that consumes it is order-invariant and max-pools over rows, so the
+rows are an unordered sample of the valid fused grasps:
+
+- more than K valid grasps: K drawn uniformly without replacement;
+- at most K: every valid grasp once, the remaining rows repeat randomly chosen ones (the paper's
+  "allowing repetition"). A max-pool is unchanged by repeats, so the encoded state is then
+  exactly that of the whole valid set, whatever the draw;
+- none: the reachability rows of Eq. (5), p_goal with K uniformly random orientations and score
+  s_reach = 0.1.
+
+Sampling noise: the draw is redone only when the set of valid grasps changes (the fusion map is
+updated every ``detect_every`` steps), not at every step, and the reachability orientations are
+drawn once per episode. Between map updates the state then changes only because the gripper
+moves, so the policy sees the consequence of its own actions rather than sampling noise (the
+paper's public code redraws 64 grasps every step). Each environment has its own seeded
+generator, so a run is reproducible.
+
+Frame: positions and rotations are expressed in the gripper frame (GraspNet axes, origin at
+the grasp point between the fingers): a row is the pose of a grasp relative to the gripper, so
+driving the gripper to a grasp means driving that row's position to 0 and its rotation to the
+identity. ``frame="world"`` gives the paper's notation literally (world frame), ``"base"`` the
+robot base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from gamma.geometry.rot6d import matrix_to_rot6d
+from gamma.geometry.rotations import random_quaternions
+from gamma.grasps import GraspSet
+
+N_FEATURES = 10
+
+
+@dataclass(frozen=True)
+class GraspStateConfig:
+    """Parameters of the graspability state (Sec. V-A)."""
+
+    n_grasps: int = 128
+    """K, rows of the state (Sec. V-B implementation details: 128)."""
+    reach_score: float = 0.1
+    """s_reach, the score of the reachability rows of Eq. (5) (0.1)."""
+    frame: Literal["gripper", "base", "world"] = "gripper"
+    """Frame of the rows' positions and rotations (see the module docstring)."""
+    score_feature: Literal["fused", "log1p"] = "fused"
+    """Score column: the fused score as in Eq. (4), or log(1 + s), which keeps the order of
+    accumulated evidence while bounding its growth with the number of merges."""
+
+    def __post_init__(self):
+        if self.n_grasps < 1:
+            raise ValueError(f"GraspStateConfig.n_grasps: must be >= 1, got {self.n_grasps}")
+        if self.frame not in ("gripper", "base", "world"):
+            raise ValueError(f"GraspStateConfig.frame: invalid value {self.frame!r}")
+        if self.score_feature not in ("fused", "log1p"):
+            raise ValueError(f"GraspStateConfig.score_feature: invalid {self.score_feature!r}")
+        if self.reach_score < 0:
+            raise ValueError("GraspStateConfig.reach_score: must be non-negative")
+
+
+def reachability_grasps(goal, n: int, rng, score: float = 0.1) -> GraspSet:
+    """The reachability 'grasps' of Eq. (5): p_goal with n uniformly random orientations.
+
+    Args:
+        goal: (3,) p_goal, world frame, metres.
+        n: K.
+        rng: numpy Generator or seed.
+        score: s_reach.
+
+    Returns:
+        GraspSet of n grasps at ``goal``.
+    """
+    goal = np.asarray(goal, dtype=np.float64)
+    if goal.shape != (3,):
+        raise ValueError(f"goal: expected shape (3,), got {goal.shape}")
+    return GraspSet(random_quaternions(n, rng), np.repeat(goal[None], n, axis=0),
+                    np.full(n, float(score)))
+
+
+def grasp_features(grasps: GraspSet, frame_pose=None, score_feature: str = "fused") -> np.ndarray:
+    """Rows ``[position, 6D rotation, score]`` of grasps, expressed in a frame.
+
+    Args:
+        grasps: N grasps, world frame.
+        frame_pose: (4, 4) ``T_world_frame`` of the frame to express them in, or None for world.
+        score_feature: "fused" (as is) or "log1p".
+
+    Returns:
+        (N, 10) float32.
+    """
+    R = grasps.rotations
+    p = grasps.positions
+    if frame_pose is not None:
+        T = np.asarray(frame_pose, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise ValueError(f"frame_pose: expected shape (4, 4), got {T.shape}")
+        Rf = T[:3, :3]
+        p = (p - T[:3, 3]) @ Rf  # = Rf^T (p - t)
+        R = np.einsum("ji,njk->nik", Rf, R)  # Rf^T R
+    s = grasps.scores if score_feature == "fused" else np.log1p(grasps.scores)
+    return np.concatenate([p, matrix_to_rot6d(R), s[:, None]], axis=1).astype(np.float32)
+
+
+class GraspStateEncoder:
+    """Per-environment sampler of the graspability state; keeps the draw until the set changes.
+
+    Args:
+        config: GraspStateConfig.
+        n_envs: E.
+        seed: base seed; environment e uses ``seed + e``.
+    """
+
+    def __init__(self, config: GraspStateConfig | None = None, n_envs: int = 1, seed: int = 0):
+        self.config = config if config is not None else GraspStateConfig()
+        self.n_envs = n_envs
+        self._rngs = [np.random.default_rng(seed + e) for e in range(n_envs)]
+        self._rows: list[GraspSet | None] = [None] * n_envs
+        self._reach: list[GraspSet | None] = [None] * n_envs
+        self._version = [-1] * n_envs
+
+    def reset(self, env: int, goal) -> None:
+        """New episode: draw the reachability orientations at ``goal`` (3,), world frame."""
+        cfg = self.config
+        self._reach[env] = reachability_grasps(goal, cfg.n_grasps, self._rngs[env],
+                                               cfg.reach_score)
+        self._rows[env] = None
+        self._version[env] = -1
+
+    def is_current(self, env: int, version: int) -> bool:
+        """Whether the draw of ``env`` was made at this version (``select`` then needs no set)."""
+        return self._version[env] == version
+
+    def select(self, env: int, valid: GraspSet | None, version: int) -> tuple[GraspSet, bool]:
+        """The K grasps of the state: (GraspSet of K grasps, world frame; True if reachability).
+
+        Args:
+            env: environment index.
+            valid: the valid grasps now; may be None when ``is_current(env, version)``.
+            version: a counter that changes whenever ``valid`` may have changed (e.g. the
+                number of map updates); the draw is kept while it is unchanged.
+        """
+        if self._reach[env] is None:
+            raise ValueError(f"env: environment {env} was not reset with a goal")
+        if version == self._version[env]:
+            rows = self._rows[env]
+            return (self._reach[env], True) if rows is None else (rows, False)
+        if valid is None:
+            raise ValueError("valid: required when the version changed")
+        self._version[env] = version
+        if len(valid) == 0:
+            self._rows[env] = None
+            return self._reach[env], True
+        k, n = self.config.n_grasps, len(valid)
+        rng = self._rngs[env]
+        if n > k:
+            idx = rng.choice(n, size=k, replace=False)
+        else:
+            idx = np.concatenate([rng.permutation(n), rng.integers(0, n, k - n)])
+        self._rows[env] = valid[idx]
+        return self._rows[env], False
+
+    def encode(self, env: int, valid: GraspSet | None, version: int, gripper_pose=None,
+               base_pose=None) -> tuple[np.ndarray, bool]:
+        """(K, 10) float32 state rows of one environment and whether they are reachability rows.
+
+        Args:
+            gripper_pose: (4, 4) ``T_world_gripper``, needed when ``frame == "gripper"``.
+            base_pose: (4, 4) ``T_world_base``, needed when ``frame == "base"``.
+        """
+        rows, is_reach = self.select(env, valid, version)
+        frame = {"gripper": gripper_pose, "base": base_pose, "world": None}[self.config.frame]
+        if self.config.frame != "world" and frame is None:
+            raise ValueError(f"{self.config.frame}_pose: required for frame="
+                             f"{self.config.frame!r}")
+        return grasp_features(rows, frame, self.config.score_feature), is_reach

@@ -1,0 +1,230 @@
+"""The online graspability pipeline in the loop (Sec. IV and V-A), batched over E environments.
+
+Every step, per environment: gripper depth image -> world points (Eq. (1) RoI sphere around
+p_goal) -> every ``detect_every`` steps a grasp detector -> the fusion map (or, for the "GAMMA
+without fusion" ablation, only the latest predictions) -> the graspability state of Eq. (4) or
+the reachability state of Eq. (5), plus the graspability summary for the reward (G and D_gg).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gamma.encoding.graspability_state import N_FEATURES, GraspStateConfig, GraspStateEncoder
+from gamma.fusion.config import FusionConfig
+from gamma.fusion.fusion import BatchedGraspFusion
+from gamma.fusion.latest import LatestGrasps
+from gamma.geometry.camera import ROI_RADIUS, depth_to_world_points
+from gamma.geometry.rotations import matrix_to_quat
+from gamma.grasps import GraspSet
+
+STAGES = ("backproject", "detect", "fuse", "encode")
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Parameters of the graspability pipeline."""
+
+    roi_radius: float = ROI_RADIUS
+    """tau of Eq. (1), metres (10 cm)."""
+    detect_every: int = 10
+    """Run the detector every this many steps, starting at the episode's first step
+    (Sec. V-B implementation details: every 10 frames)."""
+    min_roi_points: int = 30
+    """Skip the detector when the RoI holds fewer points (nothing useful to detect on)."""
+    use_fusion: bool = True
+    """False: the paper's "GAMMA without fusion" ablation, only the latest predictions."""
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    """The fusion map's parameters."""
+    state: GraspStateConfig = field(default_factory=GraspStateConfig)
+    """The graspability state's parameters."""
+
+    def __post_init__(self):
+        if self.detect_every < 1:
+            raise ValueError(f"PipelineConfig.detect_every: must be >= 1, got "
+                             f"{self.detect_every}")
+        if self.roi_radius <= 0:
+            raise ValueError("PipelineConfig.roi_radius: must be positive")
+
+
+@dataclass(frozen=True)
+class PipelineOutput:
+    """One step of the pipeline for E environments.
+
+    Attributes:
+        state: (E, K, 10) float32 graspability (or reachability) state rows
+            ``[position (3), 6D rotation (6), score]`` in ``config.state.frame``.
+        reachability: (E,) bool, the rows are the reachability fallback of Eq. (5).
+        n_valid: (E,) int valid grasps.
+        score_sum: (E,) fused-score sum of the valid grasps (the paper's G).
+        mean_score_sum: (E,) mean-score sum of the valid grasps (the default G).
+        dgg: (E,) D_gg of Eq. (7) at the current gripper pose (+inf: no valid grasp).
+        detected: (E,) bool, the detector ran this step.
+        n_roi_points: (E,) int RoI points this step.
+        n_predictions: (E,) int grasps the detector returned this step.
+        seconds: time spent this step per stage, all environments together.
+    """
+
+    state: np.ndarray
+    reachability: np.ndarray
+    n_valid: np.ndarray
+    score_sum: np.ndarray
+    mean_score_sum: np.ndarray
+    dgg: np.ndarray
+    detected: np.ndarray
+    n_roi_points: np.ndarray
+    n_predictions: np.ndarray
+    seconds: dict[str, float]
+
+
+def _stack(x, n_envs: int, shape: tuple, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape == shape:
+        a = np.broadcast_to(a, (n_envs, *shape))
+    if a.shape != (n_envs, *shape):
+        raise ValueError(f"{name}: expected shape ({n_envs}, {', '.join(map(str, shape))})"
+                         f" or {shape}, got {a.shape}")
+    return a
+
+
+class GraspabilityPipeline:
+    """Perception side of GAMMA for E environments.
+
+    Args:
+        detector: any ``GraspDetector`` (``detect(points, camera_pose, *, scene_points=None)
+            -> GraspSet`` in the world frame): the built-in detector, the oracle or an adapter.
+            A list of E detectors gives each environment its own (e.g. oracles that know their
+            environment's object).
+        n_envs: E.
+        config: PipelineConfig.
+        seed: seed of the state sampling (environment e uses seed + e).
+    """
+
+    def __init__(self, detector, n_envs: int = 1, config: PipelineConfig | None = None,
+                 seed: int = 0):
+        if n_envs < 1:
+            raise ValueError(f"n_envs: must be >= 1, got {n_envs}")
+        self.config = config if config is not None else PipelineConfig()
+        self.n_envs = n_envs
+        detectors = detector if isinstance(detector, (list, tuple)) else [detector] * n_envs
+        if len(detectors) != n_envs:
+            raise ValueError(f"detector: expected one detector or {n_envs}, got "
+                             f"{len(detectors)}")
+        self.detectors = list(detectors)
+        centers = np.zeros((n_envs, 3))
+        cls = BatchedGraspFusion if self.config.use_fusion else LatestGrasps
+        self.maps = cls(self.config.fusion, centers)
+        self.encoder = GraspStateEncoder(self.config.state, n_envs, seed)
+        self._goals = np.full((n_envs, 3), np.nan)
+        self._steps = np.zeros(n_envs, dtype=np.int64)
+        self.total_seconds = dict.fromkeys(STAGES, 0.0)
+        self.total_steps = 0
+
+    @property
+    def goals(self) -> np.ndarray:
+        """(E, 3) p_goal of each environment's episode, world frame."""
+        return self._goals.copy()
+
+    def reset(self, env_ids, goals) -> None:
+        """Start new episodes.
+
+        Args:
+            env_ids: (K,) environment indices.
+            goals: (K, 3) world-frame target positions p_goal, metres.
+        """
+        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        g = np.asarray(goals, dtype=np.float64).reshape(len(ids), 3)
+        if not np.all(np.isfinite(g)):
+            raise ValueError("goals: must be finite")
+        self.maps.reset(ids, g)
+        for e, goal in zip(ids, g):
+            self.encoder.reset(int(e), goal)
+        self._goals[ids] = g
+        self._steps[ids] = 0
+
+    def step(self, depth, intrinsics, camera_poses, gripper_poses, base_poses=None
+             ) -> PipelineOutput:
+        """Process one step of every environment.
+
+        Args:
+            depth: (E, H, W) gripper-camera z-depth images, metres (0 or non-finite: no return).
+            intrinsics: (E, 3, 3) or (3, 3) pinhole intrinsics of the gripper camera.
+            camera_poses: (E, 4, 4) ``T_world_camera`` of the gripper camera's OpenCV optical
+                frame.
+            gripper_poses: (E, 4, 4) ``T_world_gripper`` (GraspNet axes, origin at the grasp
+                point), for D_gg and the gripper-frame state.
+            base_poses: (E, 4, 4) ``T_world_base``, needed only for ``state.frame == "base"``.
+
+        Returns:
+            PipelineOutput.
+        """
+        E = self.n_envs
+        if np.isnan(self._goals).any():
+            raise ValueError("reset: every environment needs a goal before step()")
+        depth = np.asarray(depth)
+        if depth.ndim != 3 or depth.shape[0] != E:
+            raise ValueError(f"depth: expected shape ({E}, H, W), got {depth.shape}")
+        K = _stack(intrinsics, E, (3, 3), "intrinsics")
+        cams = _stack(camera_poses, E, (4, 4), "camera_poses")
+        grips = _stack(gripper_poses, E, (4, 4), "gripper_poses")
+        bases = None if base_poses is None else _stack(base_poses, E, (4, 4), "base_poses")
+        cfg = self.config
+        seconds = dict.fromkeys(STAGES, 0.0)
+        detect_now = self._steps % cfg.detect_every == 0
+        n_roi = np.zeros(E, dtype=np.int64)
+        n_pred = np.zeros(E, dtype=np.int64)
+        detected = np.zeros(E, dtype=bool)
+        predictions: list[GraspSet | None] = [None] * E
+        r2 = cfg.roi_radius ** 2
+        for e in np.flatnonzero(detect_now):
+            t0 = time.perf_counter()
+            points, _ = depth_to_world_points(depth[e], K[e], cams[e])
+            inside = np.sum((points - self._goals[e]) ** 2, axis=1) < r2  # Eq. (1)
+            roi, scene = points[inside], points[~inside]
+            n_roi[e] = len(roi)
+            t1 = time.perf_counter()
+            seconds["backproject"] += t1 - t0
+            if len(roi) >= cfg.min_roi_points:
+                g = self.detectors[e].detect(roi, cams[e], scene_points=scene)
+                predictions[e] = g
+                n_pred[e] = len(g)
+                detected[e] = True
+            seconds["detect"] += time.perf_counter() - t1
+        t0 = time.perf_counter()
+        if cfg.use_fusion:
+            if any(p is not None and len(p) for p in predictions):
+                self.maps.update(predictions)
+        else:
+            self.maps.update(predictions)
+        summary = self.maps.summary()
+        gq = matrix_to_quat(grips[:, :3, :3])
+        dgg = self.maps.distance_to_grasps(gq, grips[:, :3, 3])
+        t1 = time.perf_counter()
+        seconds["fuse"] += t1 - t0
+        state = np.empty((E, cfg.state.n_grasps, N_FEATURES), dtype=np.float32)
+        reach = np.zeros(E, dtype=bool)
+        frames = self.maps.frames
+        for e in range(E):
+            current = self.encoder.is_current(e, int(frames[e]))
+            valid = None if current else self.maps.grasps(e)
+            state[e], reach[e] = self.encoder.encode(
+                e, valid, int(frames[e]), gripper_pose=grips[e],
+                base_pose=None if bases is None else bases[e])
+        seconds["encode"] += time.perf_counter() - t1
+        self._steps += 1
+        self.total_steps += 1
+        for k, v in seconds.items():
+            self.total_seconds[k] += v
+        return PipelineOutput(state=state, reachability=reach, n_valid=summary.n_valid,
+                              score_sum=summary.score_sum,
+                              mean_score_sum=summary.mean_score_sum, dgg=dgg,
+                              detected=detected, n_roi_points=n_roi, n_predictions=n_pred,
+                              seconds=seconds)
+
+    def time_per_step(self) -> dict[str, float]:
+        """Mean seconds per pipeline step (all E environments) of each stage so far."""
+        n = max(self.total_steps, 1)
+        return {k: v / n for k, v in self.total_seconds.items()}

@@ -1,0 +1,102 @@
+"""The graspability pipeline on an analytic depth image of a sphere, with a scripted detector."""
+
+import numpy as np
+import pytest
+
+from gamma.fusion import FusionConfig
+from gamma.geometry import intrinsics_from_fov, invert_pose, look_at, pixel_rays
+from gamma.grasps import GraspSet
+from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+
+GOAL = np.array([1.0, 0.5, 0.8])
+RADIUS = 0.04
+K = intrinsics_from_fov(64, 64, fovy_deg=60.0)
+
+
+def sphere_depth(cam_pose, center=GOAL, radius=RADIUS):
+    """z-depth image of a sphere (no other surface) seen by an OpenCV camera."""
+    rays = pixel_rays(64, 64, K)  # z = 1
+    d = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    oc = invert_pose(cam_pose)[:3, :3] @ center + invert_pose(cam_pose)[:3, 3]
+    b = d @ oc
+    disc = b**2 - (oc @ oc - radius**2)
+    t = b - np.sqrt(np.maximum(disc, 0))
+    return np.where(disc > 0, t * d[..., 2], 0.0)
+
+
+class LineDetector:
+    """Reports a line of three grasps through the RoI centroid; records its inputs."""
+
+    def __init__(self):
+        self.calls = []
+
+    def detect(self, points, camera_pose, *, scene_points=None):
+        self.calls.append((points, scene_points))
+        c = points.mean(axis=0)
+        pos = c + np.array([[-0.02, 0, 0], [0.01, 0, 0], [0.035, 0, 0]])  # 3 adjacent voxels
+        return GraspSet(np.tile([1.0, 0, 0, 0], (3, 1)), pos, [0.5, 0.6, 0.7])
+
+
+def run(pipe, n_steps, cam):
+    outs = []
+    for _ in range(n_steps):
+        depth = sphere_depth(cam)[None].repeat(pipe.n_envs, 0)
+        outs.append(pipe.step(depth, K, cam[None].repeat(pipe.n_envs, 0),
+                              np.eye(4)[None].repeat(pipe.n_envs, 0)))
+    return outs
+
+
+def test_fused_pipeline_detects_every_k_steps_and_falls_back_to_reachability():
+    det = LineDetector()
+    pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(detect_every=3))
+    pipe.reset([0], [GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    outs = run(pipe, 5, cam)
+    assert [bool(o.detected[0]) for o in outs] == [True, False, False, True, False]
+    roi, scene = det.calls[0]
+    assert len(roi) > 100
+    assert np.all(np.linalg.norm(roi - GOAL, axis=1) < 0.10)
+    assert np.all(np.abs(np.linalg.norm(roi - GOAL, axis=1) - RADIUS) < 1e-6)  # on the sphere
+    assert len(scene) == 0
+    # one frame: support 1 < min_support 2 -> reachability rows at p_goal, score 0.1
+    assert outs[0].reachability[0] and outs[0].n_valid[0] == 0
+    np.testing.assert_allclose(outs[0].state[0, :, :3], np.tile(GOAL, (128, 1)), atol=1e-6)
+    np.testing.assert_allclose(outs[0].state[0, :, 9], 0.1, rtol=1e-6)
+    assert np.isinf(outs[0].dgg[0])
+    # second detection: the line is valid (3 grasps, support 2)
+    assert not outs[3].reachability[0] and outs[3].n_valid[0] == 3
+    assert outs[3].score_sum[0] == pytest.approx(2 * (0.5 + 0.6 + 0.7))
+    assert outs[3].mean_score_sum[0] == pytest.approx(0.5 + 0.6 + 0.7)
+    assert np.isfinite(outs[3].dgg[0])
+    # the state rows are the three fused grasps (the gripper is at the world origin)
+    assert len({tuple(np.round(r[:3], 5)) for r in outs[3].state[0]}) == 3
+    # between detections the draw is kept
+    np.testing.assert_array_equal(outs[3].state, outs[4].state)
+    assert set(outs[0].seconds) == {"backproject", "detect", "fuse", "encode"}
+    assert pipe.time_per_step()["detect"] >= 0
+
+
+def test_without_fusion_uses_the_latest_predictions():
+    pipe = GraspabilityPipeline(LineDetector(), n_envs=2,
+                                config=PipelineConfig(detect_every=2, use_fusion=False))
+    pipe.reset([0, 1], [GOAL, GOAL])
+    cam = look_at(GOAL + [0.3, 0.0, 0.2], GOAL)
+    outs = run(pipe, 3, cam)
+    assert outs[0].n_valid.tolist() == [3, 3]
+    assert outs[0].score_sum[0] == pytest.approx(1.8)
+    assert outs[2].score_sum[0] == pytest.approx(1.8)  # replaced, not accumulated
+
+
+def test_no_detection_without_roi_points_and_bad_input():
+    det = LineDetector()
+    pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(fusion=FusionConfig()))
+    with pytest.raises(ValueError, match="reset"):
+        pipe.step(np.zeros((1, 64, 64)), K, np.eye(4)[None], np.eye(4)[None])
+    pipe.reset([0], [GOAL])
+    away = look_at(GOAL + [0.0, -0.3, 0.2], GOAL + [0.0, -1.0, 0.2])  # looking away
+    out = run(pipe, 1, away)[0]
+    assert not out.detected[0] and out.n_roi_points[0] == 0 and det.calls == []
+    with pytest.raises(ValueError, match="depth"):
+        pipe.step(np.zeros((2, 64, 64)), K, np.eye(4)[None], np.eye(4)[None])
+    with pytest.raises(ValueError, match="camera_poses"):
+        pipe.step(np.zeros((1, 64, 64)), K, np.eye(3)[None], np.eye(4)[None])
