@@ -399,7 +399,7 @@ def test_kernel_dgg_matches_the_numpy_formula(config):
     assert len(valid) > 10
     maps = f._maps
     scores = valid.scores if config.dgg_score == "fused" else \
-        maps.mean_scores()[0, maps.valid_mask()[0, : len(f)]]
+        maps.mean_scores()[0, : len(f)][maps.valid_mask()[0, : len(f)]]
     for q, p in zip(random_quaternions(5, 3), CENTER + np.random.default_rng(1).normal(
             scale=0.1, size=(5, 3))):
         expect = distance_to_grasps(valid, q, p, symmetric=config.symmetric, scores=scores)
