@@ -1,0 +1,122 @@
+"""Success-rate tables laid out as the paper's Table I, from per-episode records.
+
+A record is a dict (one JSON line per episode) with at least ``method``, ``robot``,
+``clutter`` (``"non-cluttered"`` / ``"cluttered"``) and boolean ``gaze_success``,
+``grasp_success`` and optionally ``lift_success`` (None where not measured).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+METRICS = (("gaze_success", "GazeSR"), ("grasp_success", "GraspSR"), ("lift_success", "LiftSR"))
+CLUTTER_ORDER = ("non-cluttered", "cluttered")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate (well behaved at 0 and n successes).
+
+    Args:
+        successes: number of successes.
+        n: number of trials (> 0).
+        z: normal quantile (1.96 for 95%).
+
+    Returns:
+        (low, high) in [0, 1].
+    """
+    if n <= 0:
+        raise ValueError(f"n: must be positive, got {n}")
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes: must be in [0, {n}], got {successes}")
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends, no rounding
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
+
+
+@dataclass(frozen=True)
+class Rate:
+    """A success rate with its 95% interval; percentages in the table."""
+
+    successes: int
+    n: int
+
+    @property
+    def value(self) -> float:
+        return self.successes / self.n
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return wilson_interval(self.successes, self.n)
+
+    def __str__(self) -> str:
+        lo, hi = self.interval
+        return f"{100 * self.value:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def success_rates(records: Iterable[dict]) -> dict[tuple[str, str, str, str], Rate]:
+    """Rates keyed by (method, robot, clutter, metric column name), over the records that
+    measured that metric."""
+    counts: dict[tuple[str, str, str, str], list[int]] = {}
+    for r in records:
+        for key, name in METRICS:
+            v = r.get(key)
+            if v is None:
+                continue
+            c = counts.setdefault((r["method"], r["robot"], r["clutter"], name), [0, 0])
+            c[0] += bool(v)
+            c[1] += 1
+    return {k: Rate(s, n) for k, (s, n) in counts.items()}
+
+
+def format_table(records: Iterable[dict], methods: list[str] | None = None) -> str:
+    """Markdown table: methods in rows; per robot and clutter setting, GazeSR, GraspSR and
+    (where measured) LiftSR in percent with 95% Wilson intervals, and the episode count."""
+    records = list(records)
+    rates = success_rates(records)
+    methods = methods or list(dict.fromkeys(r["method"] for r in records))
+    robots = list(dict.fromkeys(r["robot"] for r in records))
+    clutters = [c for c in CLUTTER_ORDER if any(r["clutter"] == c for r in records)]
+    clutters += sorted({r["clutter"] for r in records} - set(clutters))
+    columns = []
+    for robot in robots:
+        for clutter in clutters:
+            for _, name in METRICS:
+                if any(k[1:] == (robot, clutter, name) for k in rates):
+                    columns.append((robot, clutter, name))
+    header = "| method | " + " | ".join(f"{r} {c} {m}" for r, c, m in columns) + " |"
+    lines = [header, "|" + "---|" * (len(columns) + 1)]
+    for method in methods:
+        cells = [str(rates[(method, *col)]) if (method, *col) in rates else "-"
+                 for col in columns]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    n = {}
+    for r in records:
+        n[(r["robot"], r["clutter"])] = n.get((r["robot"], r["clutter"]), 0) + 1
+    per_setting = ", ".join(f"{r} {c}: {k}" for (r, c), k in n.items())
+    lines.append("")
+    lines.append(f"Success rates in %, [95% Wilson interval]; episode records: {per_setting}.")
+    return "\n".join(lines)
+
+
+def write_records(path, records: Iterable[dict]) -> Path:
+    """Write records as JSON lines."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w") as fh:
+        for r in records:
+            fh.write(json.dumps(r, sort_keys=True) + "\n")
+    return path
+
+
+def read_records(path) -> list[dict]:
+    """Read JSON-lines records."""
+    with Path(path).open() as fh:
+        return [json.loads(line) for line in fh if line.strip()]
