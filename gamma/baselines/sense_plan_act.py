@@ -1,0 +1,172 @@
+"""A non-learned sense-plan-act baseline that uses the graspability pipeline's grasps.
+
+1. Approach: drive to a base pose facing the target (at the robot's comfortable reach), with the
+   arm holding the gripper camera on the target (IK on the camera pose).
+2. Observe: from that base pose, look at the target from a few viewpoints spread over an arc,
+   while the pipeline detects and fuses grasps (the detector runs every ``detect_every`` steps).
+3. Plan and act: take the grasps the pipeline offers, best first, and execute the first one the
+   arm can reach without collision (the motion code of the privileged scripted policy:
+   base pose search, damped least-squares IK, pre-grasp, grasp, then the grasp call).
+
+Which grasps it plans with (``SPAConfig.grasps``):
+- ``"fused"``: the valid fused grasps (GAMMA's fusion module);
+- ``"frame"``: the latest detector call's predictions only (the pipeline without fusion);
+- ``"none"``: no grasp at all: a grasp at p_goal approached along the gripper camera's view
+  direction (reachability only, like the paper's ReachMM input).
+
+Nothing privileged is read: only the observation (depth, camera and gripper poses, p_goal), the
+pipeline's output and the robot's own kinematics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from gamma.geometry.camera import look_at
+from gamma.grasps import GraspSet
+from gamma.sim.scripted import ScriptedConfig, ScriptedPolicy, _wrap
+
+
+@dataclass(frozen=True)
+class SPAConfig:
+    """Settings of the sense-plan-act baseline."""
+
+    grasps: Literal["fused", "frame", "none"] = "fused"
+    """Grasps to plan with (see the module docstring)."""
+    gaze_distance: float = 0.35
+    """Camera-to-target distance while observing, metres."""
+    gaze_elevation_deg: float = 45.0
+    """Elevation of the viewpoints above the target's horizontal plane, degrees."""
+    sweep_deg: float = 60.0
+    """The viewpoints span this arc around the target (centred on the robot's side)."""
+    n_views: int = 3
+    """Viewpoints visited while observing."""
+    steps_per_view: int = 12
+    """Steps spent at each viewpoint (>= detect_every, so each view is detected on)."""
+    min_grasps: int = 1
+    """Grasps needed to plan; with fewer after the last view, the episode is ended."""
+    scripted: ScriptedConfig = field(default_factory=ScriptedConfig)
+    """Motion settings shared with the scripted policy."""
+
+    def __post_init__(self):
+        if self.grasps not in ("fused", "frame", "none"):
+            raise ValueError(f"SPAConfig.grasps: invalid value {self.grasps!r}")
+        if self.n_views < 1 or self.steps_per_view < 1:
+            raise ValueError("SPAConfig.n_views, steps_per_view: must be >= 1")
+
+
+def reach_grasp(goal, camera_position) -> GraspSet:
+    """The reachability-only grasp: at ``goal``, approaching along the camera's view of it.
+
+    Args:
+        goal: (3,) p_goal, world frame, metres.
+        camera_position: (3,) gripper camera position, world frame.
+
+    Returns:
+        GraspSet of one grasp (approach = unit vector camera -> goal, closing horizontal).
+    """
+    goal = np.asarray(goal, dtype=float)
+    a = goal - np.asarray(camera_position, dtype=float)
+    a /= np.linalg.norm(a)
+    c = np.cross([0.0, 0.0, 1.0], a)
+    if np.linalg.norm(c) < 1e-6:  # looking straight down
+        c = np.array([0.0, 1.0, 0.0])
+    c /= np.linalg.norm(c)
+    R = np.stack([a, c, np.cross(a, c)], axis=1)
+    return GraspSet.from_matrices(R[None], goal[None], [0.1])
+
+
+class SensePlanActPolicy(ScriptedPolicy):
+    """Sense-plan-act controller for one PickSim and its graspability pipeline.
+
+    Args:
+        sim: the simulator, just reset.
+        pipeline: the episode's GraspabilityPipeline (E = 1), already reset.
+        config: SPAConfig.
+    """
+
+    def __init__(self, sim, pipeline, config: SPAConfig | None = None):
+        self.spa = config if config is not None else SPAConfig()
+        super().__init__(sim, self.spa.scripted, plan=False)
+        self.pipeline = pipeline
+        T_grip = sim.gripper_pose()
+        T_cam = sim.gripper.pose(sim.data)
+        self._grip_from_cam = np.linalg.inv(T_cam) @ T_grip  # fixed mount: T_cam_grip
+        goal = sim.goal()
+        x, y, _ = sim.base_pose()
+        toward_robot = np.array([x - goal[0], y - goal[1]])
+        self._side = math.atan2(toward_robot[1], toward_robot[0])
+        heading = _wrap(self._side + math.pi)  # base faces the target
+        dist = float(sim.robot.reach[0])
+        c, s = math.cos(heading), math.sin(heading)
+        lateral = float(sim.robot.reach[1])
+        self.view_base = np.array([goal[0] - (c * dist - s * lateral),
+                                   goal[1] - (s * dist + c * lateral), heading])
+        self._views = self._view_joints(self.view_base)
+        self.phase = "approach"
+        self._view = 0
+        self._view_steps = 0
+        self.plan_ok = False
+
+    # -- observing ------------------------------------------------------------------------------
+
+    def _view_pose(self, k: int) -> np.ndarray:
+        """T_world_gripper that puts the gripper camera on viewpoint k looking at p_goal."""
+        spa = self.spa
+        goal = self.sim.goal()
+        n = spa.n_views
+        offset = 0.0 if n == 1 else (k / (n - 1) - 0.5) * math.radians(spa.sweep_deg)
+        az, el = self._side + offset, math.radians(spa.gaze_elevation_deg)
+        eye = goal + spa.gaze_distance * np.array([math.cos(el) * math.cos(az),
+                                                   math.cos(el) * math.sin(az), math.sin(el)])
+        return look_at(eye, goal) @ self._grip_from_cam
+
+    def _view_joints(self, base) -> list:
+        q0 = np.asarray(self.sim.robot.arm_home, dtype=float)
+        out = []
+        for k in range(self.spa.n_views):
+            q, _, _ = self._solve(base, self._view_pose(k), q0)
+            out.append(q)
+            q0 = q
+        return out
+
+    def _candidates(self, graspability) -> GraspSet:
+        if self.spa.grasps == "none":
+            return reach_grasp(self.sim.goal(), self.sim.gripper.pose(self.sim.data)[:3, 3])
+        return self.pipeline.maps.grasps(0)
+
+    # -- acting ---------------------------------------------------------------------------------
+
+    def act(self, obs=None, graspability=None) -> np.ndarray:
+        """The next action; ``graspability`` is this step's PipelineOutput (unused here: the
+        grasps are read from the pipeline's map when planning)."""
+        sim = self.sim
+        if self.phase == "approach":
+            a = self._drive_to(*self.view_base)
+            arm, _ = self._arm_towards(self._views[0])
+            if a is not None:
+                a[3:3 + sim.robot.n_arm] = arm[3:3 + sim.robot.n_arm]
+                return a
+            self._views = self._view_joints(sim.base_pose())  # where the base stopped
+            self.phase = "observe"
+        if self.phase == "observe":
+            a, _ = self._arm_towards(self._views[self._view])
+            self._view_steps += 1
+            if self._view_steps >= self.spa.steps_per_view:
+                self._view += 1
+                self._view_steps = 0
+            budget_left = sim.config.max_steps - sim.steps
+            if self._view < self.spa.n_views and budget_left > 60:
+                return a
+            grasps = self._candidates(graspability)
+            self.plan_ok = len(grasps) >= self.spa.min_grasps and self._plan(grasps)
+            if not self.plan_ok:
+                a = np.zeros(sim.action_dim)
+                a[-1] = 1.0  # nothing to grasp: end the episode here
+                return a
+            self.phase = "drive"
+        return super().act()

@@ -1,0 +1,99 @@
+"""``gamma eval``: methods x robots x evaluation sets -> records, Table I, Fig. 5 and Fig. 6."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
+from gamma.eval.tables import format_table, write_records
+
+DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--methods", nargs="+", default=DEFAULT_METHODS,
+                        help="rows of the table (gamma.eval.methods)")
+    parser.add_argument("--robots", nargs="+", default=["fetch", "b1z1"])
+    parser.add_argument("--sets", nargs="+", default=["noncluttered", "cluttered"],
+                        help="evaluation set kinds")
+    parser.add_argument("-n", "--episodes", type=int, default=10,
+                        help="episodes per set (the first n of each fixed set of 1,000)")
+    parser.add_argument("--detector", choices=["oracle", "antipodal"], default="oracle")
+    parser.add_argument("--mode", choices=["kinematic", "physics"], default="kinematic")
+    parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
+def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object, np.ndarray]:
+    """Run one episode and return what Fig. 5 draws: (RoI points seen at the detector calls
+    (N, 3), the valid fused grasps at the end, p_goal)."""
+    from gamma.eval.runner import run_episode
+    from gamma.geometry.camera import depth_to_world_points
+
+    clouds: list[np.ndarray] = []
+    last: dict = {}
+
+    def on_step(pipeline, obs, out):
+        last["pipeline"] = pipeline
+        if out.detected[0]:
+            pts, _ = depth_to_world_points(obs["gripper_depth"], obs["gripper_intrinsics"],
+                                           obs["gripper_camera_pose"])
+            goal = pipeline.goals[0]
+            clouds.append(pts[np.linalg.norm(pts - goal, axis=1) < pipeline.config.roi_radius])
+
+    run_episode(config, index, on_step)
+    pipe = last["pipeline"]
+    points = np.concatenate(clouds) if clouds else np.zeros((0, 3))
+    return points, pipe.maps.grasps(0), pipe.goals[0]
+
+
+def run(args: argparse.Namespace) -> int:
+    from gamma.eval.figures import plot_fig5, plot_fig6
+    from gamma.sim.episodes import eval_set_name
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    records, sets = [], {}
+    t0 = time.perf_counter()
+    for robot in args.robots:
+        for kind in args.sets:
+            sets[f"{robot}/{kind}"] = eval_set_name(robot, kind, args.episodes)
+            for method in args.methods:
+                cfg = EvalConfig(method=method, robot=robot, kind=kind,
+                                 n_episodes=args.episodes, detector=args.detector,
+                                 mode=args.mode, workers=args.workers, seed=args.seed)
+                recs = evaluate(cfg, progress=not args.no_progress)
+                print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
+                records.extend(recs)
+    elapsed = time.perf_counter() - t0
+    write_records(args.out / "records.jsonl", records)
+    table = format_table(records, methods=args.methods)
+    header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}, "
+              f"{args.mode} mode; {len(records)} episodes in {elapsed / 60:.1f} min.")
+    (args.out / "table.md").write_text(header + "\n\n" + table + "\n")
+    meta = {"sets": sets, "args": {k: str(v) for k, v in vars(args).items()},
+            "config": config_dict(replace(EvalConfig(), detector=args.detector,
+                                          mode=args.mode, seed=args.seed)),
+            "minutes": elapsed / 60}
+    (args.out / "run.json").write_text(json.dumps(meta, indent=2))
+    fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
+    fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
+    snap_cfg = EvalConfig(method=fig_method, robot=args.robots[0], kind=args.sets[-1],
+                          n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed)
+    points, grasps, goal = episode_snapshot(snap_cfg, 0)
+    fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
+                     title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode 0: "
+                           f"{len(grasps)} valid fused grasps")
+    print()
+    print(header)
+    print(table)
+    print(f"\nrecords: {args.out / 'records.jsonl'}\ntable: {args.out / 'table.md'}\n"
+          f"figures: {fig6}, {fig5}")
+    return 0

@@ -1,0 +1,219 @@
+"""The evaluation harness: run a method on an evaluation set, in parallel, and keep one record
+per episode (JSON lines) with the success flags and the per-step graspability traces.
+
+A *method* is a policy plus the graspability pipeline that feeds it: the graspability pipeline
+runs in every episode (also for methods that do not read it), so that Fig. 6's curves exist
+for every row of the table. Methods are registered in ``METHODS`` by name; each is a factory
+``make(sim, pipeline, config) -> policy`` and a flag telling whether its pipeline fuses.
+A policy has ``act(obs, graspability: PipelineOutput) -> action``.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+
+CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
+
+
+@dataclass(frozen=True)
+class Method:
+    """A row of the evaluation table."""
+
+    make: Callable
+    """``make(sim, pipeline, config) -> policy`` with ``policy.act(obs, graspability)``."""
+    use_fusion: bool = True
+    """Whether the method's pipeline fuses grasps (False: latest predictions only)."""
+    description: str = ""
+    """One line for ``gamma eval --help``."""
+
+
+METHODS: dict[str, Method] = {}
+
+
+def register_method(name: str, method: Method) -> None:
+    """Add a method to the table (names are unique)."""
+    if name in METHODS:
+        raise ValueError(f"name: method {name!r} is already registered")
+    METHODS[name] = method
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """One evaluation run: a method on the first episodes of a fixed evaluation set."""
+
+    method: str = "spa-fused"
+    """A name in ``METHODS``."""
+    robot: str = "fetch"
+    """Robot name (gamma.sim.robots)."""
+    kind: Literal["noncluttered", "cluttered"] = "noncluttered"
+    """Evaluation set kind (gamma.sim.episodes)."""
+    n_episodes: int = 20
+    """Episodes 0 .. n-1 of the set (the full sets hold 1,000)."""
+    detector: Literal["oracle", "antipodal"] = "oracle"
+    """Grasp detector of the pipeline: the noisy oracle (fast) or the built-in detector."""
+    mode: Literal["kinematic", "physics"] = "kinematic"
+    """Simulator mode; "physics" also measures LiftSR."""
+    workers: int = 0
+    """Worker processes (0: one per CPU core)."""
+    seed: int = 0
+    """Seed of the detector noise and the state sampling (plus the episode index)."""
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """The graspability pipeline (its use_fusion is set by the method)."""
+    traces: bool = True
+    """Keep the per-step n_valid and D_gg traces in the records (Fig. 6)."""
+
+
+def _make_detector(config: EvalConfig, sim, seed: int):
+    if config.detector == "oracle":
+        from gamma.perception.oracle import OracleDetector
+
+        grasps = sim.target_grasps()
+        return OracleDetector(grasps, seed=seed)
+    from gamma.perception.detector import AntipodalDetector
+
+    return AntipodalDetector()
+
+
+_SIMS: dict = {}
+
+
+def _sim(robot: str, mode: str):
+    """One PickSim per (robot, mode) per process, reused across episodes."""
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickConfig, PickSim
+
+    key = (robot, mode)
+    if key not in _SIMS:
+        _SIMS[key] = PickSim(get_robot(robot), PickConfig(mode=mode))
+    return _SIMS[key]
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
+    """Run episode ``index`` of the configured set; returns its record.
+
+    ``on_step(pipeline, obs, output)``, if given, is called after every pipeline step with the
+    episode's pipeline, the observation it processed and its PipelineOutput.
+    """
+    from gamma.sim.episodes import eval_episode
+
+    method = METHODS[config.method]
+    sim = _sim(config.robot, config.mode)
+    episode = eval_episode(config.robot, config.kind, index)
+    t0 = time.perf_counter()
+    obs, info = sim.reset(episode)
+    seed = config.seed * 1_000_003 + index
+    pipe_cfg = replace(config.pipeline, use_fusion=method.use_fusion)
+    pipeline = GraspabilityPipeline(_make_detector(config, sim, seed), 1, pipe_cfg, seed)
+    pipeline.reset([0], [sim.goal()])
+    policy = method.make(sim, pipeline, config)
+    n_valid, dgg = [], []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        g = pipeline.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
+                          obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+        if on_step is not None:
+            on_step(pipeline, obs, g)
+        n_valid.append(int(g.n_valid[0]))
+        dgg.append(_finite_or_none(g.dgg[0]))
+        obs, _, terminated, truncated, info = sim.step(policy.act(obs, g))
+    record = {
+        "method": config.method,
+        "robot": config.robot,
+        "clutter": CLUTTER_NAMES[config.kind],
+        "set": config.kind,
+        "episode": index,
+        "seed": int(episode.seed),
+        "detector": config.detector,
+        "mode": config.mode,
+        "gaze_success": bool(info.get("gaze_success", False)),
+        "grasp_success": bool(info.get("grasp_success", False)),
+        "lift_success": info.get("lift_success"),
+        "grasp_called": bool(terminated),
+        "steps": int(info["steps"]),
+        "collisions": int(info["collisions"]),
+        "path_length": float(info["path_length"]),
+        "final_n_valid": n_valid[-1] if n_valid else 0,
+        "seconds": time.perf_counter() - t0,
+        "pipeline_seconds_per_step": pipeline.time_per_step(),
+    }
+    if config.traces:
+        record["trace_n_valid"] = n_valid
+        record["trace_dgg"] = dgg
+    return record
+
+
+def _worker(args) -> dict:
+    config, index = args
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+    import gamma.eval.methods  # noqa: F401  (registers the built-in methods in this process)
+
+    return run_episode(config, index)
+
+
+def evaluate(config: EvalConfig, progress: bool = True) -> list[dict]:
+    """Run every episode of the configured set; records in episode order.
+
+    Episodes run in ``config.workers`` processes (0: all cores) with a progress bar.
+    """
+    import gamma.eval.methods  # noqa: F401
+
+    if config.method not in METHODS:
+        raise ValueError(f"method: expected one of {sorted(METHODS)}, got {config.method!r}")
+    if config.n_episodes < 1:
+        raise ValueError(f"n_episodes: must be >= 1, got {config.n_episodes}")
+    from tqdm import tqdm
+
+    workers = config.workers or os.cpu_count() or 1
+    jobs = [(config, i) for i in range(config.n_episodes)]
+    bar = tqdm(total=len(jobs), desc=f"{config.method} {config.robot} {config.kind}",
+               disable=not progress, unit="ep")
+    records = []
+    if workers == 1:
+        for job in jobs:
+            records.append(_worker(job))
+            bar.update()
+    else:
+        ctx = mp.get_context("spawn")  # torch and numba are not fork-safe
+        with ctx.Pool(min(workers, len(jobs))) as pool:
+            for rec in pool.imap_unordered(_worker, jobs):
+                records.append(rec)
+                bar.update()
+    bar.close()
+    return sorted(records, key=lambda r: r["episode"])
+
+
+def config_dict(config: EvalConfig) -> dict:
+    """The configuration as plain data, for the run's metadata file."""
+    d = asdict(config)
+    d["pipeline"]["fusion"] = asdict(config.pipeline.fusion)
+    return d
+
+
+def summary_line(records: list[dict]) -> str:
+    """One line: success rates and the mean episode time."""
+    n = len(records)
+    g = np.mean([r["gaze_success"] for r in records])
+    s = np.mean([r["grasp_success"] for r in records])
+    t = np.mean([r["seconds"] for r in records])
+    return f"{n} episodes: GazeSR {100 * g:.1f}%, GraspSR {100 * s:.1f}%, {t:.2f} s/episode"
+
+
+__all__ = ["METHODS", "EvalConfig", "Method", "config_dict", "evaluate",
+           "register_method", "run_episode", "summary_line"]
