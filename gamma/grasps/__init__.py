@@ -1,5 +1,6 @@
-"""Grasp sets (the interchange type) and GraspNet array conversion."""
+"""Grasp sets (the interchange type), GraspNet array conversion and the gripper model."""
 
 from gamma.grasps.grasp_set import GraspSet
+from gamma.grasps.gripper import GripperModel
 
-__all__ = ["GraspSet"]
+__all__ = ["GraspSet", "GripperModel"]

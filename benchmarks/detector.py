@@ -1,0 +1,340 @@
+"""Quality and speed of the built-in antipodal detector, coverage of the mesh annotation, and
+the noise of the oracle measured against the detector on the same views.
+
+    python benchmarks/detector.py             # full run (~5 minutes on 2 cores)
+    python benchmarks/detector.py --quick     # 2 shapes per family, fewer repeats
+
+Figures:
+- quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
+  gripper) and collision-free with the true mesh and table, on single-view and full clouds per
+  shape family (targets >= 80 % and >= 90 %); baseline in the same run: the same detector
+  without its occlusion check and with GraspNet's full friction range (mu <= 1);
+- speed: a 2,000-point RoI on one core (torch.set_num_threads(1)), median ms (target
+  <= 50 ms), grasps/s, the stage that dominates; baselines: float64, and a naive loop that
+  scores one candidate per call;
+- annotation: grasps per shape and their coverage of an independent denser annotation
+  (another seed, twice the seeds);
+- oracle noise: the built-in detector's top grasps matched to the annotation: position and
+  rotation error, outliers, recall (1 - dropout), duplicates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import statistics
+import time
+
+import numpy as np
+import torch
+
+from gamma.geometry.camera import roi_mask
+from gamma.perception import render, shapes
+from gamma.perception.annotation import AnnotationConfig, annotate
+from gamma.perception.detector import FULL_CLOUD, AntipodalConfig, AntipodalDetector
+from gamma.perception.oracle import OracleConfig, OracleDetector
+from gamma.perception.quality import MeshTruth, grasp_rotation_angle
+
+TOP = 20
+
+
+def hardware() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    return (f"{cpu}; {os.cpu_count()} logical cores; Python {platform.python_version()}, "
+            f"torch {torch.__version__}")
+
+
+def scene(mesh, rng):
+    """One random single view and an 8-view full cloud of a shape on a table (world frame)."""
+    centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
+    pose = render.orbit_poses(centre, 0.45, rng.uniform(30, 70), rng.uniform(0, 360))[0]
+    single = render.render_points(mesh, pose, width=240, height=180)
+    ring = render.orbit_poses(centre, 0.45, [25, 60], np.arange(0, 360, 90) + rng.uniform(0, 90))
+    full = np.concatenate([render.render_points(mesh, p, width=160, height=120) for p in ring])
+    return centre, pose, single, full
+
+
+def split(points, centre):
+    inside = roi_mask(points, centre, 0.10)
+    return points[inside], points[~inside]
+
+
+def quality(cases, detectors) -> dict:
+    """{(detector name, cloud kind, family): (good, antipodal, free, returned)} totals."""
+    out = {}
+    for fam, mesh, centre, pose, single, full in cases:
+        truth = MeshTruth(mesh)
+        for kind, cloud in (("single", single), ("full", full)):
+            roi, rest = split(cloud, centre)
+            for name, det in detectors[kind].items():
+                g = det.detect(roi, pose, scene_points=rest)[:TOP]
+                t = truth.check(g)
+                acc = out.setdefault((name, kind, fam), np.zeros(4))
+                acc += [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)]
+    return out
+
+
+def print_quality(q, names):
+    print(f"\n## Quality: top-{TOP} grasps antipodal (mu 0.4) and collision-free, true geometry")
+    print(f"{'detector':<10} {'cloud':<7} {'family':<9} {'good':>6} {'antip.':>7} {'free':>6} "
+          f"{'grasps/view':>12}")
+    for kind in ("single", "full"):
+        for name in names:
+            tot = np.zeros(4)
+            per_family = []
+            for fam in shapes.FAMILIES:
+                v = q.get((name, kind, fam))
+                if v is None:
+                    continue
+                tot += v
+                n = max(v[3], 1)
+                per_family.append(v[0] / n)
+                print(f"{name:<10} {kind:<7} {fam:<9} {v[0] / n:6.0%} {v[1] / n:7.0%} "
+                      f"{v[2] / n:6.0%} {v[3] / N_SHAPES:12.1f}")
+            n = max(tot[3], 1)
+            target = 0.8 if kind == "single" else 0.9
+            print(f"{name:<10} {kind:<7} {'ALL':<9} {tot[0] / n:6.0%} {tot[1] / n:7.0%} "
+                  f"{tot[2] / n:6.0%} {tot[3] / (N_SHAPES * 4):12.1f}   target >= {target:.0%}"
+                  f" (pooled grasps; mean of families {np.mean(per_family):.0%}, worst "
+                  f"{min(per_family):.0%})")
+
+
+def median_ms(fn, repeats):
+    fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1e3
+
+
+def speed(cases, repeats):
+    print("\n## Speed: 2,000-point single-view RoI, one core (torch.set_num_threads(1))")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    rows = []
+    for fam, _mesh, centre, pose, single, _ in cases[::max(1, len(cases) // 4)]:
+        roi, rest = split(single, centre)
+        roi = roi[rng.permutation(len(roi))[:2000]]
+        for name, cfg in (("float32", AntipodalConfig()),
+                          ("float64", AntipodalConfig(dtype="float64"))):
+            det = AntipodalDetector(cfg)
+            ms = median_ms(lambda d=det, r=roi, s=rest, p=pose: d.detect(r, p, scene_points=s),
+                           repeats)
+            n_out = len(det.detect(roi, pose, scene_points=rest))
+            rows.append((fam, name, len(roi), ms, det.last_info, n_out))
+    print(f"{'family':<9} {'dtype':<8} {'points':>6} {'ms':>7} {'cand.':>6} {'cand/s':>9} "
+          f"{'grasps/s':>9}  stage ms (last call)   [grasps/s: grasps returned per second]")
+    for fam, name, n, ms, info, n_out in rows:
+        stages = " ".join(f"{k}={v * 1e3:.1f}" for k, v in info.seconds.items())
+        print(f"{fam:<9} {name:<8} {n:6d} {ms:7.1f} {info.n_candidates:6d} "
+              f"{info.n_candidates / ms * 1e3:9.0f} {n_out / ms * 1e3:9.0f}  {stages}")
+    f32 = [r[3] for r in rows if r[1] == "float32"]
+    f64 = [r[3] for r in rows if r[1] == "float64"]
+    m32, m64 = statistics.median(f32), statistics.median(f64)
+    print(f"median float32 {m32:.1f} ms (target <= 50 ms); float64 {m64:.1f} ms "
+          f"({m64 / m32:.2f}x)")
+    dominant = {}
+    for r in rows:
+        if r[1] == "float32":
+            for k, v in r[4].seconds.items():
+                dominant[k] = dominant.get(k, 0.0) + v
+    total = sum(dominant.values())
+    print("share of time per stage (float32): " + ", ".join(
+        f"{k} {v / total:.0%}" for k, v in sorted(dominant.items(), key=lambda kv: -kv[1])))
+    naive_baseline(cases[0])
+    torch.set_num_threads(threads)
+
+
+def naive_baseline(case):
+    """Score candidates one per call (the same maths, no batching) vs all at once."""
+    from gamma.perception.candidates import (
+        farthest_point_sampling,
+        single_view_frames,
+        voxel_downsample,
+    )
+    from gamma.perception.detector import evaluate_groups
+    from gamma.perception.normals import (
+        knn_indices,
+        masked_pca_normals,
+        orient_towards,
+        pca_normals,
+        voxel_neighbours,
+    )
+
+    _, _, centre, pose, single, _ = case
+    roi, _ = split(single, centre)
+    roi = roi[np.random.default_rng(0).permutation(len(roi))[:2000]]
+    cfg = AntipodalConfig()
+    det = AntipodalDetector(cfg)
+    P = voxel_downsample(torch.as_tensor(roi, dtype=torch.float32), cfg.voxel_size)
+    frames, _ = masked_pca_normals(P, voxel_neighbours(P, cfg.voxel_size, cfg.normal_radius))
+    normals = orient_towards(frames[:, :, 2], P, torch.as_tensor(pose[:3, 3]).float())
+    seeds = farthest_point_sampling(P, cfg.n_seeds)
+    nb = knn_indices(P[seeds], P, cfg.neighbourhood)
+    tangent = pca_normals(P, nb)[0][:, :, 0]
+    pos, rot, dep, _ = single_view_frames(P[seeds], normals[seeds], tangent, cfg.n_rotations,
+                                          cfg.depths)
+    grip = det.gripper
+    batched = median_ms(lambda: evaluate_groups(P, normals, pos, rot, dep, nb, grip, cfg), 5)
+    n_cand = pos.shape[0] * pos.shape[1]
+    sample = [(s, c) for s in range(0, pos.shape[0], 4) for c in range(0, pos.shape[1], 6)]
+
+    def loop():
+        for s, c in sample:
+            evaluate_groups(P, normals, pos[s:s + 1, c:c + 1], rot[s:s + 1, c:c + 1],
+                            dep[s:s + 1, c:c + 1], nb[s:s + 1], grip, cfg)
+
+    per_cand = median_ms(loop, 3) / len(sample)
+    print(f"candidate scoring: batched {batched:.1f} ms for {n_cand} candidates "
+          f"({batched / n_cand * 1e3:.1f} us each); naive one-per-call loop "
+          f"{per_cand * 1e3:.0f} us each ({per_cand * n_cand / batched:.0f}x slower)")
+
+
+def annotation_coverage(meshes):
+    print("\n## Annotation: grasps per shape, coverage of an independent denser annotation")
+    print(f"{'shape':<12} {'grasps':>7} {'s':>6} {'ref':>6} {'cov 1cm/15deg':>14} "
+          f"{'cov 2cm/30deg':>14} {'approach dirs':>14}")
+    dense = AnnotationConfig(n_seeds=2 * AnnotationConfig().n_seeds)
+    fib = _fibonacci_sphere(200)
+    for name, mesh in meshes:
+        t = time.perf_counter()
+        ann = annotate(mesh, seed=0, cache_dir=False)
+        dt = time.perf_counter() - t
+        ref = annotate(mesh, seed=1, cache_dir=False, config=dense)
+        cov1 = _coverage(ann, ref, 0.01, 15)
+        cov2 = _coverage(ann, ref, 0.02, 30)
+        # Approach directions (of 200 on the sphere) within 20 degrees of some grasp, ours vs
+        # the reference: where the reference can grasp from, can we?
+        ours = (fib @ ann.approach.T > np.cos(np.radians(20))).any(1) if len(ann) else 0
+        theirs = (fib @ ref.approach.T > np.cos(np.radians(20))).any(1) if len(ref) else 0
+        dirs = f"{np.sum(ours & theirs)}/{np.sum(theirs)}"
+        print(f"{name:<12} {len(ann):7d} {dt:6.1f} {len(ref):6d} {cov1:14.0%} {cov2:14.0%} "
+              f"{dirs:>14}")
+    return None
+
+
+def _fibonacci_sphere(n):
+    i = np.arange(n) + 0.5
+    phi, z = i * np.pi * (3 - np.sqrt(5)), 1 - 2 * i / n
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+
+
+def _coverage(ours, ref, dist, angle_deg) -> float:
+    """Fraction of ``ref`` grasps with one of ``ours`` within ``dist`` metres and angle."""
+    if len(ref) == 0:
+        return float("nan")
+    if len(ours) == 0:
+        return 0.0
+    hit = np.zeros(len(ref), dtype=bool)
+    for i in range(0, len(ref), 256):
+        d = np.linalg.norm(ref.positions[i:i + 256, None] - ours.positions[None], axis=-1)
+        a = grasp_rotation_angle(ref.rotations[i:i + 256, None], ours.rotations[None])
+        hit[i:i + 256] = ((d < dist) & (a < np.radians(angle_deg))).any(1)
+    return float(hit.mean())
+
+
+def oracle_noise(cases):
+    print("\n## Oracle noise: built-in detector's top grasps vs the annotation, same views")
+    pos_err, rot_err, outliers, recall, dups, n_det = [], [], 0, [], [], 0
+    det = AntipodalDetector()
+    for _, mesh, centre, pose, single, _ in cases:
+        ann = annotate(mesh, seed=0)
+        roi, rest = split(single, centre)
+        g = det.detect(roi, pose, scene_points=rest)        # all of its top_k
+        if len(g) == 0 or len(ann) == 0:
+            continue
+        n_det += len(g)
+        d = np.linalg.norm(g.positions[:, None] - ann.positions[None], axis=-1)
+        a = grasp_rotation_angle(g.rotations[:, None], ann.rotations[None])
+        # Match: the annotated grasp nearest by 1 cm ~ 10 degrees among those within 2 cm and
+        # 30 degrees (GraspSR's 10 cm / 10 degrees would make nearly every grasp a match); an
+        # outlier has none within those gates.
+        gated = (d < 0.02) & (a < np.radians(30))
+        cost = np.where(gated, d / 0.01 + a / np.radians(10), np.inf)
+        j = cost.argmin(1)
+        ok = np.isfinite(cost[np.arange(len(g)), j])
+        outliers += int((~ok).sum())
+        pos_err += list(d[np.arange(len(g)), j][ok])
+        rot_err += list(np.degrees(a[np.arange(len(g)), j][ok]))
+        _, counts = np.unique(j[ok], return_counts=True)
+        dups += list(counts - 1)
+        vis = OracleDetector(ann).visible(roi)
+        if vis.any():
+            # Recall of the visible annotation, counted on distinct grasps 2 cm / 30 deg apart.
+            va = ann[vis]
+            dd = np.linalg.norm(va.positions[:, None] - g.positions[None], axis=-1)
+            aa = grasp_rotation_angle(va.rotations[:, None], g.rotations[None])
+            recall.append(float(((dd < 0.02) & (aa < np.radians(30))).any(1).mean()))
+    if not pos_err:
+        print("no matches")
+        return
+    # The oracle draws per-axis Gaussian positions and one Gaussian angle about a random
+    # axis: match the RMS errors.
+    p_std = float(np.sqrt(np.mean(np.square(pos_err)) / 3))
+    r_std = float(np.sqrt(np.mean(np.square(rot_err))))
+    print(f"{n_det} detections: position error median {np.median(pos_err) * 1e3:.1f} mm "
+          f"(per-axis std {p_std * 1e3:.1f} mm), rotation error median "
+          f"{np.median(rot_err):.1f} deg (RMS {r_std:.1f} deg); outliers "
+          f"{outliers / n_det:.0%}; recall of visible annotated grasps "
+          f"{np.mean(recall):.0%} (dropout {1 - np.mean(recall):.0%}); duplicates per "
+          f"matched annotation {np.mean(dups):.2f}")
+    d = OracleConfig()
+    print(f"OracleConfig defaults: position_std {d.position_std * 1e3:.1f} mm, rotation_std "
+          f"{d.rotation_std_deg:.1f} deg, outlier_rate {d.outlier_rate:.2f}, dropout "
+          f"{d.dropout:.2f}, duplicate_rate {d.duplicate_rate:.2f}")
+
+
+N_SHAPES = 5
+
+
+def main() -> int:
+    global N_SHAPES
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 shapes per family")
+    parser.add_argument("--skip", nargs="*", default=[],
+                        choices=["quality", "speed", "annotation", "oracle"])
+    args = parser.parse_args()
+    N_SHAPES = 2 if args.quick else 5
+    print(f"hardware: {hardware()}")
+    rng = np.random.default_rng(2024)
+    cases = []
+    for fam in shapes.FAMILIES:
+        for _ in range(N_SHAPES):
+            mesh = shapes.random_shape(fam, rng)
+            cases.append((fam, mesh, *scene(mesh, rng)))
+    if "quality" not in args.skip:
+        base = dataclasses.replace(AntipodalConfig(), occlusion_check=False, friction_max=1.0)
+        detectors = {
+            "single": {"built-in": AntipodalDetector(), "baseline": AntipodalDetector(base)},
+            "full": {"built-in": AntipodalDetector(FULL_CLOUD),
+                     "baseline": AntipodalDetector(dataclasses.replace(FULL_CLOUD,
+                                                                       friction_max=1.0))},
+        }
+        t = time.perf_counter()
+        q = quality(cases, detectors)
+        print_quality(q, ["built-in", "baseline"])
+        print(f"(baseline: no occlusion check, friction up to 1.0; {time.perf_counter() - t:.0f}"
+              " s)")
+    if "speed" not in args.skip:
+        speed(cases, 5 if args.quick else 15)
+    if "annotation" not in args.skip:
+        meshes = [(f"{c[0]}-{i % N_SHAPES}", c[1]) for i, c in enumerate(cases)]
+        annotation_coverage(meshes[::N_SHAPES] if args.quick else meshes[::max(1, N_SHAPES // 2)])
+    if "oracle" not in args.skip:
+        oracle_noise(cases)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

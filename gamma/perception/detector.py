@@ -1,0 +1,604 @@
+"""The built-in antipodal grasp detector: geometric, vectorized on torch, no learned weights.
+
+Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Pipeline:
+
+1. drop non-finite points (counted), voxel-downsample, PCA normals over voxel-hashed
+   neighbourhoods, oriented towards the camera; points on edges (high surface variation) have
+   blended normals and are neither seeds nor contact walls;
+2. seeds by farthest-point sampling, off the dominant plane (the table); candidates in
+   single-view mode (approach along the inward normal, closing axes turned about it) and pair
+   mode (an opposing point inside the friction cone, approaches all around the closing axis),
+   at a few depths;
+3. per candidate, the opening from the *observed* extent of the points between the fingers
+   (the grasp is re-centred between the extremes, plus a clearance): the far side of an object
+   is usually not seen, so the extent is what the camera shows;
+4. the contact angle on each side: the best-aligned wall normal among the points at the
+   extreme; if there is no wall point there (the side is not seen), the wall is assumed to run
+   along the approach axis and its tilt across the finger height is read from the outline;
+5. reject candidates whose opening exceeds the gripper, with too few points between the jaws,
+   needing more friction than ``friction_max``, whose fingers or palm lie in space hidden
+   behind the observed surface (single views), or whose fingers, palm or approach corridor hit
+   any observed point (RoI and scene);
+6. score = min(1, 1.1 - mu) with mu = tan(the larger contact angle), the smallest friction
+   coefficient that holds the grasp (GraspNet-1Billion's convention), times
+   ``hidden_penalty`` per unseen side; non-maximum suppression; top-k.
+
+Measured in benchmarks/detector.py (quality against the true meshes, speed on one core).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from gamma.grasps.grasp_set import GraspSet
+from gamma.grasps.gripper import GripperModel
+from gamma.perception.candidates import (
+    farthest_point_sampling,
+    pair_frames,
+    single_view_frames,
+    voxel_downsample,
+)
+from gamma.perception.collision import OcclusionGrid, collision_free
+from gamma.perception.normals import (
+    knn_indices,
+    masked_pca_normals,
+    orient_towards,
+    pca_normals,
+    voxel_neighbours,
+)
+from gamma.perception.protocol import clean_points
+
+
+@dataclass(frozen=True)
+class AntipodalConfig:
+    """Settings of ``AntipodalDetector`` (single views; ``FULL_CLOUD`` for complete clouds).
+    What the defaults reach is measured by benchmarks/detector.py."""
+
+    n_seeds: int = 64
+    """Seed points per call (farthest-point sampling over the downsampled RoI)."""
+    neighbourhood: int = 384
+    """Points around each seed (or contact pair) whose extent and normals a candidate is
+    judged on; the final grasps are collision-checked against every observed point."""
+    n_rotations: int = 6
+    """Single-view closing-axis angles per seed over [0, 180) degrees (30 degree steps)."""
+    n_approaches: int = 8
+    """Pair-mode approach directions per contact pair over 360 degrees."""
+    depths: tuple[float, ...] = (0.01, 0.02, 0.03)
+    """Finger reach past the grasp point, metres (GraspNet samples 0.01 to 0.04)."""
+    single_view: bool = True
+    """Propose single-view candidates (approach along the inward normal)."""
+    pair: bool = True
+    """Propose pair candidates (needs both contact sides observed: full clouds, meshes)."""
+    voxel_size: float = 0.004
+    """Voxel edge of the downsampled cloud used for everything after cleaning, metres."""
+    normal_radius: int = 2
+    """Radius of the PCA normals' neighbourhood, in voxels."""
+    normal_orientation: str = "camera"
+    """'camera': normals towards the camera (single views); 'centroid': away from the
+    cloud's centroid (complete clouds of one convex-ish object)."""
+    clearance: float = 0.0065
+    """Opening added on each side of the observed extent, metres."""
+    occlusion_check: bool = True
+    """Reject grasps whose fingers lie in space hidden behind the observed surface (single
+    views; off for complete clouds, which have no single camera)."""
+    occlusion_tol: float = 0.01
+    """Depth behind the observed surface a finger sample may lie at, metres."""
+    occlusion_cell: float = 0.002
+    """Cell size of the occlusion z-buffer at the cloud's median depth, metres (finer cells
+    keep space just beside a silhouette free; empty cells count as free)."""
+    corridor: float = 0.05
+    """Approach distance behind the palm checked for collisions, metres (GraspNet: 5 cm)."""
+    min_inner_points: int = 8
+    """Downsampled points needed between the jaws."""
+    friction_max: float = 0.4
+    """Candidates needing a larger friction coefficient are dropped. GraspNet grades mu up to
+    1.0; 0.4, the friction the benchmark's ground truth assumes, trades recall for precision
+    (the contact angles of single views are estimates; see benchmarks/detector.py)."""
+    pair_friction: float = 0.5
+    """Friction cone used to find pair partners."""
+    wall_angle_deg: float = 20.0
+    """A normal within this angle of the approach axis faces the gripper and is not a contact
+    wall: a side with only such points at its extreme is treated as unseen (hidden)."""
+    max_curvature: float = 0.03
+    """Points with a larger surface variation (edges, corners) have blended normals and do not
+    count as observed contact walls."""
+    support_plane_fraction: float = 0.3
+    """A plane holding at least this fraction of the RoI points (the table) gives no seeds
+    (it stays an obstacle); 1 disables the test."""
+    single_quarter_slope: float = 1.0
+    """Assumed outline slope of an unseen wall seen in only one quarter of the finger height
+    (a corner or a thin edge: the contact's orientation is unknown, so mu = 1)."""
+    hidden_penalty: float = 0.9
+    """Score factor per contact side whose wall was not observed."""
+    extreme_tol: float = 0.003
+    """Points within this of the extreme along the closing axis count as the contact, m."""
+    nms_distance: float = 0.01
+    """Non-maximum suppression: grasps closer than this (metres) ..."""
+    nms_angle_deg: float = 30.0
+    """... and within this rotation angle (half-turn symmetric) of a better one are dropped."""
+    top_k: int = 50
+    """Grasps returned, best first."""
+    min_points: int = 30
+    """Clouds with fewer finite points give an empty GraspSet."""
+    scene_margin: float = 0.06
+    """Scene points farther than this from the RoI's bounding box are ignored, metres."""
+    dtype: str = "float32"
+    """Torch dtype of the computation ('float32' or 'float64')."""
+    device: str = "cpu"
+    """Torch device."""
+    num_threads: int | None = 1
+    """Torch CPU threads while detecting (restored after): the tensors are small, a second
+    thread gains ~10 %, and on a busy CPU OpenMP threads slow the call down up to 4x (measured
+    with two competing processes on two cores); None leaves torch's setting."""
+
+    def __post_init__(self):
+        if self.num_threads is not None and self.num_threads < 1:
+            raise ValueError(f"num_threads: must be >= 1 or None, got {self.num_threads}")
+        for name in ("n_seeds", "neighbourhood", "n_rotations", "n_approaches", "normal_radius",
+                     "top_k", "min_points"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        if not self.depths or any(d <= 0 for d in self.depths):
+            raise ValueError(f"depths: need positive depths, got {self.depths}")
+        if self.normal_orientation not in ("camera", "centroid"):
+            raise ValueError("normal_orientation: expected 'camera' or 'centroid', got "
+                             f"{self.normal_orientation!r}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype: expected 'float32' or 'float64', got {self.dtype!r}")
+        if not (self.single_view or self.pair):
+            raise ValueError("single_view, pair: enable at least one candidate mode")
+
+
+#: Full clouds (fused views, mesh samples): normals away from the centroid.
+FULL_CLOUD = AntipodalConfig(normal_orientation="centroid", occlusion_check=False)
+
+
+@dataclass
+class DetectionInfo:
+    """What the last ``detect`` call did (counts and seconds per stage)."""
+
+    n_input: int = 0
+    """Rows of ``points`` received."""
+    n_nonfinite: int = 0
+    """Rows dropped for NaN or infinite coordinates."""
+    n_points: int = 0
+    """Points after voxel downsampling."""
+    n_candidates: int = 0
+    """Candidate grasps scored."""
+    n_valid: int = 0
+    """Candidates whose opening, inner points and friction passed (before collisions)."""
+    seconds: dict = field(default_factory=dict)
+    """Wall time per stage, seconds."""
+
+
+class AntipodalDetector:
+    """Weights-free antipodal grasp detector (a ``GraspDetector``).
+
+    Args:
+        config: detector settings.
+        gripper: gripper dimensions (default ``GripperModel()``).
+    """
+
+    def __init__(self, config: AntipodalConfig = AntipodalConfig(),
+                 gripper: GripperModel | None = None):
+        if not isinstance(config, AntipodalConfig):
+            raise ValueError(f"config: expected an AntipodalConfig, got {type(config).__name__}")
+        self.config = config
+        self.gripper = gripper or GripperModel()
+        if max(config.depths) > self.gripper.finger_depth:
+            raise ValueError(f"config.depths: must not exceed gripper.finger_depth "
+                             f"{self.gripper.finger_depth}, got {config.depths}")
+        self.dtype = getattr(torch, config.dtype)
+        self.last_info = DetectionInfo()
+
+    def _tensor(self, a) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a), dtype=self.dtype,
+                               device=self.config.device)
+
+    def detect(self, points, camera_pose, *, scene_points=None) -> GraspSet:
+        """Detect grasps on a region-of-interest cloud (``GraspDetector.detect``).
+
+        Args:
+            points: (N, 3) RoI points, world frame, metres. Non-finite rows are dropped and
+                counted in ``last_info.n_nonfinite``.
+            camera_pose: (4, 4) ``T_world_camera`` (OpenCV optical frame) of the view: its
+                position orients the normals, the whole pose projects points for the
+                occlusion check.
+            scene_points: (M, 3) other observed points, world frame: obstacles for the
+                collision check and part of the occlusion z-buffer.
+
+        Returns:
+            Up to ``config.top_k`` grasps, world frame, best first, with widths, heights
+            (finger height) and depths; empty if fewer than ``config.min_points`` remain.
+        """
+        n = self.config.num_threads
+        if n is None:
+            return self._detect(points, camera_pose, scene_points)
+        previous = torch.get_num_threads()
+        torch.set_num_threads(n)
+        try:
+            return self._detect(points, camera_pose, scene_points)
+        finally:
+            torch.set_num_threads(previous)
+
+    def _detect(self, points, camera_pose, scene_points) -> GraspSet:
+        """``detect`` with torch threads set."""
+        cfg, grip = self.config, self.gripper
+        t_start = time.perf_counter()
+        info = DetectionInfo()
+        self.last_info = info
+        pts, info.n_input, info.n_nonfinite = clean_points(points, "points")
+        pose = np.asarray(camera_pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"camera_pose: expected a finite (4, 4) pose, got {pose.shape}")
+        if pts.shape[0] < cfg.min_points:
+            return GraspSet.empty()
+        t0 = t_start
+        P = voxel_downsample(self._tensor(pts), cfg.voxel_size)
+        info.n_points = P.shape[0]
+        if P.shape[0] < cfg.min_points:
+            return GraspSet.empty()
+        obstacles, scene = P, None
+        if scene_points is not None:
+            scene, _, _ = clean_points(scene_points, "scene_points")
+            lo, hi = pts.min(0) - cfg.scene_margin, pts.max(0) + cfg.scene_margin
+            scene = scene[np.all((scene > lo) & (scene < hi), axis=1)]
+            if len(scene):
+                # Scene points only stop the gripper: a coarser grid is enough (a plane still
+                # puts a point in every finger-sized box) and keeps the check cheap.
+                obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
+                                                           2 * cfg.voxel_size)])
+        t1 = time.perf_counter()
+        frames, curvature = masked_pca_normals(P, voxel_neighbours(P, cfg.voxel_size,
+                                                                   cfg.normal_radius))
+        normals = frames[:, :, 2]
+        if cfg.normal_orientation == "camera":
+            normals = orient_towards(normals, P, self._tensor(pose[:3, 3]))
+        else:
+            normals = -orient_towards(normals, P, P.mean(0))
+        t2 = time.perf_counter()
+        seedable = torch.ones(P.shape[0], dtype=torch.bool, device=P.device)
+        if cfg.support_plane_fraction < 1:
+            seedable = ~dominant_plane(P, cfg.voxel_size, cfg.support_plane_fraction)
+            if int(seedable.sum()) < cfg.min_points:
+                seedable[:] = True
+        # Blended normals on edges are neither a face nor a contact wall: no seeds there, and
+        # such points do not count as observed contact walls.
+        normal_ok = curvature < cfg.max_curvature
+        if int((seedable & normal_ok).sum()) >= cfg.min_points:
+            seedable &= normal_ok
+        seed_pool = torch.nonzero(seedable)[:, 0]
+        seeds = seed_pool[farthest_point_sampling(P[seed_pool], cfg.n_seeds)]
+        groups = []
+        if cfg.single_view:
+            # Closing axes start from the main axis of a patch the size of the gripper, so
+            # that one of the turns lines up with a face's edges.
+            nb = knn_indices(P[seeds], P, cfg.neighbourhood)
+            tangent = pca_normals(P, nb)[0][:, :, 0]
+            pos, rot, dep, _ = single_view_frames(P[seeds], normals[seeds], tangent,
+                                                  cfg.n_rotations, cfg.depths)
+            groups.append((pos, rot, dep, nb))
+        if cfg.pair:
+            pos, rot, dep, mid = pair_frames(
+                P, normals, seeds, min_distance=grip.min_width + 0.002,
+                max_distance=grip.max_width - 2 * cfg.clearance, friction=cfg.pair_friction,
+                n_approaches=cfg.n_approaches, depths=cfg.depths)
+            if pos.shape[0]:
+                groups.append((pos, rot, dep, knn_indices(mid, P, cfg.neighbourhood)))
+        t3 = time.perf_counter()
+        if not groups:
+            return GraspSet.empty()
+        results = [evaluate_groups(P, normals, *g, grip, cfg, normal_ok,
+                                   n_depths=len(cfg.depths)) for g in groups]
+        res = {k: torch.cat([r[k] for r in results]) for k in results[0]}
+        rot = torch.cat([g[1].reshape(-1, 3, 3) for g in groups])
+        dep = torch.cat([g[2].reshape(-1) for g in groups])
+        info.n_candidates = rot.shape[0]
+        valid = res["valid"]
+        info.n_valid = int(valid.sum())
+        t4 = time.perf_counter()
+        # Collision and occlusion checks cost most per candidate, so they run on the best
+        # candidates first, a batch at a time, until NMS has top_k grasps.
+        order = torch.nonzero(valid)[:, 0]
+        order = order[torch.argsort(res["scores"][order], descending=True, stable=True)]
+        grid = None
+        pool = torch.zeros(0, dtype=torch.int64, device=P.device)
+        keep = pool
+        angle = math.radians(cfg.nms_angle_deg)
+        for start in range(0, order.numel(), 2 * cfg.top_k):
+            idx = order[start:start + 2 * cfg.top_k]
+            if keep.numel():
+                # Greedy NMS keeps what it kept from a prefix of the score order, so batch
+                # members next to a kept grasp are suppressed whatever their collisions.
+                near = similar(res["positions"][idx], rot[idx], res["positions"][keep],
+                               rot[keep], cfg.nms_distance, angle).any(1)
+                idx = idx[~near]
+            if cfg.occlusion_check and idx.numel():
+                grid = grid or self._occlusion_grid(pts, scene, pose)
+                idx = idx[self._fingers_visible(grid, res["positions"][idx], rot[idx],
+                                                res["widths"][idx], dep[idx])]
+            ok = collision_free(obstacles, res["positions"][idx], rot[idx], res["widths"][idx],
+                                dep[idx], grip, cfg.corridor)
+            pool = torch.cat([keep, idx[ok]])
+            keep = pool[nms(res["positions"][pool], rot[pool], res["scores"][pool],
+                            cfg.nms_distance, angle, cfg.top_k)]
+            if keep.numel() >= cfg.top_k:
+                break
+        idx = keep
+        t5 = time.perf_counter()
+        info.seconds = {"clean_downsample": t1 - t0, "normals": t2 - t1,
+                        "candidates": t3 - t2, "evaluate": t4 - t3, "collision_nms": t5 - t4}
+        if idx.numel() == 0:
+            return GraspSet.empty()
+        n = idx.numel()
+        return GraspSet.from_matrices(
+            rot[idx].double().cpu().numpy(), res["positions"][idx].double().cpu().numpy(),
+            res["scores"][idx].double().cpu().numpy(),
+            widths=res["widths"][idx].double().cpu().numpy(),
+            heights=np.full(n, grip.finger_height), depths=dep[idx].double().cpu().numpy())
+
+
+    def _occlusion_grid(self, pts, scene, pose) -> OcclusionGrid:
+        """z-buffer of every observed point, cells ``occlusion_cell`` wide at median depth."""
+        cloud_t = self._tensor(pts if scene is None else np.concatenate([pts, scene]))
+        pose_t = self._tensor(pose)
+        depth = ((cloud_t - pose_t[:3, 3]) @ pose_t[:3, 2]).median().clamp_min(0.05)
+        return OcclusionGrid(cloud_t, pose_t, float(self.config.occlusion_cell / depth))
+
+    def _fingers_visible(self, grid, positions, rotations, widths, depths):
+        """(V,) bool: no finger sample of each grasp hides behind the observed surface."""
+        cfg, grip = self.config, self.gripper
+        # 11 samples per grasp: each finger's centre line at mid and full depth at +-h/4, and
+        # the palm's centre line at its middle and ends (a palm in unseen space may sit in
+        # the object's hidden back).
+        fx = torch.stack([depths / 2, depths], -1)                        # (V, 2)
+        fy = torch.stack([-(widths / 2 + grip.finger_width / 2),
+                          widths / 2 + grip.finger_width / 2], -1)        # (V, 2)
+        fz = torch.tensor([-grip.finger_height / 4, grip.finger_height / 4], dtype=fx.dtype,
+                          device=fx.device)
+        fingers = torch.stack(torch.broadcast_tensors(
+            fx[:, :, None, None], fy[:, None, :, None], fz[None, None, None, :]), -1)
+        px = (depths - grip.finger_depth - grip.palm_depth / 2)[:, None].expand(-1, 3)
+        py = widths[:, None] * torch.tensor([-0.5, 0.0, 0.5], dtype=fx.dtype, device=fx.device)
+        palm = torch.stack([px, py, torch.zeros_like(px)], -1)            # (V, 3, 3)
+        local = torch.cat([fingers.reshape(positions.shape[0], -1, 3), palm], 1)
+        world = positions[:, None] + local @ rotations.transpose(1, 2)
+        hidden = grid.occluded(world.reshape(-1, 3), cfg.occlusion_tol)
+        return ~hidden.reshape(positions.shape[0], -1).any(1)
+
+
+def dominant_plane(points: torch.Tensor, tol: float, min_fraction: float,
+                   iterations: int = 64) -> torch.Tensor:
+    """Inliers of the largest plane of a cloud (deterministic RANSAC), if it is large enough.
+
+    Args:
+        points: (N, 3) metres.
+        tol: inlier distance, metres.
+        min_fraction: the plane must hold at least this fraction of the points.
+        iterations: random triples tried (seeded: the same cloud gives the same plane).
+
+    Returns:
+        (N,) bool inlier mask; all False when no plane is large enough.
+    """
+    n = points.shape[0]
+    gen = torch.Generator().manual_seed(0)
+    tri = torch.randint(0, n, (iterations, 3), generator=gen).to(points.device)
+    p0, p1, p2 = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    normal = torch.cross(p1 - p0, p2 - p0, dim=1)
+    norm = normal.norm(dim=1, keepdim=True)
+    normal = normal / norm.clamp_min(1e-12)
+    dist = ((points[None] - p0[:, None]) * normal[:, None]).sum(-1).abs()   # (I, N)
+    inliers = (dist < tol) & (norm > 1e-9)
+    counts = inliers.sum(1)
+    best = int(counts.argmax())
+    if counts[best] < min_fraction * n:
+        return torch.zeros(n, dtype=torch.bool, device=points.device)
+    return inliers[best]
+
+
+#: Metres: an offset that turns a masked max into a product, (v + _BIG) * mask (torch.where
+#: is slow on the CPU); empty masks give -_BIG.
+_BIG = 1e3
+
+
+def evaluate_groups(points, normals, positions, rotations, depths, neighbours,
+                    gripper: GripperModel, cfg: AntipodalConfig,
+                    normal_ok: torch.Tensor | None = None, n_depths: int = 1) -> dict:
+    """Opening, re-centred position, contact score and validity of grouped candidates.
+
+    The fingers close on ``points``; only each group's ``neighbours`` are looked at (the
+    caller checks the final grasps against every observed point with ``collision_free``).
+
+    Args:
+        points: (N, 3) RoI points, world frame, metres.
+        normals: (N, 3) their unit normals (sign ignored).
+        positions: (G, J, 3) candidate grasp points before re-centring.
+        rotations: (G, J, 3, 3) candidate rotations (columns approach, closing, height).
+        depths: (G, J) finger reach past the grasp point, metres.
+        neighbours: (G, K) indices of the points around each group.
+        gripper: gripper dimensions.
+        cfg: detector settings (clearance, friction, wall angle, ...).
+        normal_ok: (N,) bool, points whose normal is reliable (flat neighbourhood); None: all.
+        n_depths: J = R * n_depths with the depth fastest, as ``single_view_frames`` and
+            ``pair_frames`` return them: the candidates of one rotation share their axes and
+            differ only along the approach axis, so point coordinates are computed once per
+            rotation (checked).
+
+    Returns:
+        dict of flat (G * J) tensors: ``positions`` (., 3) re-centred grasp points,
+        ``widths``, ``scores`` in [0, 1], ``mu`` (friction needed), ``hidden`` (unseen
+        contact walls, 0 to 2), ``valid`` (opening, inner points and friction; collisions
+        with the whole scene are not yet checked).
+    """
+    g, j = depths.shape
+    k = neighbours.shape[1]
+    nd = n_depths
+    if j % nd:
+        raise ValueError(f"n_depths: must divide the {j} candidates per group, got {nd}")
+    nr = j // nd
+    rot4 = rotations.reshape(g, nr, nd, 3, 3)
+    pos4 = positions.reshape(g, nr, nd, 3)
+    rot_r, pos_r = rot4[:, :, 0], pos4[:, :, 0]                         # (G, R, ...)
+    if nd > 1 and not torch.allclose(rot4, rot_r[:, :, None].expand_as(rot4)):
+        raise ValueError("rotations: candidates of one rotation must share it across depths")
+    flat = neighbours.reshape(-1)
+    nbp = points.index_select(0, flat).reshape(g, k, 3)
+    nbn = normals.index_select(0, flat).reshape(g, k, 3)
+    axes = rot_r.transpose(2, 3).reshape(g, 3 * nr, 3)                # rows a, b, c per rot.
+    # (G, R, 3, K) layout: every reduction below runs over the contiguous last axis.
+    local = torch.bmm(axes, nbp.transpose(1, 2)).reshape(g, nr, 3, k)
+    local = local - (pos_r[:, :, None, :] @ rot_r).reshape(g, nr, 3, 1)
+    x, y, z = (local[:, :, i].contiguous() for i in range(3))           # (G, R, K)
+    nl = torch.bmm(axes, nbn.transpose(1, 2)).reshape(g, nr, 3, k)
+    na, nb = nl[:, :, 0].abs(), nl[:, :, 1].abs()
+    hh = gripper.finger_height / 2
+    reach = gripper.max_width / 2 + gripper.finger_width
+    # Depth d moves the grasp point along the approach axis: x_d = x + shift_d.
+    shift = ((pos_r[:, :, None] - pos4) * rot_r[:, :, None, :, 0]).sum(-1)  # (G, R, D)
+    dep = depths.reshape(g, nr, nd)
+    lo = (dep - gripper.finger_depth - shift)[..., None]
+    hi = (dep - shift)[..., None]
+    # Masks stay bool (& is nearly free) and become float once: float x bool products take a
+    # slow path in torch on the CPU, float x float ones do not.
+    band = (z.abs() < hh) & (y.abs() < reach)                          # (G, R, K)
+    xd = x[:, :, None]
+    inside = band[:, :, None] & (xd > lo) & (xd < hi)                   # (G, R, D, K)
+    inside_f = inside.to(y.dtype)
+    count = inside_f.sum(-1)                                            # (G, R, D)
+    ymax = ((y + _BIG)[:, :, None] * inside_f).amax(-1) - _BIG
+    ymin = _BIG - ((_BIG - y)[:, :, None] * inside_f).amax(-1)
+    width = ymax - ymin + 2 * cfg.clearance
+    centre = (ymax + ymin) / 2
+    ok = (count >= cfg.min_inner_points) & (width <= gripper.max_width) & \
+        (width >= gripper.min_width)
+    # Contact angles only for the candidates whose opening fits (rows of a flat (C, K) view;
+    # row // D is the row of its rotation).
+    rows = torch.nonzero(ok.reshape(-1))[:, 0]
+    mu = torch.full((g * j,), float("inf"), dtype=y.dtype, device=y.device)
+    hidden = torch.zeros(g * j, dtype=torch.int64, device=y.device)
+    if rows.numel():
+        rrows = torch.div(rows, nd, rounding_mode="floor")
+
+        def pick(t):
+            return t.reshape(g * nr, k).index_select(0, rrows)
+
+        wall = na < math.cos(math.radians(cfg.wall_angle_deg))
+        if normal_ok is not None:
+            wall = wall & normal_ok.index_select(0, flat).reshape(g, 1, k)
+        ins = inside.reshape(g * j, k).index_select(0, rows)
+        m_sub, h_sub = _contact_friction(pick(y), pick(z), pick(nb), ins, pick(wall) & ins,
+                                         ymax.reshape(-1)[rows], ymin.reshape(-1)[rows], hh,
+                                         cfg)
+        mu[rows], hidden[rows] = m_sub, h_sub
+    ok = ok.reshape(-1) & (mu <= cfg.friction_max)
+    score = (1.1 - mu.clamp_max(10)).clamp(0, 1) * cfg.hidden_penalty ** hidden.to(mu.dtype)
+    ok_f = ok.to(mu.dtype)
+    new_pos = positions.reshape(-1, 3) + (centre.reshape(-1) * ok_f)[:, None] * \
+        rotations.reshape(-1, 3, 3)[:, :, 1]
+    return {"positions": new_pos, "widths": width.reshape(-1) * ok_f, "scores": score * ok_f,
+            "mu": mu, "hidden": hidden, "valid": ok}
+
+
+def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: AntipodalConfig):
+    """Friction needed and number of unseen contact walls, (C, K) rows -> (C,), (C,).
+
+    Args:
+        y, z: (C, K) closing and height coordinates of the points, metres.
+        nb: (C, K) |normal . closing axis| of the points.
+        inside: (C, K) bool, points in the closing region.
+        wall: (C, K) bool, inside points whose normal can be a contact wall.
+        ymax, ymin: (C,) extremes of y over the closing region.
+        hh: half the finger height, metres.
+        cfg: detector settings.
+
+    Per side: the best-aligned wall normal among the points within ``extreme_tol`` of the
+    extreme; with no wall point there, the wall is unseen and assumed to run along the
+    approach axis, its tilt across the finger height taken from the outline: the extremes in
+    the outermost occupied quarters of the finger band.
+    """
+    quarter = ((z + hh) * (2 / hh)).floor_().clamp_(0, 3).long()
+    inside_f = inside.to(y.dtype)
+    qi = torch.arange(4, dtype=y.dtype, device=y.device)
+    angles, hidden = [], torch.zeros(y.shape[0], dtype=torch.int64, device=y.device)
+    for ext, sign in ((ymax, 1.0), (ymin, -1.0)):
+        sy = y if sign > 0 else -y
+        near = (wall & (sy >= (sign * ext)[:, None] - cfg.extreme_tol)).to(y.dtype)
+        best = ((nb + 1.0) * near).amax(-1) - 1.0
+        seen = best > -1.0
+        # Extreme per quarter in one scatter; empty quarters stay at 0, i.e. -_BIG after.
+        shifted = (sy + _BIG) * inside_f
+        qext = torch.zeros((y.shape[0], 4), dtype=y.dtype, device=y.device).scatter_reduce_(
+            1, quarter, shifted, reduce="amax") - _BIG
+        occupied = qext > -_BIG / 2
+        first = torch.where(occupied, qi, torch.full_like(qi, 9.0)).amin(-1)
+        last = torch.where(occupied, qi, torch.full_like(qi, -9.0)).amax(-1)
+        e_first = qext.gather(-1, first.clamp(0, 3).long()[:, None])[:, 0]
+        e_last = qext.gather(-1, last.clamp(0, 3).long()[:, None])[:, 0]
+        span = (last - first) * (hh / 2)
+        slope = torch.where(span > 0, (e_last - e_first) / span.clamp_min(1e-9),
+                            torch.full_like(span, cfg.single_quarter_slope))
+        angles.append(torch.where(seen, torch.arccos(best.clamp(0, 1)), torch.atan(slope.abs())))
+        hidden = hidden + (~seen).to(hidden.dtype)
+    return torch.tan(torch.maximum(angles[0], angles[1])), hidden
+
+
+def similar(p1: torch.Tensor, r1: torch.Tensor, p2: torch.Tensor, r2: torch.Tensor,
+            distance: float, angle: float) -> torch.Tensor:
+    """(A, B) bool: grasp pairs closer than ``distance`` (metres) and ``angle`` (radians),
+    half-turn symmetric about the approach axis.
+
+    Args:
+        p1, r1: (A, 3) positions and (A, 3, 3) rotations.
+        p2, r2: (B, 3) positions and (B, 3, 3) rotations.
+    """
+    close = torch.cdist(p1, p2) < distance
+    # tr(Ri^T Rj) and tr(Ri^T Rj diag(1, -1, -1)): the second is the flipped twin of grasp j.
+    dots = torch.einsum("aik,bik->kab", r1, r2)               # per column: (3, A, B)
+    tr = dots.sum(0)
+    tr_flip = dots[0] - dots[1] - dots[2]
+    return close & (torch.maximum(tr, tr_flip) > 1 + 2 * math.cos(angle))
+
+
+def nms(positions: torch.Tensor, rotations: torch.Tensor, scores: torch.Tensor,
+        distance: float, angle: float, top_k: int, block: int = 256) -> torch.Tensor:
+    """Greedy non-maximum suppression of grasps, half-turn symmetric about the approach axis.
+
+    Candidates are visited best first in blocks: each block is compared with the grasps kept
+    so far and with itself, so memory stays (block x kept) for any number of candidates.
+
+    Args:
+        positions: (V, 3) grasp points, metres.
+        rotations: (V, 3, 3) rotations (columns approach, closing, height).
+        scores: (V,) scores.
+        distance: grasps closer than this (metres) ...
+        angle: ... and within this rotation angle (radians) of a kept one are suppressed.
+        top_k: grasps to keep at most.
+        block: candidates compared at a time.
+
+    Returns:
+        (<= top_k,) int64 indices into the inputs, best score first.
+    """
+    order = torch.argsort(scores, descending=True, stable=True)
+    kept: list[int] = []
+    for start in range(0, order.numel(), block):
+        blk = order[start:start + block]
+        p, r = positions[blk], rotations[blk]
+        sup = np.zeros(blk.numel(), dtype=bool)
+        if kept:
+            k = torch.as_tensor(kept, dtype=torch.int64, device=order.device)
+            sup |= similar(p, r, positions[k], rotations[k], distance, angle).any(1).cpu().numpy()
+        sim = similar(p, r, p, r, distance, angle).cpu().numpy()
+        ids = blk.cpu().numpy()
+        for i in range(blk.numel()):
+            if sup[i]:
+                continue
+            kept.append(int(ids[i]))
+            if len(kept) >= top_k:
+                return torch.as_tensor(kept, dtype=torch.int64, device=order.device)
+            sup |= sim[i]
+    return torch.as_tensor(kept, dtype=torch.int64, device=order.device)
