@@ -153,8 +153,12 @@ class SensePlanActPolicy(ScriptedPolicy):
                 return a
             self._views = self._view_joints(sim.base_pose())  # where the base stopped
             self.phase = "observe"
+        if self.phase == "failed":
+            a = np.zeros(sim.action_dim)
+            a[-1] = 1.0  # nothing to grasp: end the episode here
+            return a
         if self.phase == "observe":
-            a, _ = self._arm_towards(self._views[self._view])
+            a, _ = self._arm_towards(self._views[min(self._view, self.spa.n_views - 1)])
             self._view_steps += 1
             if self._view_steps >= self.spa.steps_per_view:
                 self._view += 1
@@ -165,8 +169,7 @@ class SensePlanActPolicy(ScriptedPolicy):
             grasps = self._candidates(graspability)
             self.plan_ok = len(grasps) >= self.spa.min_grasps and self._plan(grasps)
             if not self.plan_ok:
-                a = np.zeros(sim.action_dim)
-                a[-1] = 1.0  # nothing to grasp: end the episode here
-                return a
+                self.phase = "failed"
+                return self.act()
             self.phase = "drive"
         return super().act()
