@@ -26,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 
-from gamma.geometry.camera import look_at
+from gamma.geometry.camera import depth_to_world_points, look_at
 from gamma.grasps import GraspSet
 from gamma.sim.scripted import ScriptedConfig, ScriptedPolicy, _wrap
 
@@ -45,18 +45,39 @@ class SPAConfig:
     """The viewpoints span this arc around the target (centred on the robot's side)."""
     n_views: int = 3
     """Viewpoints visited while observing."""
-    steps_per_view: int = 12
+    steps_per_view: int = 25
     """Steps spent at each viewpoint (>= detect_every, so each view is detected on)."""
+    support_clearance: float = 0.005
+    """Least height of the fingers above the observed support surface when choosing a grasp,
+    metres (fused grasps carry a few millimetres of noise; the scripted policy uses 3 mm on
+    exact grasps)."""
     min_grasps: int = 1
     """Grasps needed to plan; with fewer after the last view, the episode is ended."""
-    scripted: ScriptedConfig = field(default_factory=ScriptedConfig)
-    """Motion settings shared with the scripted policy."""
+    scripted: ScriptedConfig = field(
+        default_factory=lambda: ScriptedConfig(max_candidates=12))
+    """Motion settings shared with the scripted policy (more candidates: fused grasps are
+    noisier than annotated ones)."""
 
     def __post_init__(self):
         if self.grasps not in ("fused", "frame", "none"):
             raise ValueError(f"SPAConfig.grasps: invalid value {self.grasps!r}")
         if self.n_views < 1 or self.steps_per_view < 1:
             raise ValueError("SPAConfig.n_views, steps_per_view: must be >= 1")
+
+
+def clear_of_support(grasps: GraspSet, support_z: float, margin: float, finger_reach: float,
+                     finger_half_span: float, finger_half_height: float) -> np.ndarray:
+    """(N,) bool: the lowest corner of each grasp's open fingers stays ``margin`` metres above
+    a horizontal support surface at height ``support_z`` (world frame, z up).
+
+    The fingers are boxes reaching ``finger_reach`` past the grasp point along the approach
+    axis, ``finger_half_span`` to each side along the closing axis and ``finger_half_height``
+    along the height axis.
+    """
+    R = grasps.rotations
+    low = (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * finger_reach)
+           - np.abs(R[:, 2, 1]) * finger_half_span - np.abs(R[:, 2, 2]) * finger_half_height)
+    return low > support_z + margin
 
 
 def reach_grasp(goal, camera_position) -> GraspSet:
@@ -98,21 +119,44 @@ class SensePlanActPolicy(ScriptedPolicy):
         self._grip_from_cam = np.linalg.inv(T_cam) @ T_grip  # fixed mount: T_cam_grip
         goal = sim.goal()
         x, y, _ = sim.base_pose()
-        toward_robot = np.array([x - goal[0], y - goal[1]])
-        self._side = math.atan2(toward_robot[1], toward_robot[0])
-        heading = _wrap(self._side + math.pi)  # base faces the target
-        dist = float(sim.robot.reach[0])
-        c, s = math.cos(heading), math.sin(heading)
-        lateral = float(sim.robot.reach[1])
-        self.view_base = np.array([goal[0] - (c * dist - s * lateral),
-                                   goal[1] - (s * dist + c * lateral), heading])
-        self._views = self._view_joints(self.view_base)
+        start_side = math.atan2(y - goal[1], x - goal[0])  # from the target towards the robot
+        self.view_base, self._side, self._views = self._choose_view_base(start_side)
+        self._support_z: float | None = None
+        self._support_hist = None
         self.phase = "approach"
         self._view = 0
         self._view_steps = 0
         self.plan_ok = False
 
     # -- observing ------------------------------------------------------------------------------
+
+    def _base_at(self, side: float, dist: float) -> np.ndarray:
+        """Base pose (x, y, yaw) on the ``side`` of the target, facing it, placing the target at
+        ``dist`` ahead (plus the robot's lateral reach offset)."""
+        goal = self.sim.goal()
+        heading = _wrap(side + math.pi)
+        c, s = math.cos(heading), math.sin(heading)
+        lateral = float(self.sim.robot.reach[1])
+        return np.array([goal[0] - (c * dist - s * lateral), goal[1] - (s * dist + c * lateral),
+                         heading])
+
+    def _choose_view_base(self, start_side: float):
+        """The first viewing base pose, nearest the robot's side of the target first, from which
+        every viewpoint's IK solves and the robot is clear of the scene."""
+        reach = float(self.sim.robot.reach[0])
+        sides = [start_side + math.radians(d) for d in (0, 30, -30, 60, -60, 90, -90, 135, -135,
+                                                          180)]
+        fallback = None
+        for side in sides:
+            for dist in (reach, 1.2 * reach, 0.85 * reach, 1.4 * reach):
+                base = self._base_at(side, dist)
+                self._side = side
+                views, ok = self._view_joints(base)
+                if fallback is None:
+                    fallback = (base, side, views)
+                if ok and all(self._free(base, q) for q in views):
+                    return base, side, views
+        return fallback
 
     def _view_pose(self, k: int) -> np.ndarray:
         """T_world_gripper that puts the gripper camera on viewpoint k looking at p_goal."""
@@ -125,14 +169,46 @@ class SensePlanActPolicy(ScriptedPolicy):
                                                    math.cos(el) * math.sin(az), math.sin(el)])
         return look_at(eye, goal) @ self._grip_from_cam
 
-    def _view_joints(self, base) -> list:
+    def _view_joints(self, base) -> tuple[list, bool]:
+        """Arm joints of every viewpoint from ``base``, and whether all IK solves converged."""
         q0 = np.asarray(self.sim.robot.arm_home, dtype=float)
-        out = []
+        out, ok = [], True
         for k in range(self.spa.n_views):
-            q, _, _ = self._solve(base, self._view_pose(k), q0)
+            q, pos_err, rot_err = self._solve(base, self._view_pose(k), q0)
+            ok &= pos_err < 0.03 and rot_err < math.radians(10)
             out.append(q)
             q0 = q
-        return out
+        return out, ok
+
+    def _observe_support(self, obs) -> None:
+        """Estimate the support surface's height from the gripper camera's RoI points: the
+        most populated 5 mm height bin below p_goal (the table top is the largest horizontal
+        surface there; nothing privileged is read). Bins accumulate over the episode."""
+        if obs is None:
+            return
+        pts, _ = depth_to_world_points(obs["gripper_depth"], obs["gripper_intrinsics"],
+                                       obs["gripper_camera_pose"])
+        goal = self.sim.goal()
+        r = self.pipeline.config.roi_radius
+        z = pts[np.sum((pts - goal) ** 2, axis=1) < r * r, 2]
+        z = z[z < goal[2]]
+        if len(z) == 0:
+            return
+        edges = goal[2] - r + 0.005 * np.arange(int(r / 0.005) + 1)
+        counts, _ = np.histogram(z, bins=edges)
+        self._support_hist = counts if self._support_hist is None else self._support_hist + counts
+        if self._support_hist.max() >= 20:
+            k = int(np.argmax(self._support_hist))
+            self._support_z = float(edges[k + 1])  # top of the densest bin
+
+    def _clear_of_support(self, grasps) -> np.ndarray:
+        """(N,) bool: fingers clear of the observed support surface (the scripted policy's
+        test, on the estimated instead of the true support height)."""
+        cfg = self.cfg
+        if self._support_z is None:
+            return np.ones(len(grasps), dtype=bool)
+        return clear_of_support(grasps, self._support_z, self.spa.support_clearance,
+                                cfg.finger_reach, cfg.finger_half_span, cfg.finger_half_height)
 
     def _candidates(self, graspability) -> GraspSet:
         if self.spa.grasps == "none":
@@ -151,13 +227,14 @@ class SensePlanActPolicy(ScriptedPolicy):
             if a is not None:
                 a[3:3 + sim.robot.n_arm] = arm[3:3 + sim.robot.n_arm]
                 return a
-            self._views = self._view_joints(sim.base_pose())  # where the base stopped
+            self._views, _ = self._view_joints(sim.base_pose())  # where the base stopped
             self.phase = "observe"
         if self.phase == "failed":
             a = np.zeros(sim.action_dim)
             a[-1] = 1.0  # nothing to grasp: end the episode here
             return a
         if self.phase == "observe":
+            self._observe_support(obs)
             a, _ = self._arm_towards(self._views[min(self._view, self.spa.n_views - 1)])
             self._view_steps += 1
             if self._view_steps >= self.spa.steps_per_view:

@@ -23,6 +23,8 @@ import numpy as np
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
+#: Drop-out of the oracle detector in evaluations (see _make_detector).
+ORACLE_DROPOUT = 0.7
 
 
 @dataclass(frozen=True)
@@ -75,10 +77,23 @@ class EvalConfig:
 
 def _make_detector(config: EvalConfig, sim, seed: int):
     if config.detector == "oracle":
+        from gamma.baselines.sense_plan_act import clear_of_support
         from gamma.perception.oracle import OracleDetector
+        from gamma.sim.scripted import ScriptedConfig
 
+        # The mesh annotations know no support surface: like a real detector's collision
+        # check against the scene, the oracle only reports grasps whose fingers clear the
+        # surface the target stands on (about 1-5% of a small object's annotations). The
+        # oracle's default drop-out (95%) was measured against *all* annotations of objects in
+        # free space; on the feasible ones it would leave nothing, so the evaluation drops
+        # 70% of the visible feasible grasps per call (the fusion benchmark streams drop 30%).
         grasps = sim.target_grasps()
-        return OracleDetector(grasps, seed=seed)
+        mesh, T = sim.episode.target_object.mesh, sim.target_pose()
+        bottom = float((np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+        fingers = ScriptedConfig()
+        keep = clear_of_support(grasps, bottom, 0.003, fingers.finger_reach,
+                                fingers.finger_half_span, fingers.finger_half_height)
+        return OracleDetector(grasps[keep], seed=seed, dropout=ORACLE_DROPOUT)
     from gamma.perception.detector import AntipodalDetector
 
     return AntipodalDetector()

@@ -1,0 +1,127 @@
+"""Time per environment step of the graspability pipeline, split into back-projection,
+detection, fusion and encoding, for E = 1 and E = 16 environments, with the oracle and the
+built-in detector; the simulator's own step (kinematic, both 64x64 cameras) is timed in the
+same run as the baseline.
+
+    python benchmarks/pipeline.py [--steps 100] [--robot b1z1]
+
+Target: with the oracle detector the pipeline costs less than the simulator's step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+import torch
+
+from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+
+
+def hardware() -> str:
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
+    except (OSError, StopIteration):
+        pass
+    return f"{cpu}; {os.cpu_count()} logical cores; torch {torch.__version__} (1 thread)"
+
+
+def rollout(robot: str, n_envs: int, steps: int, seed: int):
+    """Observations of ``steps`` steps of ``n_envs`` episodes driven by the sense-plan-act
+    baseline (which keeps the gripper camera on the target), plus the simulator's mean seconds
+    per environment step."""
+    from gamma.baselines import SensePlanActPolicy
+    from gamma.perception.oracle import OracleDetector
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickConfig, PickSim
+
+    obs_per_env, grasps, sim_time, n_sim = [], [], 0.0, 0
+    for e in range(n_envs):
+        sim = PickSim(get_robot(robot), PickConfig())
+        ep = eval_episode(robot, "cluttered", seed + e)
+        obs, _ = sim.reset(ep)
+        grasps.append(sim.target_grasps())
+        pipe = GraspabilityPipeline(OracleDetector(grasps[-1], seed=e), 1)
+        pipe.reset([0], [sim.goal()])
+        policy = SensePlanActPolicy(sim, pipe)
+        frames = [obs]
+        for _ in range(steps - 1):
+            g = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
+                          obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+            a = policy.act(obs, g)
+            a[-1] = -1.0  # never end the episode: we want `steps` observations
+            t0 = time.perf_counter()
+            obs, _, term, trunc, _ = sim.step(a)
+            sim_time += time.perf_counter() - t0
+            n_sim += 1
+            frames.append(obs)
+            if term or trunc:
+                break
+        while len(frames) < steps:
+            frames.append(frames[-1])
+        obs_per_env.append(frames)
+    return obs_per_env, grasps, sim_time / max(n_sim, 1)
+
+
+def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int) -> dict[str, float]:
+    from gamma.perception.detector import AntipodalDetector
+    from gamma.perception.oracle import OracleDetector
+
+    E = len(obs_per_env)
+    if detector_name == "oracle":
+        detectors = [OracleDetector(g, seed=e) for e, g in enumerate(grasps)]
+    else:
+        detectors = [AntipodalDetector()] * E
+    pipe = GraspabilityPipeline(detectors, E, PipelineConfig(), seed=0)
+    # p_goal in the world from the observation (goal in the gripper frame, gripper pose)
+    goals = [(o[0]["gripper_pose"] @ np.r_[o[0]["goal_gripper"], 1.0])[:3] for o in obs_per_env]
+    pipe.reset(np.arange(E), np.array(goals))
+    for t in range(steps):
+        o = [obs_per_env[e][t] for e in range(E)]
+        pipe.step(np.stack([x["gripper_depth"] for x in o]),
+                  np.stack([x["gripper_intrinsics"] for x in o]),
+                  np.stack([x["gripper_camera_pose"] for x in o]),
+                  np.stack([x["gripper_pose"] for x in o]))
+    per_step = pipe.time_per_step()
+    return {k: v / E for k, v in per_step.items()}  # seconds per environment step
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--robot", default="b1z1")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    print(f"hardware: {hardware()}")
+    print(f"robot {args.robot}, cluttered evaluation episodes, {args.steps} steps, detector "
+          f"every {PipelineConfig().detect_every} steps\n")
+    rows = []
+    sim_step = None
+    for E in (1, 16):
+        obs, grasps, sim_step_e = rollout(args.robot, E, args.steps, seed=0)
+        sim_step = sim_step_e if sim_step is None else sim_step
+        for det in ("oracle", "antipodal"):
+            time_pipeline(det, [o[:12] for o in obs], grasps, 12)  # warm-up (JIT, caches)
+            t = time_pipeline(det, obs, grasps, args.steps)
+            rows.append((E, det, t, sim_step_e))
+    print(f"{'E':>3} {'detector':<10} " + " ".join(f"{k:>12}" for k in
+          ("backproject", "detect", "fuse", "encode", "total")) + f" {'sim step':>10} {'ratio':>6}")
+    for E, det, t, sim_t in rows:
+        total = sum(t.values())
+        print(f"{E:>3} {det:<10} " + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in
+              ("backproject", "detect", "fuse", "encode")) + f" {1e3 * total:>10.3f}ms"
+              f" {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f}")
+    print("\ntimes are per environment step (mean over steps; the detector runs on one step "
+          "in ten); ratio = pipeline / simulator step; target for the oracle: ratio < 1")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
