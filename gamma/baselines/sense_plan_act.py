@@ -45,12 +45,14 @@ class SPAConfig:
     """The viewpoints span this arc around the target (centred on the robot's side)."""
     n_views: int = 3
     """Viewpoints visited while observing."""
-    steps_per_view: int = 25
+    steps_per_view: int = 12
     """Steps spent at each viewpoint (>= detect_every, so each view is detected on)."""
     support_clearance: float = 0.005
     """Least height of the fingers above the observed support surface when choosing a grasp,
     metres (fused grasps carry a few millimetres of noise; the scripted policy uses 3 mm on
     exact grasps)."""
+    max_view_wait: int = 20
+    """Steps after which a viewpoint's steps count even if the arm has not settled on it."""
     min_grasps: int = 1
     """Grasps needed to plan; with fewer after the last view, the episode is ended."""
     scripted: ScriptedConfig = field(
@@ -126,6 +128,7 @@ class SensePlanActPolicy(ScriptedPolicy):
         self.phase = "approach"
         self._view = 0
         self._view_steps = 0
+        self._view_wait = 0
         self.plan_ok = False
 
     # -- observing ------------------------------------------------------------------------------
@@ -235,9 +238,12 @@ class SensePlanActPolicy(ScriptedPolicy):
             return a
         if self.phase == "observe":
             self._observe_support(obs)
-            a, _ = self._arm_towards(self._views[min(self._view, self.spa.n_views - 1)])
-            self._view_steps += 1
+            a, arrived = self._arm_towards(self._views[min(self._view, self.spa.n_views - 1)])
+            # a view's steps count once the arm holds it (or after a while, if it never does)
+            self._view_wait += 1
+            self._view_steps += arrived or self._view_wait > self.spa.max_view_wait
             if self._view_steps >= self.spa.steps_per_view:
+                self._view_wait = 0
                 self._view += 1
                 self._view_steps = 0
             budget_left = sim.config.max_steps - sim.steps

@@ -25,6 +25,11 @@ from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
 #: Drop-out of the oracle detector in evaluations (see _make_detector).
 ORACLE_DROPOUT = 0.7
+#: A grasp contact counts as seen within this distance of an observed point, metres. The
+#: oracle's default (6 mm) suits dense clouds; a 64x64 gripper camera at 30-40 cm samples the
+#: object every ~6 mm and the annotated contacts sit a few mm off the surface (the opening
+#: exceeds the object's width), so the nearest observed point is 8-15 mm away.
+ORACLE_VISIBILITY_RADIUS = 0.015
 
 
 @dataclass(frozen=True)
@@ -93,7 +98,8 @@ def _make_detector(config: EvalConfig, sim, seed: int):
         fingers = ScriptedConfig()
         keep = clear_of_support(grasps, bottom, 0.003, fingers.finger_reach,
                                 fingers.finger_half_span, fingers.finger_half_height)
-        return OracleDetector(grasps[keep], seed=seed, dropout=ORACLE_DROPOUT)
+        return OracleDetector(grasps[keep], seed=seed, dropout=ORACLE_DROPOUT,
+                              visibility_radius=ORACLE_VISIBILITY_RADIUS)
     from gamma.perception.detector import AntipodalDetector
 
     return AntipodalDetector()

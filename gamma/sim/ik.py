@@ -1,0 +1,57 @@
+"""Damped least-squares inverse kinematics on MuJoCo's site Jacobians.
+
+Used by the physics-mode lift check and the scripted policy. ``mink`` (PyPI) solves the same
+problem as a QP; one damped step per control step is all these uses need, and it keeps the
+project free of a QP-solver dependency.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector (axis * angle, world frame, rad) taking R_current to R_target."""
+    R = R_target @ R_current.T
+    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.linalg.norm(v)
+    if s < 1e-9:
+        if angle < 1e-6:
+            return np.zeros(3)
+        # angle ~ pi: the axis is the column of R + I with the largest norm
+        M = R + np.eye(3)
+        axis = M[:, np.argmax(np.linalg.norm(M, axis=0))]
+        return axis / np.linalg.norm(axis) * angle
+    return v / s * angle
+
+
+def dls_step(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,
+             target_pos: np.ndarray, target_rot: np.ndarray | None = None,
+             damping: float = 0.05, rot_weight: float = 0.3) -> np.ndarray:
+    """One damped least-squares step towards a site pose (state must be up to date).
+
+    Args:
+        model, data: MuJoCo model and data after mj_kinematics and mj_comPos.
+        site_id: the controlled site.
+        dof: (n,) dof addresses of the joints that may move.
+        target_pos: (3,) world position, m.
+        target_rot: (3, 3) world orientation, or None for position only.
+        damping: lambda of ``J^T (J J^T + lambda^2 I)^-1 e``.
+        rot_weight: metres per radian weighting orientation error against position error.
+
+    Returns:
+        (n,) joint increments, rad (or m), not clipped.
+    """
+    jacp = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
+    err = [np.asarray(target_pos) - data.site_xpos[site_id]]
+    rows = [jacp[:, dof]]
+    if target_rot is not None:
+        err.append(rot_weight * rotation_error(target_rot, data.site_xmat[site_id].reshape(3, 3)))
+        rows.append(rot_weight * jacr[:, dof])
+    J, e = np.vstack(rows), np.concatenate(err)
+    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(J.shape[0]), e)

@@ -1,0 +1,336 @@
+"""A CPU triangle rasteriser for depth (and flat-shaded colour) images of a MuJoCo scene.
+
+Why: ray casting with ``mj_multiRay`` costs about 0.5-1.5 ms per 64x64 image here, two images
+per step cap an environment near 400 steps/s per core; rasterising the scene's few thousand
+triangles with numba costs a fraction of that and, like ray casting, needs no system package
+(no OpenGL, EGL or OSMesa). Results agree with ``mj_multiRay`` exactly on planar surfaces
+(boxes, planes, convex meshes) and within the tessellation error on curved primitives
+(cylinders with CYLINDER_SECTIONS sides, spheres as subdivided icosahedra); see
+tests/test_sim_depth.py.
+
+Geometry: every geom of the model is turned once into triangles in its own frame
+(``SceneTriangles``); each frame its vertices are moved by ``geom_xpos``/``geom_xmat``, geoms
+outside the view frustum are skipped, triangles are clipped at the near plane, and the depth
+buffer keeps the smallest z-depth per pixel (1/z interpolated linearly in screen space, exact
+for planar triangles). Pixel (v, u) samples its centre, the convention of
+gamma.geometry.camera.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numba
+import numpy as np
+import trimesh
+
+#: Sides of a tessellated cylinder or capsule.
+CYLINDER_SECTIONS = 24
+#: Near clipping distance, m.
+NEAR = 0.01
+#: Vertex-clustering cell for robot meshes (geom group 1), m: the Fetch STL files hold about
+#: 35,000 triangles, mostly sub-millimetre detail; snapping vertices to a 1 cm grid keeps the
+#: shape to within a centimetre and cuts the triangles several-fold. Scene geoms are exact.
+ROBOT_MESH_CELL = 0.01
+
+_CLUSTERED: dict = {}
+
+
+def cluster_mesh(verts: np.ndarray, faces: np.ndarray, cell: float):
+    """Vertex-clustering decimation: snap vertices to a ``cell`` grid, merge them, drop the
+    triangles that collapsed. Returns (V', 3) vertices (cluster means) and (F', 3) faces."""
+    keys = np.floor(verts / cell).astype(np.int64)
+    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    n = inverse.max() + 1
+    sums = np.zeros((n, 3))
+    np.add.at(sums, inverse, verts)
+    counts = np.bincount(inverse, minlength=n)[:, None]
+    f = inverse[faces]
+    keep = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    f = f[keep]
+    f = np.unique(np.sort(f, axis=1), axis=0) if len(f) else f  # drop duplicates
+    return sums / counts, f.astype(np.int64)
+
+
+def _unit_primitive(kind: str) -> tuple[np.ndarray, np.ndarray]:
+    if kind == "box":
+        m = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    elif kind == "cylinder":
+        m = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=CYLINDER_SECTIONS)
+    elif kind == "sphere":
+        m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)  # 1.3 mm sagitta at r=0.3
+    else:
+        raise ValueError(kind)
+    return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+
+_UNIT = {}
+
+
+def _geom_triangles(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray]:
+    """(V, 3) vertices in the geom frame and (F, 3) faces of geom ``g``."""
+    t = int(model.geom_type[g])
+    s = model.geom_size[g]
+    G = mujoco.mjtGeom
+    if t == G.mjGEOM_MESH:
+        mid = model.geom_dataid[g]
+        va, vn = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+        fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+        v = model.mesh_vert[va:va + vn].astype(float)
+        f = model.mesh_face[fa:fa + fn].astype(np.int64)
+        if model.geom_group[g] == 1 and ROBOT_MESH_CELL > 0:
+            key = (model.mesh(mid).name, int(vn), int(fn), v[:4].tobytes())
+            if key not in _CLUSTERED:
+                _CLUSTERED[key] = cluster_mesh(v, f, ROBOT_MESH_CELL)
+            return _CLUSTERED[key]
+        return v, f
+    if t == G.mjGEOM_PLANE:
+        x, y = (s[0] or 50.0), (s[1] or 50.0)
+        v = np.array([[-x, -y, 0], [x, -y, 0], [x, y, 0], [-x, y, 0]], float)
+        return v, np.array([[0, 1, 2], [0, 2, 3]], np.int64)
+    if t == G.mjGEOM_CAPSULE:
+        r, h = s[0], s[1]
+        m = trimesh.creation.capsule(height=2 * h, radius=r, count=[CYLINDER_SECTIONS, 6])
+        return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+    # int keys: pybind enums do not hash like the ints that geom_type holds
+    kind = {int(G.mjGEOM_BOX): "box", int(G.mjGEOM_CYLINDER): "cylinder",
+            int(G.mjGEOM_SPHERE): "sphere", int(G.mjGEOM_ELLIPSOID): "sphere"}.get(t)
+    if kind is None:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    if kind not in _UNIT:
+        _UNIT[kind] = _unit_primitive(kind)
+    v, f = _UNIT[kind]
+    if t == G.mjGEOM_BOX or t == G.mjGEOM_ELLIPSOID:
+        scale = s[:3]
+    elif t == G.mjGEOM_CYLINDER:
+        scale = np.array([s[0], s[0], s[1]])
+    else:
+        scale = np.array([s[0]] * 3)
+    return v * scale, f
+
+
+class SceneTriangles:
+    """All geoms of a model as triangles in their own frames.
+
+    Args:
+        model: the compiled model.
+        geom_mask: (ngeom,) bool, geoms to include (None = all).
+
+    Attributes:
+        verts: (V, 3) float64 vertices, geom frames.
+        vert_geom: (V,) int64 geom of each vertex.
+        faces: (F, 3) int64 vertex indices.
+        face_geom: (F,) int64 geom of each face.
+        geom_face_start: (ngeom + 1,) face ranges per geom.
+        geom_radius: (ngeom,) bounding radius of each geom's vertices about its origin, m.
+    """
+
+    def __init__(self, model: mujoco.MjModel, geom_mask=None):
+        verts, vgeom, faces, fgeom = [], [], [], []
+        starts = [0]
+        radius = np.zeros(model.ngeom)
+        nv = 0
+        for g in range(model.ngeom):
+            if geom_mask is None or geom_mask[g]:
+                v, f = _geom_triangles(model, g)
+            else:
+                v, f = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+            verts.append(v)
+            vgeom.append(np.full(len(v), g, np.int64))
+            faces.append(f + nv)
+            fgeom.append(np.full(len(f), g, np.int64))
+            nv += len(v)
+            starts.append(starts[-1] + len(f))
+            radius[g] = np.linalg.norm(v, axis=1).max() if len(v) else 0.0
+        self.verts = np.concatenate(verts)
+        self.vert_geom = np.concatenate(vgeom)
+        self.faces = np.concatenate(faces).astype(np.int64)
+        self.face_geom = np.concatenate(fgeom)
+        self.geom_face_start = np.asarray(starts, np.int64)
+        self.geom_radius = radius
+        self.world = np.empty_like(self.verts)
+
+    def update(self, data: mujoco.MjData) -> np.ndarray:
+        """(V, 3) world-frame vertices for the current geom poses."""
+        _transform(self.verts, self.vert_geom, data.geom_xpos, data.geom_xmat, self.world)
+        return self.world
+
+
+@numba.njit(cache=True, fastmath=False)
+def _transform(verts, vgeom, xpos, xmat, out):
+    for i in range(verts.shape[0]):
+        g = vgeom[i]
+        x, y, z = verts[i, 0], verts[i, 1], verts[i, 2]
+        for r in range(3):
+            out[i, r] = (xmat[g, 3 * r] * x + xmat[g, 3 * r + 1] * y + xmat[g, 3 * r + 2] * z
+                         + xpos[g, r])
+
+
+@numba.njit(cache=True)
+def _raster_tri(p, fx, fy, cx, cy, W, H, zbuf, idbuf, tri_id):
+    """Rasterise one camera-frame triangle p (3, 3) with all z >= NEAR."""
+    u0 = fx * p[0, 0] / p[0, 2] + cx
+    v0 = fy * p[0, 1] / p[0, 2] + cy
+    u1 = fx * p[1, 0] / p[1, 2] + cx
+    v1 = fy * p[1, 1] / p[1, 2] + cy
+    u2 = fx * p[2, 0] / p[2, 2] + cx
+    v2 = fy * p[2, 1] / p[2, 2] + cy
+    area = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0)
+    if abs(area) < 1e-12:
+        return
+    jmin = max(math.ceil(min(u0, u1, u2) - 0.5), 0)
+    jmax = min(math.floor(max(u0, u1, u2) - 0.5), W - 1)
+    imin = max(math.ceil(min(v0, v1, v2) - 0.5), 0)
+    imax = min(math.floor(max(v0, v1, v2) - 0.5), H - 1)
+    if jmin > jmax or imin > imax:
+        return
+    iz0, iz1, iz2 = 1.0 / p[0, 2], 1.0 / p[1, 2], 1.0 / p[2, 2]
+    inv = 1.0 / area
+    for i in range(imin, imax + 1):
+        py = i + 0.5
+        for j in range(jmin, jmax + 1):
+            px = j + 0.5
+            w0 = ((u1 - px) * (v2 - py) - (u2 - px) * (v1 - py)) * inv
+            w1 = ((u2 - px) * (v0 - py) - (u0 - px) * (v2 - py)) * inv
+            w2 = 1.0 - w0 - w1
+            if w0 < -1e-9 or w1 < -1e-9 or w2 < -1e-9:
+                continue
+            z = 1.0 / (w0 * iz0 + w1 * iz1 + w2 * iz2)
+            if z < zbuf[i, j]:
+                zbuf[i, j] = z
+                idbuf[i, j] = tri_id
+
+
+@numba.njit(cache=True)
+def _render(world, faces, gstart, gradius, gxpos, gmask, R, t, fx, fy, cx, cy, W, H, far,
+            zbuf, idbuf):
+    """Depth-buffer every triangle of the masked geoms for camera (R, t) = T_world_cam (CV)."""
+    zbuf[:, :] = np.inf
+    idbuf[:, :] = -1
+    # frustum side planes (camera frame), inside when n . p >= 0
+    planes = np.empty((4, 3))
+    planes[0, 0], planes[0, 1], planes[0, 2] = fx, 0.0, cx
+    planes[1, 0], planes[1, 1], planes[1, 2] = -fx, 0.0, W - cx
+    planes[2, 0], planes[2, 1], planes[2, 2] = 0.0, fy, cy
+    planes[3, 0], planes[3, 1], planes[3, 2] = 0.0, -fy, H - cy
+    for k in range(4):
+        nrm = math.sqrt(planes[k, 0] ** 2 + planes[k, 1] ** 2 + planes[k, 2] ** 2)
+        for c in range(3):
+            planes[k, c] /= nrm
+    pc = np.empty((3, 3))
+    poly = np.empty((4, 3))
+    tri = np.empty((3, 3))
+    ng = gstart.shape[0] - 1
+    for g in range(ng):
+        if not gmask[g] or gstart[g] == gstart[g + 1]:
+            continue
+        # bounding-sphere frustum cull
+        d0 = gxpos[g, 0] - t[0]
+        d1 = gxpos[g, 1] - t[1]
+        d2 = gxpos[g, 2] - t[2]
+        cz = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+        r = gradius[g]
+        if cz + r < NEAR or cz - r > far:
+            continue
+        cxg = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
+        cyg = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+        out = False
+        for k in range(4):
+            if planes[k, 0] * cxg + planes[k, 1] * cyg + planes[k, 2] * cz < -r:
+                out = True
+                break
+        if out:
+            continue
+        for f in range(gstart[g], gstart[g + 1]):
+            nbehind = 0
+            for a in range(3):
+                vi = faces[f, a]
+                e0 = world[vi, 0] - t[0]
+                e1 = world[vi, 1] - t[1]
+                e2 = world[vi, 2] - t[2]
+                pc[a, 0] = R[0, 0] * e0 + R[1, 0] * e1 + R[2, 0] * e2
+                pc[a, 1] = R[0, 1] * e0 + R[1, 1] * e1 + R[2, 1] * e2
+                pc[a, 2] = R[0, 2] * e0 + R[1, 2] * e1 + R[2, 2] * e2
+                if pc[a, 2] < NEAR:
+                    nbehind += 1
+            if nbehind == 3:
+                continue
+            if nbehind == 0:
+                _raster_tri(pc, fx, fy, cx, cy, W, H, zbuf, idbuf, f)
+                continue
+            # clip the triangle at z = NEAR (Sutherland-Hodgman, one plane): 3 or 4 vertices
+            n = 0
+            for a in range(3):
+                b = (a + 1) % 3
+                za, zb = pc[a, 2], pc[b, 2]
+                if za >= NEAR:
+                    poly[n, :] = pc[a, :]
+                    n += 1
+                if (za >= NEAR) != (zb >= NEAR):
+                    s = (NEAR - za) / (zb - za)
+                    for c in range(3):
+                        poly[n, c] = pc[a, c] + s * (pc[b, c] - pc[a, c])
+                    poly[n, 2] = NEAR
+                    n += 1
+            for k in range(1, n - 1):
+                tri[0, :] = poly[0, :]
+                tri[1, :] = poly[k, :]
+                tri[2, :] = poly[k + 1, :]
+                _raster_tri(tri, fx, fy, cx, cy, W, H, zbuf, idbuf, f)
+    for i in range(H):
+        for j in range(W):
+            if zbuf[i, j] > far:
+                zbuf[i, j] = 0.0
+                idbuf[i, j] = -1
+
+
+class RasterCamera:
+    """Depth images of one camera by rasterisation (same interface as DepthCamera).
+
+    Args:
+        scene: the model's SceneTriangles (shared by the cameras of one model).
+        K: (3, 3) intrinsics.
+        width, height: image size.
+        geom_mask: (ngeom,) bool, geoms this camera sees.
+        max_depth: farther surfaces read 0, m.
+    """
+
+    def __init__(self, scene: SceneTriangles, K, width: int, height: int, geom_mask,
+                 max_depth: float):
+        self.scene, self.K = scene, np.asarray(K, float)
+        self.width, self.height, self.max_depth = width, height, max_depth
+        self.geom_mask = np.asarray(geom_mask, np.bool_)
+        self.zbuf = np.empty((height, width))
+        self.idbuf = np.empty((height, width), np.int64)
+
+    def render_pose(self, data: mujoco.MjData, T_world_cam: np.ndarray,
+                    update: bool = True) -> np.ndarray:
+        """(H, W) float64 z-depth (0 = none) seen from OpenCV pose ``T_world_cam`` (4, 4).
+
+        ``update=False`` reuses world vertices already computed this frame.
+        """
+        world = self.scene.update(data) if update else self.scene.world
+        K = self.K
+        _render(world, self.scene.faces, self.scene.geom_face_start, self.scene.geom_radius,
+                data.geom_xpos, self.geom_mask, np.ascontiguousarray(T_world_cam[:3, :3]),
+                np.ascontiguousarray(T_world_cam[:3, 3]), K[0, 0], K[1, 1], K[0, 2], K[1, 2],
+                self.width, self.height, self.max_depth, self.zbuf, self.idbuf)
+        return self.zbuf
+
+
+def shade(scene: SceneTriangles, model: mujoco.MjModel, idbuf: np.ndarray,
+          light=(0.3, 0.5, 0.8)) -> np.ndarray:
+    """(H, W, 3) uint8 flat-shaded colours of a triangle-id buffer (background dark grey)."""
+    light = np.asarray(light, float) / np.linalg.norm(light)
+    w = scene.world
+    f = scene.faces
+    n = np.cross(w[f[:, 1]] - w[f[:, 0]], w[f[:, 2]] - w[f[:, 0]])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    lum = 0.35 + 0.65 * np.abs(n @ light)
+    rgb = model.geom_rgba[scene.face_geom, :3] * lum[:, None]
+    out = np.full((*idbuf.shape, 3), 40, np.uint8)
+    hit = idbuf >= 0
+    out[hit] = np.clip(rgb[idbuf[hit]] * 255, 0, 255).astype(np.uint8)
+    return out

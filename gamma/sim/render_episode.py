@@ -1,0 +1,75 @@
+"""``gamma render-episode``: run one episode and write an image strip (.png) or video (.gif).
+
+Each frame is the third-person view beside the head and gripper depth images
+(gamma.sim.render). The episode is one of the fixed evaluation sets; the policy is the
+privileged scripted one (``--policy scripted``) or uniform random actions with the grasp
+switch held off (``--policy random``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--robot", default="fetch", choices=["fetch", "b1z1"])
+    parser.add_argument("--kind", default="noncluttered", choices=["noncluttered", "cluttered"],
+                        help="evaluation set")
+    parser.add_argument("--index", type=int, default=0, help="episode index in the set")
+    parser.add_argument("--policy", default="scripted", choices=["scripted", "random"])
+    parser.add_argument("--grasps", default="annotation", choices=["annotation", "analytic"],
+                        help="grasp source of the scripted policy and GraspSR: the mesh "
+                             "annotation, or the analytic top-down / side stand-in")
+    parser.add_argument("--mode", default="kinematic", choices=["kinematic", "physics"])
+    parser.add_argument("--max-steps", type=int, default=300)
+    parser.add_argument("--frames", type=int, default=6,
+                        help="frames in a .png strip (evenly spaced over the episode)")
+    parser.add_argument("--out", type=Path, default=Path("episode.png"),
+                        help=".png image strip or .gif video")
+
+
+def run(args: argparse.Namespace) -> int:
+    from PIL import Image
+
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.render import episode_frame
+    from gamma.sim.robots import get_robot
+    from gamma.sim.scripted import ScriptedPolicy
+    from gamma.sim.tasks.grasps import analytic_grasps, mesh_annotation_source
+    from gamma.sim.tasks.pick import PickConfig, PickSim
+
+    if args.out.suffix not in (".png", ".gif"):
+        raise ValueError(f"--out: expected a .png or .gif path, got {args.out}")
+    source = analytic_grasps if args.grasps == "analytic" else mesh_annotation_source
+    sim = PickSim(get_robot(args.robot), PickConfig(mode=args.mode, max_steps=args.max_steps),
+                  source)
+    obs, _ = sim.reset(eval_episode(args.robot, args.kind, args.index))
+    policy = ScriptedPolicy(sim) if args.policy == "scripted" else None
+    rng = np.random.default_rng(args.index)
+    frames = [episode_frame(sim, obs)]
+    while True:
+        if policy is not None:
+            action = policy.act()
+        else:
+            action = rng.uniform(-1, 1, sim.action_dim)
+            action[-1] = -1.0
+        obs, _, term, trunc, info = sim.step(action)
+        frames.append(episode_frame(sim, obs))
+        if term or trunc:
+            break
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.out.suffix == ".gif":
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(args.out, save_all=True, append_images=images[1:], duration=100, loop=0)
+    else:
+        pick = np.unique(np.linspace(0, len(frames) - 1, max(1, args.frames)).astype(int))
+        Image.fromarray(np.concatenate([frames[i] for i in pick], axis=0)).save(args.out)
+    flags = {k: info.get(k) for k in ("gaze_success", "grasp_success", "lift_success")
+             if k in info}
+    print(f"{args.robot} {args.kind}[{args.index}] {args.policy}: {info['steps']} steps, "
+          f"{info['collisions']} collisions, path {info['path_length']:.2f} m, {flags} "
+          f"-> {args.out}")
+    return 0

@@ -1,0 +1,1 @@
+"""Generated scenes: object library, room and episode generator, plain episode types."""

@@ -1,0 +1,1 @@
+"""Tasks on a robot in a generated episode: the pick task and the grasp sources it uses."""

@@ -1,0 +1,170 @@
+"""Annotated grasps of scene objects, for GraspSR and the scripted policy (privileged).
+
+The default source is the mesh annotation of gamma.perception.annotation (imported lazily, so
+the simulator works before that module exists): ``annotate(mesh, seed=0)`` returns dense
+grasps in the object's mesh frame, which ``world_grasps`` brings into the world with
+``GraspSet.transform(T_world_object)``. Results are cached per object geometry (a hash of its
+parts) in memory, and on disk by the annotator (its default cache folder). Annotating one mesh
+takes seconds, which is why scenes draw objects from a finite pool of instances
+(SceneConfig.object_pool): ``annotate_pool`` fills the cache for all of them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from collections.abc import Callable
+
+import numpy as np
+
+from gamma.grasps import GraspSet
+from gamma.sim.scenes.types import SceneObject
+
+#: A grasp source: SceneObject -> GraspSet in the object frame, or None when unavailable.
+GraspSource = Callable[[SceneObject], "GraspSet | None"]
+
+_MEMORY: dict[str, GraspSet] = {}
+_WARNED = []
+
+
+def object_geometry_key(obj: SceneObject) -> str:
+    """SHA-256 of an object's parts (its geometry in the object frame), a cache key."""
+    h = hashlib.sha256()
+    for p in obj.parts:
+        h.update(p.type.encode())
+        for a in (p.size, p.pos, p.quat) + ((p.vertices,) if p.vertices is not None else ()):
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
+def mesh_annotation_source(obj: SceneObject) -> GraspSet | None:
+    """Grasps of ``obj`` from gamma.perception.annotation (object frame), cached.
+
+    Returns None (and warns once) when the annotation module is not installed. The annotator
+    keeps its on-disk cache in its default folder (``$GAMMA_CACHE/annotations``).
+    """
+    key = object_geometry_key(obj)
+    if key in _MEMORY:
+        return _MEMORY[key]
+    try:
+        from gamma.perception.annotation import annotate
+    except ImportError as err:
+        if not _WARNED:
+            warnings.warn(f"gamma.perception.annotation unavailable ({err}); GraspSR is False "
+                          "and info['grasps_available'] is False", stacklevel=2)
+            _WARNED.append(True)
+        return None
+    grasps = annotate(obj.mesh, seed=0)
+    _MEMORY[key] = grasps
+    return grasps
+
+
+def world_grasps(obj: SceneObject, source: GraspSource = mesh_annotation_source,
+                 pose: np.ndarray | None = None) -> GraspSet | None:
+    """The grasps of ``obj`` in the world frame.
+
+    Args:
+        obj: the object.
+        source: object-frame grasp source.
+        pose: (4, 4) current ``T_world_object``; the episode's initial pose when None.
+
+    Returns:
+        GraspSet (world frame) or None when the source has none.
+    """
+    local = source(obj)
+    if local is None:
+        return None
+    return local.transform(obj.pose if pose is None else pose)
+
+
+def analytic_grasps(obj: SceneObject, n_yaw: int = 12, max_width: float = 0.075,
+                    depth: float = 0.02, finger_reach: float = 0.04,
+                    pad_half_height: float = 0.015) -> GraspSet:
+    """Analytic grasps of an object (object frame): a stand-in source for tests and for the
+    scripted policy until mesh annotations are available; not the paper's annotation.
+
+    Two families, each with closing axes across which the object is narrower than
+    ``max_width`` m:
+    - top-down: approach -z through the object's z axis, the grasp point ``depth`` below the
+      top but at least ``finger_reach`` (how far the pads extend beyond the grasp point) above
+      the bottom; closing axis turning about z in ``n_yaw`` steps over 180 degrees;
+    - side: approach horizontal towards the z axis from ``n_yaw`` directions over 360 degrees,
+      closing horizontal, height +z; the grasp point on the axis at mid-height, raised so the
+      pads (half height ``pad_half_height``) clear the support.
+
+    Returns:
+        GraspSet, object frame, scores 1 (top-down) and 0.9 (side).
+    """
+    v = np.asarray(obj.mesh.vertices)
+    top, bottom = float(v[:, 2].max()), float(v[:, 2].min())
+    rots, pos, scores = [], [], []
+    z_top = min(top, max(top - depth, bottom + finger_reach))
+    z_side = max(0.5 * (top + bottom), bottom + pad_half_height + 0.005)
+    up = np.array([0.0, 0.0, 1.0])
+    for k in range(n_yaw):
+        t = np.pi * k / n_yaw
+        closing = np.array([np.cos(t), np.sin(t), 0.0])
+        if np.ptp(v @ closing) <= max_width:
+            approach = -up
+            rots.append(np.stack([approach, closing, np.cross(approach, closing)], axis=1))
+            pos.append([0.0, 0.0, z_top])
+            scores.append(1.0)
+    for k in range(n_yaw):
+        t = 2 * np.pi * k / n_yaw
+        approach = np.array([np.cos(t), np.sin(t), 0.0])
+        closing = np.cross(up, approach)  # so that approach x closing = +z (height up)
+        if np.ptp(v @ closing) <= max_width:
+            rots.append(np.stack([approach, closing, up], axis=1))
+            pos.append([0.0, 0.0, z_side])
+            scores.append(0.9)
+    if not rots:
+        return GraspSet.empty()
+    return GraspSet.from_matrices(np.array(rots), np.array(pos), np.array(scores))
+
+
+def annotate_pool(pool: int | None = None, workers: int = 1) -> dict:
+    """Fill the annotation cache for every library instance scenes can draw.
+
+    Args:
+        pool: instances per kind (default SceneConfig().object_pool).
+        workers: processes.
+
+    Returns:
+        dict (kind, index) -> number of grasps (or the error text when annotation failed).
+    """
+    from gamma.sim.scenes.generator import SceneConfig
+    from gamma.sim.scenes.objects import OBJECT_KINDS
+
+    n = SceneConfig().object_pool if pool is None else pool
+    jobs = [(k, i) for k in OBJECT_KINDS for i in range(n)]
+    if workers <= 1:
+        return dict(zip(jobs, map(_annotate_instance, jobs)))
+    import multiprocessing as mp
+
+    with mp.get_context("forkserver").Pool(workers) as p:
+        return dict(zip(jobs, p.map(_annotate_instance, jobs, chunksize=1)))
+
+
+def _annotate_instance(job):
+    from gamma.sim.scenes.objects import library_object
+
+    kind, index = job
+    parts, mass = library_object(kind, index)
+    obj = SceneObject(f"{kind}{index}", kind, parts, np.zeros(3), np.array([1.0, 0, 0, 0]),
+                      mass, instance=index)
+    try:
+        g = mesh_annotation_source(obj)
+    except Exception as err:  # reported per instance, not fatal for the others
+        return f"{type(err).__name__}: {err}"
+    return -1 if g is None else len(g)
+
+
+if __name__ == "__main__":
+    import sys
+    import time
+
+    t0 = time.perf_counter()
+    result = annotate_pool(workers=int(sys.argv[1]) if len(sys.argv) > 1 else 1)
+    for key, value in result.items():
+        print(key, value)
+    print(f"{len(result)} instances in {time.perf_counter() - t0:.0f} s")

@@ -1,0 +1,489 @@
+"""The pick task of the paper (Sec. III) on one robot in one generated episode.
+
+``PickSim`` is the plain simulator object (no Gymnasium): ``reset(episode)`` then
+``step(action)`` until the episode ends. The Gymnasium wrapper (gamma.sim.env) and the batched
+environment (gamma.sim.vector) drive it.
+
+Action, a (3 + n_arm + 1,) float array in [-1, 1] (values outside are clipped):
+- ``[0:3]`` base velocity (forward, lateral, yaw rate) as fractions of the robot's
+  max_lin_vel / max_ang_vel, integrated over ``control_dt``; a differential-drive robot
+  (Fetch) ignores the lateral component. The base never passes through walls, receptacles,
+  obstacles or objects: a blocked move is retried sliding along the world x or y axis only,
+  then as a pure rotation, else the base stays; every blocked step counts one collision.
+- ``[3:3+n_arm]`` residual arm joint increments, fractions of max_joint_step, added to the
+  current joint targets and clipped to the joint limits; an arm move that would collide is
+  undone (and counted).
+- ``[-1]`` the gripper switch: > 0 calls the grasp, which ends the episode; the success
+  metrics are measured at that moment, before any motion of that step (as in the paper).
+Episodes also end (truncate) after ``max_steps`` steps, with every success flag False.
+
+Modes:
+- ``"kinematic"`` (default, fast): base and arm joints are written to qpos directly, contacts
+  come from ``mj_collision``; no dynamics. Contacts of the robot with the *target* neither block
+  nor count (the gripper must reach it); objects do not move.
+- ``"physics"``: velocity servos drive the base and position servos the arm (gravity
+  compensated) for ``control_dt`` per step; objects are dynamic and settle at reset. At the grasp
+  call the fingers close, the gripper rises LIFT_HEIGHT by damped least-squares IK and holds
+  for LIFT_HOLD_S, and LiftSR is measured (gamma.eval.metrics.lift_success).
+
+Observations (dict of float32 arrays, world frame unless stated):
+``head_depth``, ``gripper_depth`` (H, W) z-depth in metres (0 = no return);
+``head_intrinsics``, ``gripper_intrinsics`` (3, 3); ``head_camera_pose``,
+``gripper_camera_pose`` (4, 4) ``T_world_camera`` of the OpenCV optical frames (for
+gamma.geometry.camera.depth_to_world_points); ``arm_joints`` (n_arm,) rad; ``goal_base`` (3,)
+p_goal in the base frame (x forward, z up, origin on the floor under the base joint);
+``goal_gripper`` (3,) p_goal in the grasp frame; ``gripper_pose`` (4, 4) ``T_world_grasp``.
+Privileged data (object names, target pose, annotated grasps, contacts) is only in ``info``.
+
+Reward: the sparse terms of the paper's Sec. V-B, ``-slack_penalty`` per step and
+``success_reward`` when the grasp call meets GraspSR; the observe-to-grasp shaping lives in
+the rewards package and is computed from ``info``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from gamma.eval import metrics
+from gamma.geometry.rotations import matrix_to_quat
+from gamma.sim.depth import DepthConfig, make_cameras
+from gamma.sim.ik import dls_step
+from gamma.sim.model import PHYSICS_TIMESTEP, build_model
+from gamma.sim.robots.base import RobotSpec
+from gamma.sim.scenes.types import Episode
+from gamma.sim.tasks.grasps import GraspSource, mesh_annotation_source, world_grasps
+
+MODES = ("kinematic", "physics")
+#: Penetration beyond which a contact counts as a collision, m (MuJoCo contacts start at the
+#: geom margins, so tiny positive and negative distances are normal touching).
+PENETRATION_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class PickConfig:
+    """Task settings.
+
+    Attributes:
+        mode: ``"kinematic"`` (fast default) or ``"physics"``.
+        max_steps: step limit per episode (issue default 300; the paper's code uses 300 for
+            B1Z1 and 150 for Fetch).
+        control_dt: simulated time per step, s.
+        depth: resolution and range of both depth cameras.
+        gaze_max_distance: GazeSR distance threshold, m.
+        gaze_max_angle_deg: GazeSR angle threshold, degrees.
+        grasp_max_distance: GraspSR distance threshold, m.
+        grasp_max_angle_deg: GraspSR angle threshold, degrees.
+        grasp_symmetric: GraspSR honours the parallel-jaw half-turn symmetry about approach.
+        success_reward: reward of a successful grasp call (paper: r_success = 10).
+        slack_penalty: reward subtracted every step (paper: r_slack = 1e-2).
+        settle_s: physics mode: objects settle this long at reset, s.
+        close_s: physics mode: time to close the fingers at the grasp call, s.
+        lift_height: physics mode: how far the gripper rises, m.
+        lift_s: physics mode: duration of the rise, s.
+        hold_s: physics mode: hold time after the rise, s.
+        lift_min_gain: LiftSR: least object height gain through the hold, m.
+        grasps_in_info: put the target's world-frame annotated grasps in ``info`` at reset.
+    """
+
+    mode: str = "kinematic"
+    max_steps: int = 300
+    control_dt: float = 0.1
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    gaze_max_distance: float = metrics.GAZE_MAX_DISTANCE
+    gaze_max_angle_deg: float = metrics.GAZE_MAX_ANGLE_DEG
+    grasp_max_distance: float = metrics.GRASP_MAX_DISTANCE
+    grasp_max_angle_deg: float = metrics.GRASP_MAX_ANGLE_DEG
+    grasp_symmetric: bool = True
+    success_reward: float = 10.0
+    slack_penalty: float = 1e-2
+    settle_s: float = 0.3
+    close_s: float = 0.5
+    lift_height: float = metrics.LIFT_HEIGHT
+    lift_s: float = 1.0
+    hold_s: float = metrics.LIFT_HOLD_S
+    lift_min_gain: float = metrics.LIFT_MIN_GAIN
+    grasps_in_info: bool = False
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
+        if self.max_steps <= 0:
+            raise ValueError(f"max_steps: must be positive, got {self.max_steps}")
+        if self.control_dt <= 0:
+            raise ValueError(f"control_dt: must be positive, got {self.control_dt}")
+
+
+def _yaw_rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class PickSim:
+    """One robot in one episode at a time.
+
+    Args:
+        robot: the robot.
+        config: task settings.
+        grasp_source: object-frame grasp annotations (default: gamma.perception.annotation).
+
+    Attributes:
+        action_dim: 3 + n_arm + 1.
+        model, data, index: the current episode's MuJoCo model, data and ModelIndex.
+        episode: the current Episode.
+    """
+
+    def __init__(self, robot: RobotSpec, config: PickConfig | None = None,
+                 grasp_source: GraspSource = mesh_annotation_source):
+        self.robot = robot
+        self.config = config or PickConfig()
+        self.grasp_source = grasp_source
+        self.action_dim = 3 + robot.n_arm + 1
+        self._lo = np.asarray(robot.arm_lower)
+        self._hi = np.asarray(robot.arm_upper)
+        self.episode: Episode | None = None
+        self.model = self.data = self.index = None
+
+    # -- episode ------------------------------------------------------------------------------
+
+    def reset(self, episode: Episode) -> tuple[dict, dict]:
+        """Build the episode's model, place the robot at its start, return (obs, info)."""
+        if episode.robot != self.robot.name:
+            raise ValueError(f"episode: generated for robot {episode.robot!r}, "
+                             f"this sim runs {self.robot.name!r}")
+        self.episode = episode
+        self.model, self.index = build_model(self.robot, episode)
+        self.data = mujoco.MjData(self.model)
+        m, d, ix = self.model, self.data, self.index
+        d.qpos[ix.base_qpos] = episode.start
+        d.qpos[ix.arm_qpos] = self.robot.arm_home
+        d.qpos[ix.fixed_qpos] = ix.fixed_values
+        d.qpos[ix.finger_qpos] = self.robot.finger_open
+        self._arm_target = np.array(self.robot.arm_home, dtype=np.float64)
+        self.head, self.gripper = make_cameras(m, [
+            (ix.head_cam, self.robot.head_camera.fovy_deg, ix.head_exclude),
+            (ix.gripper_cam, self.robot.gripper_camera.fovy_deg, ix.gripper_exclude)],
+            self.config.depth)
+        self._raster = self.config.depth.backend == "raster"
+        self._target_geoms = ix.object_geom_owner == episode.target
+        self._blocking = ix.static_geom | ((ix.object_geom_owner >= 0) & ~self._target_geoms)
+        self.steps = 0
+        self.collisions = 0
+        self.path_length = 0.0
+        self._grasps = None
+        self._grasps_done = False
+        self.done = False
+        if self.config.mode == "physics":
+            self._set_ctrl(np.zeros(3))
+            mujoco.mj_forward(m, d)
+            for _ in range(round(self.config.settle_s / PHYSICS_TIMESTEP)):
+                mujoco.mj_step(m, d)
+        self._forward()
+        self._start_collision = self._colliding()
+        info = self._info()
+        if self.config.grasps_in_info:
+            info["target_grasps"] = self.target_grasps()
+        return self._obs(), info
+
+    def target_grasps(self):
+        """World-frame annotated grasps of the target at its current pose (GraspSet or None)."""
+        if not self._grasps_done:
+            obj = self.episode.target_object
+            self._grasps = world_grasps(obj, self.grasp_source, self.target_pose())
+            self._grasps_done = True
+        return self._grasps
+
+    # -- state accessors ----------------------------------------------------------------------
+
+    def base_pose(self) -> np.ndarray:
+        """(3,) base (x, y, yaw), world frame, m and rad."""
+        return self.data.qpos[self.index.base_qpos].copy()
+
+    def base_frame(self) -> np.ndarray:
+        """(4, 4) ``T_world_base`` (origin on the floor under the base joint, x forward)."""
+        x, y, yaw = self.base_pose()
+        T = np.eye(4)
+        T[:3, :3] = _yaw_rot(yaw)
+        T[:2, 3] = x, y
+        return T
+
+    def gripper_pose(self) -> np.ndarray:
+        """(4, 4) ``T_world_grasp`` of the end-effector site (GraspNet axes)."""
+        T = np.eye(4)
+        T[:3, :3] = self.data.site_xmat[self.index.ee_site].reshape(3, 3)
+        T[:3, 3] = self.data.site_xpos[self.index.ee_site]
+        return T
+
+    def target_pose(self) -> np.ndarray:
+        """(4, 4) current ``T_world_object`` of the target."""
+        b = self.index.object_body[self.episode.target]
+        T = np.eye(4)
+        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
+        T[:3, 3] = self.data.xpos[b]
+        return T
+
+    def goal(self) -> np.ndarray:
+        """(3,) p_goal, the target's current position, world frame, m."""
+        return self.data.xpos[self.index.object_body[self.episode.target]].copy()
+
+    def arm_joints(self) -> np.ndarray:
+        """(n_arm,) arm joint positions, rad."""
+        return self.data.qpos[self.index.arm_qpos].copy()
+
+    def arm_target(self) -> np.ndarray:
+        """(n_arm,) current arm joint targets (what the residual actions add to), rad."""
+        return self._arm_target.copy()
+
+    def colliding(self) -> bool:
+        """Does the robot now penetrate a wall, receptacle, obstacle or non-target object?"""
+        return self._colliding()
+
+    # -- stepping -----------------------------------------------------------------------------
+
+    def step(self, action) -> tuple[dict, float, bool, bool, dict]:
+        """Advance one control step; returns (obs, reward, terminated, truncated, info)."""
+        if self.done:
+            raise RuntimeError("step: the episode has ended; call reset first")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (self.action_dim,):
+            raise ValueError(f"action: expected shape ({self.action_dim},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action: contains NaN or infinite values")
+        a = np.clip(a, -1.0, 1.0)
+        self.steps += 1
+        reward = -self.config.slack_penalty
+        if a[-1] > 0:
+            flags = self._measure_success()
+            reward += self.config.success_reward * float(flags["grasp_success"])
+            self.done = True
+            info = self._info()
+            info.update(flags, grasp_called=True)
+            return self._obs(), reward, True, False, info
+        before = self.base_pose()
+        if self.config.mode == "kinematic":
+            collided = self._kinematic_step(a)
+        else:
+            collided = self._physics_step(a)
+        self.collisions += int(collided)
+        self.path_length += float(np.hypot(*(self.base_pose()[:2] - before[:2])))
+        truncated = self.steps >= self.config.max_steps
+        info = self._info()
+        info["collided"] = bool(collided)
+        if truncated:
+            self.done = True
+            info.update(self._failed_flags(), grasp_called=False)
+        return self._obs(), reward, False, truncated, info
+
+    def _base_proposal(self, a: np.ndarray) -> np.ndarray:
+        r, dt = self.robot, self.config.control_dt
+        v_fwd = a[0] * r.max_lin_vel
+        v_lat = 0.0 if r.drive == "differential" else a[1] * r.max_lin_vel
+        w = a[2] * r.max_ang_vel
+        x, y, yaw = self.base_pose()
+        mid = yaw + 0.5 * w * dt  # midpoint heading: exact for constant-curvature arcs to O(dt^3)
+        c, s = math.cos(mid), math.sin(mid)
+        return np.array([x + (v_fwd * c - v_lat * s) * dt, y + (v_fwd * s + v_lat * c) * dt,
+                         yaw + w * dt])
+
+    def _kinematic_step(self, a: np.ndarray) -> bool:
+        d, ix = self.data, self.index
+        old_base, old_arm = self.base_pose(), self._arm_target.copy()
+        new_base = self._base_proposal(a)
+        step = np.clip(a[3:3 + self.robot.n_arm], -1, 1) * self.robot.max_joint_step
+        new_arm = np.clip(old_arm + step, self._lo, self._hi)
+        d.qpos[ix.base_qpos] = new_base
+        d.qpos[ix.arm_qpos] = new_arm
+        self._forward()
+        if not self._colliding():
+            self._arm_target = new_arm
+            return False
+        # Resolve base and arm separately: slide the base, then try the arm.
+        d.qpos[ix.arm_qpos] = old_arm
+        candidates = ([new_base[0], new_base[1], new_base[2]],
+                      [new_base[0], old_base[1], new_base[2]],
+                      [old_base[0], new_base[1], new_base[2]],
+                      [old_base[0], old_base[1], new_base[2]], old_base)
+        for cand in candidates:
+            d.qpos[ix.base_qpos] = cand
+            self._forward()
+            if not self._colliding():
+                break
+        d.qpos[ix.arm_qpos] = new_arm
+        self._forward()
+        if self._colliding():
+            d.qpos[ix.arm_qpos] = old_arm
+            self._forward()
+        else:
+            self._arm_target = new_arm
+        return True
+
+    def _set_ctrl(self, base_vel_world: np.ndarray, fingers=None) -> None:
+        d, ix = self.data, self.index
+        d.ctrl[ix.base_ctrl] = base_vel_world
+        d.ctrl[ix.arm_ctrl] = self._arm_target
+        d.ctrl[ix.fixed_ctrl] = ix.fixed_values
+        d.ctrl[ix.finger_ctrl] = self.robot.finger_open if fingers is None else fingers
+
+    def _physics_step(self, a: np.ndarray) -> bool:
+        r, dt = self.robot, self.config.control_dt
+        step = np.clip(a[3:3 + r.n_arm], -1, 1) * r.max_joint_step
+        self._arm_target = np.clip(self._arm_target + step, self._lo, self._hi)
+        yaw = self.base_pose()[2]
+        v_fwd = a[0] * r.max_lin_vel
+        v_lat = 0.0 if r.drive == "differential" else a[1] * r.max_lin_vel
+        c, s = math.cos(yaw), math.sin(yaw)
+        self._set_ctrl(np.array([v_fwd * c - v_lat * s, v_fwd * s + v_lat * c,
+                                 a[2] * r.max_ang_vel]))
+        collided = False
+        for _ in range(max(1, round(dt / PHYSICS_TIMESTEP))):
+            mujoco.mj_step(self.model, self.data)
+            collided = collided or self._colliding()
+        self._forward()
+        return collided
+
+    # -- geometry -----------------------------------------------------------------------------
+
+    def _forward(self) -> None:
+        """Positions, camera poses and contacts of the current qpos (no dynamics)."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+        mujoco.mj_collision(m, d)
+
+    def _robot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 2) geom pairs and (K,) distances of contacts that involve the robot."""
+        n = self.data.ncon
+        if n == 0:
+            return np.zeros((0, 2), int), np.zeros(0)
+        geom = self.data.contact.geom[:n]
+        dist = self.data.contact.dist[:n]
+        rob = self.index.robot_geom[geom]
+        keep = rob[:, 0] ^ rob[:, 1]
+        return geom[keep], dist[keep]
+
+    def _colliding(self) -> bool:
+        """Does the robot penetrate a wall, receptacle, obstacle or non-target object?"""
+        geom, dist = self._robot_contacts()
+        if len(dist) == 0:
+            return False
+        other = np.where(self.index.robot_geom[geom[:, 0]], geom[:, 1], geom[:, 0])
+        return bool(np.any(self._blocking[other] & (dist < -PENETRATION_TOL)))
+
+    def _target_in_gripper_contact(self) -> bool:
+        n = self.data.ncon
+        if n == 0:
+            return False
+        geom = self.data.contact.geom[:n]
+        bodies = self.model.geom_bodyid[geom]
+        grip = np.isin(bodies, self.index.gripper_bodies)
+        tgt = self._target_geoms[geom]
+        return bool(np.any((grip[:, 0] & tgt[:, 1]) | (grip[:, 1] & tgt[:, 0])))
+
+    # -- success ------------------------------------------------------------------------------
+
+    def _failed_flags(self) -> dict:
+        flags = {"gaze_success": False, "grasp_success": False}
+        if self.config.mode == "physics":
+            flags["lift_success"] = False
+        flags["grasps_available"] = self._grasps is not None if self._grasps_done else None
+        return flags
+
+    def _measure_success(self) -> dict:
+        cfg = self.config
+        cam = self.gripper.pose(self.data)
+        goal = self.goal()
+        gaze = metrics.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
+                                    cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
+        grasps = self.target_grasps()
+        T = self.gripper_pose()
+        if grasps is None or len(grasps) == 0:
+            grasp = False
+        else:
+            grasp = metrics.grasp_success(
+                T[None, :3, 3], matrix_to_quat(T[:3, :3])[None], grasps.positions[None],
+                grasps.quaternions[None], max_distance=cfg.grasp_max_distance,
+                max_angle_deg=cfg.grasp_max_angle_deg, symmetric=cfg.grasp_symmetric)[0]
+        flags = {"gaze_success": bool(gaze), "grasp_success": bool(grasp),
+                 "grasps_available": grasps is not None}
+        if cfg.mode == "physics":
+            flags["lift_success"] = self._lift_check()
+        return flags
+
+    def _lift_check(self) -> bool:
+        """Close, rise lift_height by IK, hold; LiftSR over the hold window."""
+        m, d, ix, cfg = self.model, self.data, self.index, self.config
+        z0 = self.goal()[2]
+        hold_ctrl = np.zeros(3)
+        closed = np.asarray(self.robot.finger_closed)
+        for _ in range(round(cfg.close_s / PHYSICS_TIMESTEP)):
+            self._set_ctrl(hold_ctrl, closed)
+            mujoco.mj_step(m, d)
+        mujoco.mj_kinematics(m, d)
+        start = self.gripper_pose()
+        n_lift = max(1, round(cfg.lift_s / PHYSICS_TIMESTEP))
+        sub = 10  # IK update every 10 physics steps (50 Hz)
+        for i in range(0, n_lift, sub):
+            frac = min(1.0, (i + sub) / n_lift)
+            target = start[:3, 3] + np.array([0.0, 0.0, cfg.lift_height * frac])
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            dq = dls_step(m, d, ix.ee_site, ix.arm_dof, target, start[:3, :3])
+            self._arm_target = np.clip(d.qpos[ix.arm_qpos] + dq, self._lo, self._hi)
+            for _ in range(sub):
+                self._set_ctrl(hold_ctrl, closed)
+                mujoco.mj_step(m, d)
+        gains, contact = [], []
+        n_hold = round(cfg.hold_s / PHYSICS_TIMESTEP)
+        for i in range(n_hold):
+            mujoco.mj_step(m, d)
+            if i % 25 == 24:
+                gains.append(self.goal()[2] - z0)
+                contact.append(self._target_in_gripper_contact())
+        self._forward()
+        return bool(metrics.lift_success(np.array([gains]), np.array([contact]),
+                                         cfg.lift_min_gain)[0])
+
+    # -- observation --------------------------------------------------------------------------
+
+    def _obs(self) -> dict:
+        d = self.data
+        T_grip = self.gripper_pose()
+        goal = self.goal()
+        T_base = self.base_frame()
+        goal_base = T_base[:3, :3].T @ (goal - T_base[:3, 3])
+        goal_grip = T_grip[:3, :3].T @ (goal - T_grip[:3, 3])
+        f32 = np.float32
+        return {
+            "head_depth": self.head.render(d),
+            "gripper_depth": (self.gripper.render(d, update=False) if self._raster
+                              else self.gripper.render(d)),
+            "head_intrinsics": self.head.K.astype(f32),
+            "gripper_intrinsics": self.gripper.K.astype(f32),
+            "head_camera_pose": self.head.pose(d).astype(f32),
+            "gripper_camera_pose": self.gripper.pose(d).astype(f32),
+            "arm_joints": self.arm_joints().astype(f32),
+            "goal_base": goal_base.astype(f32),
+            "goal_gripper": goal_grip.astype(f32),
+            "gripper_pose": T_grip.astype(f32),
+        }
+
+    def _info(self) -> dict:
+        ep = self.episode
+        return {
+            "seed": ep.seed,
+            "cluttered": ep.cluttered,
+            "target_name": ep.target_object.name,
+            "target_kind": ep.target_object.kind,
+            "target_pose": self.target_pose(),
+            "base_pose": self.base_pose(),
+            "steps": self.steps,
+            "collisions": self.collisions,
+            "path_length": self.path_length,
+            "start_in_collision": self._start_collision,
+            "object_names": tuple(o.name for o in ep.objects),
+            "robot_contacts": len(self._robot_contacts()[1]),
+            "target_in_gripper_contact": self._target_in_gripper_contact(),
+        }

@@ -1,0 +1,257 @@
+"""A batched pick environment: E PickSims stepped together with (E, ...) arrays.
+
+The environments are split over worker processes (default: one per CPU core); observations,
+actions, rewards and episode statistics live in one shared-memory block, so a step moves no
+arrays through pipes, only a one-word command. ``num_workers=0`` runs everything in the calling
+process (deterministic and easy to debug; the results are the same).
+
+Episodes reset automatically: when environment i ends (grasp call or step limit), ``step``
+returns the ended episode's reward, flags and statistics at index i, and the *first observation
+of the next episode* in ``obs[...][i]``. ``reset(mask=...)`` restarts only the masked
+environments (partial reset). Environment i draws its training seeds from its own generator,
+seeded by ``(seed, i)``, so results do not depend on the number of workers.
+
+Workers start with the ``forkserver`` method (no fork of a process that may hold threads), so
+a script that creates a BatchedPickEnv with workers needs the usual
+``if __name__ == "__main__":`` guard.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import os
+from dataclasses import dataclass
+from multiprocessing import shared_memory
+
+import numpy as np
+
+from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_episode
+from gamma.sim.robots import get_robot
+from gamma.sim.tasks.grasps import mesh_annotation_source
+from gamma.sim.tasks.pick import PickConfig, PickSim
+
+#: Per-environment statistics returned by ``step`` (float64 arrays (E,); flags are 0/1, and
+#: ``lift_success`` is NaN in kinematic mode).
+INFO_KEYS = ("steps", "collisions", "path_length", "gaze_success", "grasp_success",
+             "lift_success", "grasps_available", "grasp_called", "collided", "seed")
+
+
+@dataclass(frozen=True)
+class _Layout:
+    fields: dict  # name -> (shape, dtype, offset)
+    nbytes: int
+
+
+def _layout(num_envs: int, robot_name: str, config: PickConfig) -> _Layout:
+    r = get_robot(robot_name)
+    h, w = config.depth.height, config.depth.width
+    a = 3 + r.n_arm + 1
+    spec = {
+        "head_depth": ((h, w), np.float32), "gripper_depth": ((h, w), np.float32),
+        "head_intrinsics": ((3, 3), np.float32), "gripper_intrinsics": ((3, 3), np.float32),
+        "head_camera_pose": ((4, 4), np.float32), "gripper_camera_pose": ((4, 4), np.float32),
+        "arm_joints": ((r.n_arm,), np.float32), "goal_base": ((3,), np.float32),
+        "goal_gripper": ((3,), np.float32), "gripper_pose": ((4, 4), np.float32),
+        "_action": ((a,), np.float32), "_reward": ((), np.float64),
+        "_terminated": ((), np.bool_), "_truncated": ((), np.bool_), "_reset": ((), np.bool_),
+        **{f"_info_{k}": ((), np.float64) for k in INFO_KEYS},
+    }
+    fields, off = {}, 0
+    for name, (shape, dtype) in spec.items():
+        full = (num_envs, *shape)
+        fields[name] = (full, np.dtype(dtype), off)
+        off += int(np.prod(full)) * np.dtype(dtype).itemsize
+        off = (off + 63) // 64 * 64
+    return _Layout(fields, off)
+
+
+def _views(buf, layout: _Layout) -> dict:
+    return {k: np.ndarray(shape, dtype, buffer=buf, offset=off)
+            for k, (shape, dtype, off) in layout.fields.items()}
+
+
+class _Worker:
+    """The environments [lo, hi) and their writers into the shared arrays."""
+
+    def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views):
+        self.lo, self.hi, self.v = lo, hi, views
+        self.robot_name, self.cluttered = robot_name, cluttered
+        robot = get_robot(robot_name)
+        self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
+        self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
+                     for i in range(lo, hi)]
+
+    def _write_obs(self, i, obs):
+        for k, val in obs.items():
+            self.v[k][i] = val
+
+    def _reset_one(self, j):
+        seed = int(self.rngs[j].integers(TRAIN_SEED_LIMIT))
+        obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
+        self._write_obs(self.lo + j, obs)
+
+    def reset(self):
+        for j in range(self.hi - self.lo):
+            if self.v["_reset"][self.lo + j]:
+                self._reset_one(j)
+
+    def step(self):
+        v = self.v
+        for j, sim in enumerate(self.sims):
+            i = self.lo + j
+            obs, rew, term, trunc, info = sim.step(v["_action"][i])
+            v["_reward"][i], v["_terminated"][i], v["_truncated"][i] = rew, term, trunc
+            for k in INFO_KEYS:
+                val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
+                v[f"_info_{k}"][i] = np.nan if val is None else float(val)
+            if term or trunc:
+                self._reset_one(j)
+            else:
+                self._write_obs(i, obs)
+
+
+def _worker_main(conn, shm_name, layout, args):
+    shm = shared_memory.SharedMemory(name=shm_name)
+    worker = None
+    try:
+        worker = _Worker(*args, views=_views(shm.buf, layout))
+        conn.send("ready")
+        while True:
+            cmd = conn.recv()
+            if cmd == "close":
+                break
+            try:
+                getattr(worker, cmd)()
+                conn.send(None)
+            except Exception as err:  # report to the parent instead of dying silently
+                conn.send(repr(err))
+    finally:
+        worker = None  # drop the array views before closing the block
+        shm.close()
+
+
+class BatchedPickEnv:
+    """E pick environments stepped in one call.
+
+    Args:
+        num_envs: E.
+        robot: ``"fetch"`` or ``"b1z1"``.
+        cluttered: training episode kind.
+        config: task settings (PickConfig()).
+        num_workers: worker processes (default: os.cpu_count()); 0 = in-process.
+        seed: base seed of the per-environment episode generators.
+        grasp_source: object-frame grasp annotations (must be picklable with workers).
+
+    Attributes:
+        action_dim: A = 3 + n_arm + 1.
+        obs: dict name -> (E, ...) float32 arrays (views into shared memory, overwritten by
+            each call; copy what you keep).
+    """
+
+    def __init__(self, num_envs: int, robot: str = "fetch", cluttered: bool = False,
+                 config: PickConfig | None = None, num_workers: int | None = None,
+                 seed: int = 0, grasp_source=mesh_annotation_source):
+        if num_envs <= 0:
+            raise ValueError(f"num_envs: must be positive, got {num_envs}")
+        config = config or PickConfig()
+        workers = os.cpu_count() if num_workers is None else num_workers
+        if workers < 0:
+            raise ValueError(f"num_workers: must be >= 0, got {num_workers}")
+        self.num_envs, self.robot, self.config = num_envs, robot, config
+        self.action_dim = 3 + get_robot(robot).n_arm + 1
+        self._layout = _layout(num_envs, robot, config)
+        self._shm = shared_memory.SharedMemory(create=True, size=self._layout.nbytes)
+        self._v = _views(self._shm.buf, self._layout)
+        self.obs = {k: a for k, a in self._v.items() if not k.startswith("_")}
+        self._procs, self._conns, self._local = [], [], None
+        bounds = np.linspace(0, num_envs, min(workers, num_envs) + 1).astype(int)
+        if workers == 0:
+            self._local = _Worker(0, num_envs, robot, cluttered, config, seed, grasp_source,
+                                  self._v)
+        else:
+            ctx = mp.get_context("forkserver")
+            for lo, hi in itertools.pairwise(bounds):
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=_worker_main, daemon=True, args=(
+                    child, self._shm.name, self._layout,
+                    (int(lo), int(hi), robot, cluttered, config, seed, grasp_source)))
+                p.start()
+                self._procs.append(p)
+                self._conns.append(parent)
+            for c in self._conns:
+                if c.recv() != "ready":
+                    raise RuntimeError("a worker failed to start")
+
+    def _call(self, cmd: str) -> None:
+        if self._local is not None:
+            getattr(self._local, cmd)()
+            return
+        for c in self._conns:
+            c.send(cmd)
+        errors = [c.recv() for c in self._conns]
+        errors = [e for e in errors if e is not None]
+        if errors:
+            raise RuntimeError(f"worker error during {cmd}: {errors[0]}")
+
+    def reset(self, mask=None) -> dict:
+        """Start new episodes where ``mask`` (E,) bool is True (all when None); returns obs."""
+        m = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
+        if m.shape != (self.num_envs,):
+            raise ValueError(f"mask: expected shape ({self.num_envs},), got {m.shape}")
+        self._v["_reset"][:] = m
+        self._call("reset")
+        return self.obs
+
+    def step(self, actions) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Step every environment.
+
+        Args:
+            actions: (E, A) actions in [-1, 1].
+
+        Returns:
+            obs: dict of (E, ...) arrays (next episode's first observation where done).
+            reward: (E,) float64.
+            terminated: (E,) bool (grasp called).
+            truncated: (E,) bool (step limit).
+            info: dict INFO_KEYS -> (E,) float64 statistics of the step / ended episode.
+        """
+        a = np.asarray(actions, dtype=np.float32)
+        if a.shape != (self.num_envs, self.action_dim):
+            raise ValueError(f"actions: expected shape ({self.num_envs}, {self.action_dim}), "
+                             f"got {a.shape}")
+        self._v["_action"][:] = a
+        self._call("step")
+        info = {k: self._v[f"_info_{k}"].copy() for k in INFO_KEYS}
+        return (self.obs, self._v["_reward"].copy(), self._v["_terminated"].copy(),
+                self._v["_truncated"].copy(), info)
+
+    def close(self) -> None:
+        """Stop the workers and free the shared memory."""
+        for c in self._conns:
+            try:
+                c.send("close")
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+        self._procs, self._conns, self._local = [], [], None
+        if self._shm is not None:
+            self._v = self.obs = None
+            self._shm.close()
+            self._shm.unlink()
+            self._shm = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass

@@ -1,0 +1,93 @@
+"""Depth cameras: rasteriser vs MuJoCo ray casting, analytic planes, back-projection."""
+
+import importlib.util
+
+import mujoco
+import numpy as np
+import pytest
+
+from gamma.geometry.camera import OPENGL_TO_OPENCV, depth_to_world_points
+from gamma.sim.depth import DepthCamera, DepthConfig, make_cameras
+from gamma.sim.robots import get_robot
+from gamma.sim.scenes.generator import generate_episode
+from gamma.sim.tasks.pick import PickConfig, PickSim
+
+WALL_XML = """<mujoco><worldbody>
+<geom type="box" size="0.05 3 3" pos="2.05 0 0"/>
+<geom type="sphere" size="0.3" pos="1.0 0.0 0.0"/>
+<camera name="c" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="60"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("backend", ["raster", "raycast"])
+def test_plane_reads_constant_z_depth_and_backprojects_onto_it(backend):
+    """A camera looking along +x at a wall 2 m away: every wall pixel reads z = 2 (z-depth,
+    not ray length), and back-projection puts the points on the wall plane x = 2."""
+    model = mujoco.MjModel.from_xml_string(WALL_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cfg = DepthConfig(width=40, height=30, backend=backend)
+    (cam,) = make_cameras(model, [(0, 60.0, -1)], cfg)
+    depth = cam.render(data)
+    assert depth.shape == (30, 40) and depth.dtype == np.float32
+    pose = cam.pose(data)
+    np.testing.assert_allclose(pose[:3, 2], [1, 0, 0], atol=1e-9)  # optical axis = +x
+    pts, valid = depth_to_world_points(depth, cam.K, pose)
+    wall = np.abs(pts[:, 0] - 2.0) < 1e-4
+    # the raster sphere is an inscribed icosphere (1.3 mm sagitta at r = 0.3 m)
+    sphere = np.abs(np.linalg.norm(pts - [1.0, 0, 0], axis=1) - 0.3) < 2e-3
+    assert valid.all() and np.all(wall | sphere) and wall.sum() > 0.5 * len(pts)
+    assert sphere.sum() > 20
+    flat = depth.ravel()[valid.ravel()][wall]
+    np.testing.assert_allclose(flat, 2.0, atol=1e-5)
+
+
+def test_max_depth_reads_zero():
+    model = mujoco.MjModel.from_xml_string(WALL_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for backend in ("raster", "raycast"):
+        (cam,) = make_cameras(model, [(0, 60.0, -1)], DepthConfig(8, 8, 1.5, backend=backend))
+        depth = cam.render(data)
+        assert (depth == 0).any() and np.all((depth == 0) | (depth < 1.5))
+
+
+@pytest.mark.parametrize("name", ["b1z1", "fetch"])
+def test_raster_matches_raycast_in_generated_scenes(name):
+    if name == "fetch" and importlib.util.find_spec("gymnasium_robotics") is None:
+        pytest.skip("gymnasium-robotics (Fetch assets) not installed")
+    robot = get_robot(name)
+    sim = PickSim(robot, PickConfig())
+    sim.reset(generate_episode(5, name, robot.base_radius, True))
+    rng = np.random.default_rng(0)
+    ix = sim.index
+    ray = [DepthCamera(sim.model, ix.head_cam, robot.head_camera.fovy_deg, ix.head_exclude,
+                       DepthConfig()),
+           DepthCamera(sim.model, ix.gripper_cam, robot.gripper_camera.fovy_deg,
+                       ix.gripper_exclude, DepthConfig())]
+    for _ in range(3):
+        a = rng.uniform(-1, 1, sim.action_dim)
+        a[-1] = -1
+        for _ in range(4):
+            obs = sim.step(a)[0]
+        for key, rc in zip(("head_depth", "gripper_depth"), ray):
+            z_r, z_c = obs[key], rc.render(sim.data)
+            assert np.mean((z_r > 0) == (z_c > 0)) > 0.995
+            both = (z_r > 0) & (z_c > 0)
+            err = np.abs(z_r - z_c)[both]
+            # planar surfaces agree exactly; cylinders differ by their tessellation and a few
+            # pixels on silhouette edges may take the other surface
+            assert np.mean(err < 1e-3) > 0.97
+            assert np.median(err) < 1e-5
+
+
+def test_camera_pose_matches_mujoco_convention():
+    model = mujoco.MjModel.from_xml_string(WALL_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    (cam,) = make_cameras(model, [(0, 60.0, -1)], DepthConfig())
+    T_gl = np.eye(4)
+    T_gl[:3, :3] = data.cam_xmat[0].reshape(3, 3)
+    np.testing.assert_allclose(cam.pose(data), T_gl @ OPENGL_TO_OPENCV)
+    with pytest.raises(ValueError, match="backend"):
+        DepthConfig(backend="egl")

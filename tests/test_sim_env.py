@@ -1,0 +1,96 @@
+"""Gymnasium registration, env_checker, and the batched environment."""
+
+import importlib.util
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gamma.sim  # noqa: F401  (registers the ids)
+from gamma.sim.tasks.pick import PickConfig
+from gamma.sim.vector import BatchedPickEnv
+
+IDS = ["gamma/Pick-B1Z1-v0"]
+if importlib.util.find_spec("gymnasium_robotics") is not None:
+    IDS.append("gamma/Pick-Fetch-v0")
+
+
+def _no_grasps(obj):
+    return None
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env(env_id):
+    env = gym.make(env_id, cluttered=True, grasp_source=_no_grasps)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
+def test_kwargs_and_eval_episodes():
+    env = gym.make("gamma/Pick-B1Z1-v0", width=32, height=24, max_steps=3,
+                   grasp_source=_no_grasps, render_mode="rgb_array")
+    obs, info = env.reset(options={"eval": ("cluttered", 4)})
+    assert obs["head_depth"].shape == (24, 32) and info["cluttered"]
+    assert info["seed"] == 2_100_000_004
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    for _ in range(3):
+        *_, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert trunc
+    # training episodes never come from the evaluation seeds
+    env.reset(seed=0)
+    assert env.unwrapped.sim.episode.seed < 1_000_000_000
+
+
+def _rollout(num_workers, steps=6):
+    env = BatchedPickEnv(3, "b1z1", cluttered=False, num_workers=num_workers, seed=5,
+                         grasp_source=_no_grasps, config=PickConfig(max_steps=4))
+    try:
+        obs = {k: v.copy() for k, v in env.reset().items()}
+        rng = np.random.default_rng(0)
+        out = []
+        for t in range(steps):
+            a = rng.uniform(-1, 1, (3, env.action_dim))
+            a[:, -1] = -1.0
+            a[0, -1] = 1.0 if t == 1 else -1.0  # env 0 calls the grasp at step 1
+            step = env.step(a)
+            out.append(({k: v.copy() for k, v in step[0].items()}, *step[1:]))
+        return obs, out
+    finally:
+        env.close()
+
+
+def test_batched_env_autoreset_and_workers_agree():
+    obs0, local = _rollout(0)
+    assert obs0["head_depth"].shape == (3, 64, 64)
+    term, info = local[1][2], local[1][4]
+    assert term.tolist() == [True, False, False] and info["grasp_called"][0] == 1
+    assert info["steps"][0] == 2 and np.isnan(info["lift_success"][0])  # kinematic: no LiftSR
+    # env 0 restarted: its next step is step 1 of a new episode
+    assert local[2][4]["steps"][0] == 1
+    # step limit 4: envs 1 and 2 truncate at step 4
+    assert local[3][3].tolist() == [False, True, True]
+    _, workers = _rollout(2)
+    for (oa, ra, ta, _, _), (ob, rb, tb, _, _) in zip(local, workers):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        np.testing.assert_array_equal(ra, rb)
+        np.testing.assert_array_equal(ta, tb)
+
+
+def test_partial_reset():
+    env = BatchedPickEnv(2, "b1z1", num_workers=0, seed=1, grasp_source=_no_grasps)
+    try:
+        first = env.reset()["goal_base"].copy()
+        again = env.reset(mask=[False, True])["goal_base"]
+        np.testing.assert_array_equal(again[0], first[0])
+        assert not np.allclose(again[1], first[1])
+        with pytest.raises(ValueError, match="mask"):
+            env.reset(mask=[True])
+        with pytest.raises(ValueError, match="actions"):
+            env.step(np.zeros((3, env.action_dim)))
+    finally:
+        env.close()

@@ -1,0 +1,157 @@
+"""PickSim: actions, collisions, episode end, observations, success at the grasp call."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gamma.geometry.camera import depth_to_world_points
+from gamma.grasps import GraspSet
+from gamma.sim.robots import get_robot
+from gamma.sim.scenes.generator import generate_episode
+from gamma.sim.tasks.pick import PickConfig, PickSim
+
+B1Z1 = get_robot("b1z1")
+
+
+def _sim(config=None, source=lambda obj: None, seed=2, robot=B1Z1, cluttered=False):
+    sim = PickSim(robot, config or PickConfig(), grasp_source=source)
+    obs, info = sim.reset(generate_episode(seed, robot.name, robot.base_radius, cluttered))
+    return sim, obs, info
+
+
+def _action(sim, base=(0, 0, 0), arm=None, grip=-1.0):
+    a = np.zeros(sim.action_dim)
+    a[:3] = base
+    if arm is not None:
+        a[3:3 + sim.robot.n_arm] = arm
+    a[-1] = grip
+    return a
+
+
+def test_base_velocity_integration_holonomic():
+    sim, _, info = _sim()
+    assert not info["start_in_collision"]
+    x, y, yaw = sim.base_pose()
+    dt, v = sim.config.control_dt, B1Z1.max_lin_vel
+    _, _, _, _, info = sim.step(_action(sim, base=(0, 0.5, 0)))
+    if not info["collided"]:
+        expected = [x - math.sin(yaw) * 0.5 * v * dt, y + math.cos(yaw) * 0.5 * v * dt, yaw]
+        np.testing.assert_allclose(sim.base_pose(), expected, atol=1e-9)
+    x, y, yaw = sim.base_pose()
+    info = sim.step(_action(sim, base=(0, 0, 1.0)))[4]
+    if not info["collided"]:
+        np.testing.assert_allclose(sim.base_pose(), [x, y, yaw + B1Z1.max_ang_vel * dt])
+
+
+def test_differential_drive_ignores_lateral():
+    import importlib.util
+
+    if importlib.util.find_spec("gymnasium_robotics") is None:
+        pytest.skip("gymnasium-robotics (Fetch assets) not installed")
+    fetch = get_robot("fetch")
+    sim, _, _ = _sim(robot=fetch)
+    before = sim.base_pose()
+    sim.step(_action(sim, base=(0, 1.0, 0)))
+    np.testing.assert_allclose(sim.base_pose(), before, atol=1e-12)
+
+
+def test_arm_increments_are_clipped_per_step_and_to_limits():
+    sim, obs, _ = _sim()
+    q0 = obs["arm_joints"].astype(float)
+    obs = sim.step(_action(sim, arm=np.full(B1Z1.n_arm, 5.0)))[0]  # clipped to 1 step
+    moved = obs["arm_joints"] - q0
+    hi = np.asarray(B1Z1.arm_upper)
+    # each joint moved by max_joint_step, or less where the limit (or a collision) stopped it
+    assert np.all(moved <= B1Z1.max_joint_step + 1e-6)
+    for _ in range(300):
+        obs = sim.step(_action(sim, arm=np.ones(B1Z1.n_arm)))[0]
+        if sim.done:
+            break
+    assert np.all(obs["arm_joints"] <= hi + 1e-6)
+
+
+def test_base_never_passes_through_walls_and_collisions_count():
+    sim, _, _ = _sim()
+    room = sim.episode.room_size
+    collided = 0
+    for _ in range(120):  # drive straight ahead, turning slightly: a wall comes eventually
+        info = sim.step(_action(sim, base=(1.0, 0.0, 0.05)))[4]
+        collided += info["collided"]
+        x, y, _ = sim.base_pose()
+        assert 0 < x < room[0] and 0 < y < room[1]
+        assert not sim.colliding()
+    assert collided > 0 and info["collisions"] == collided
+    assert info["path_length"] > 1.0
+
+
+def test_grasp_call_ends_episode_and_step_limit_truncates():
+    sim, _, _ = _sim(PickConfig(max_steps=5))
+    for _ in range(5):
+        _, r, term, trunc, info = sim.step(_action(sim))
+        assert not term and r == pytest.approx(-0.01)
+    assert trunc and not info["grasp_success"] and not info["grasp_called"]
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.step(_action(sim))
+    sim, _, _ = _sim()
+    _, _, term, trunc, info = sim.step(_action(sim, base=(1, 0, 0), grip=1.0))
+    assert term and not trunc and info["grasp_called"] and info["steps"] == 1
+    assert info["grasps_available"] is False  # this source has no grasps
+
+
+def _source_at(T_world_grasp):
+    """A hand-made grasp source: one grasp at the given world pose, in the object frame."""
+    def source(obj):
+        T_obj = obj.pose
+        T = np.linalg.inv(T_obj) @ T_world_grasp
+        return GraspSet.from_matrices(T[None, :3, :3], T[None, :3, 3], [1.0])
+    return source
+
+
+def test_grasp_success_at_the_call_with_hand_made_grasps():
+    sim, _, _ = _sim()
+    T = sim.gripper_pose()
+    sim2, _, _ = _sim(source=_source_at(T))  # the same episode, a grasp at the gripper pose
+    _, r, _, _, info = sim2.step(_action(sim2, grip=1.0))
+    assert info["grasp_success"] and r == pytest.approx(10.0 - 0.01)
+    T_far = T.copy()
+    T_far[:3, 3] += [0.0, 0.0, 0.12]
+    sim3, _, _ = _sim(source=_source_at(T_far))
+    assert not sim3.step(_action(sim3, grip=1.0))[4]["grasp_success"]
+    # rotated 180 degrees about the approach axis: still the same parallel-jaw grasp
+    T_flip = T @ np.diag([1.0, -1.0, -1.0, 1.0])
+    sim4, _, _ = _sim(source=_source_at(T_flip))
+    assert sim4.step(_action(sim4, grip=1.0))[4]["grasp_success"]
+    sim5, _, _ = _sim(PickConfig(grasp_symmetric=False), source=_source_at(T_flip))
+    assert not sim5.step(_action(sim5, grip=1.0))[4]["grasp_success"]
+
+
+def test_observations_are_consistent():
+    sim, obs, _ = _sim(cluttered=True)
+    goal = sim.goal()
+    x, y, yaw = sim.base_pose()
+    R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+    np.testing.assert_allclose(obs["goal_base"][:2], R.T @ (goal[:2] - [x, y]), atol=1e-5)
+    T = obs["gripper_pose"].astype(float)
+    np.testing.assert_allclose(obs["goal_gripper"], T[:3, :3].T @ (goal - T[:3, 3]), atol=1e-4)
+    for cam in ("head", "gripper"):
+        depth = obs[f"{cam}_depth"]
+        assert depth.shape == (64, 64) and depth.dtype == np.float32 and depth.max() > 0
+        pts, _ = depth_to_world_points(depth, obs[f"{cam}_intrinsics"].astype(float),
+                                       obs[f"{cam}_camera_pose"].astype(float))
+        # back-projected points lie inside the room, on or above the floor
+        room = sim.episode.room_size
+        assert pts[:, 2].min() > -1e-3 and pts[:, 2].max() < 1.5
+        assert np.all(pts[:, :2] > -0.15) and np.all(pts[:, :2] < room + 0.15)
+    assert "target_pose" not in obs  # privileged data stays in info
+
+
+def test_physics_mode_runs_and_objects_rest():
+    sim, obs, _ = _sim(PickConfig(mode="physics", settle_s=0.2), cluttered=True)
+    z0 = sim.goal()[2]
+    for _ in range(3):
+        obs, _, _, _, info = sim.step(_action(sim, base=(0.3, 0.0, 0.2), arm=np.full(6, 0.5)))
+    assert all(np.all(np.isfinite(v)) for v in obs.values())
+    assert abs(sim.goal()[2] - z0) < 0.01  # the target did not fall through its receptacle
+    _, _, term, _, info = sim.step(_action(sim, grip=1.0))
+    assert term and info["lift_success"] is False  # nothing between the fingers
