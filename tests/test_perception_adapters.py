@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from gamma.geometry import look_at
 from gamma.geometry.transforms import invert_pose, transform_points
 from gamma.grasps import GraspSet
 from gamma.perception import GraspDetector
@@ -14,7 +15,6 @@ from gamma.perception.adapters import (
     PoseScoreDetector,
     ReplayDetector,
 )
-from gamma.perception.render import look_at
 
 POSE = look_at([0.4, -0.2, 0.5], [0.0, 0.0, 0.05])
 CLOUD = np.random.default_rng(0).uniform(-0.04, 0.04, size=(200, 3)) + [0, 0, 0.05]

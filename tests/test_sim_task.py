@@ -155,3 +155,20 @@ def test_physics_mode_runs_and_objects_rest():
     assert abs(sim.goal()[2] - z0) < 0.01  # the target did not fall through its receptacle
     _, _, term, _, info = sim.step(_action(sim, grip=1.0))
     assert term and info["lift_success"] is False  # nothing between the fingers
+
+
+def test_clear_of_support_analytic():
+    from gamma.geometry import quat_from_axis_angle
+    from gamma.grasps import GraspSet
+    from gamma.sim.tasks.grasps import clear_of_support
+
+    # top-down grasp (approach -z), closing along x: lowest point is the finger tip
+    down = quat_from_axis_angle([0, 1.0, 0], np.pi / 2)  # body x -> world -z
+    side = np.array([1.0, 0, 0, 0])  # approach +x, closing +y, height +z
+    g = GraspSet([down, side], [[0, 0, 0.05], [0, 0, 0.05]], [1.0, 1.0])
+    keep = clear_of_support(g, 0.0, 0.003, finger_reach=0.02, finger_half_span=0.05,
+                            finger_half_height=0.01)
+    # lowest corners: top-down 0.05 - 0.02 (finger tip) = 0.03; side 0.05 - 0.01 = 0.04
+    assert keep.tolist() == [True, True]
+    low = clear_of_support(g, 0.035, 0.0, 0.02, 0.05, 0.01)
+    assert low.tolist() == [False, True]  # tip at 0.03 < 0.035; side fingers bottom at 0.04

@@ -29,6 +29,7 @@ import numpy as np
 from gamma.geometry.camera import depth_to_world_points, look_at
 from gamma.grasps import GraspSet
 from gamma.sim.scripted import ScriptedConfig, ScriptedPolicy, _wrap
+from gamma.sim.tasks.grasps import clear_of_support
 
 
 @dataclass(frozen=True)
@@ -65,21 +66,6 @@ class SPAConfig:
             raise ValueError(f"SPAConfig.grasps: invalid value {self.grasps!r}")
         if self.n_views < 1 or self.steps_per_view < 1:
             raise ValueError("SPAConfig.n_views, steps_per_view: must be >= 1")
-
-
-def clear_of_support(grasps: GraspSet, support_z: float, margin: float, finger_reach: float,
-                     finger_half_span: float, finger_half_height: float) -> np.ndarray:
-    """(N,) bool: the lowest corner of each grasp's open fingers stays ``margin`` metres above
-    a horizontal support surface at height ``support_z`` (world frame, z up).
-
-    The fingers are boxes reaching ``finger_reach`` past the grasp point along the approach
-    axis, ``finger_half_span`` to each side along the closing axis and ``finger_half_height``
-    along the height axis.
-    """
-    R = grasps.rotations
-    low = (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * finger_reach)
-           - np.abs(R[:, 2, 1]) * finger_half_span - np.abs(R[:, 2, 2]) * finger_half_height)
-    return low > support_z + margin
 
 
 def reach_grasp(goal, camera_position) -> GraspSet:

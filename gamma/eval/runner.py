@@ -82,9 +82,9 @@ class EvalConfig:
 
 def _make_detector(config: EvalConfig, sim, seed: int):
     if config.detector == "oracle":
-        from gamma.baselines.sense_plan_act import clear_of_support
         from gamma.perception.oracle import OracleDetector
         from gamma.sim.scripted import ScriptedConfig
+        from gamma.sim.tasks.grasps import clear_of_support, lowest_point
 
         # The mesh annotations know no support surface: like a real detector's collision
         # check against the scene, the oracle only reports grasps whose fingers clear the
@@ -93,8 +93,7 @@ def _make_detector(config: EvalConfig, sim, seed: int):
         # free space; on the feasible ones it would leave nothing, so the evaluation drops
         # 70% of the visible feasible grasps per call (the fusion benchmark streams drop 30%).
         grasps = sim.target_grasps()
-        mesh, T = sim.episode.target_object.mesh, sim.target_pose()
-        bottom = float((np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3])[:, 2].min())
+        bottom = lowest_point(sim.episode.target_object.mesh, sim.target_pose())
         fingers = ScriptedConfig()
         keep = clear_of_support(grasps, bottom, 0.003, fingers.finger_reach,
                                 fingers.finger_half_span, fingers.finger_half_height)

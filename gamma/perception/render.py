@@ -12,35 +12,15 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from gamma.geometry.camera import depth_to_world_points, intrinsics_from_fov, pixel_rays
+from gamma.geometry.camera import (
+    depth_to_world_points,
+    intrinsics_from_fov,
+    look_at,
+    pixel_rays,
+)
 from gamma.geometry.transforms import check_pose
 
 _CHUNK_ELEMS = 4_000_000  # ray x triangle pairs per matrix product (bounds memory to ~100 MB)
-
-
-def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """The (4, 4) ``T_world_camera`` of an OpenCV camera at ``eye`` looking at ``target``.
-
-    Args:
-        eye: (3,) camera position, world frame, metres.
-        target: (3,) point on the optical axis, world frame.
-        up: (3,) world direction that appears up in the image (must not be parallel to the
-            viewing direction).
-    """
-    eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
-    forward = target - eye
-    if np.linalg.norm(forward) < 1e-9:
-        raise ValueError("eye, target: must differ")
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, up)
-    if np.linalg.norm(right) < 1e-6:
-        raise ValueError("up: must not be parallel to the viewing direction")
-    right /= np.linalg.norm(right)
-    down = np.cross(forward, right)
-    pose = np.eye(4)
-    pose[:3, :3] = np.stack([right, down, forward], axis=1)
-    pose[:3, 3] = eye
-    return pose
 
 
 def render_depth(meshes, K, camera_pose, width: int, height: int, *,

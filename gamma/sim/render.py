@@ -8,24 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from gamma.geometry.camera import intrinsics_from_fov
+from gamma.geometry.camera import intrinsics_from_fov, look_at
 from gamma.sim.raster import RasterCamera, SceneTriangles, shade
 
 #: Size of each panel, pixels.
 PANEL = 240
-
-
-def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """(4, 4) OpenCV camera pose at ``eye`` looking at ``target`` (image up = world +z)."""
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= max(np.linalg.norm(x), 1e-9)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z], axis=1)
-    T[:3, 3] = eye
-    return T
 
 
 def third_person(sim, size: int = PANEL) -> np.ndarray:
@@ -43,7 +30,7 @@ def third_person(sim, size: int = PANEL) -> np.ndarray:
     back = np.array([np.cos(yaw), np.sin(yaw), 0.0])
     side = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
     eye = np.array([x, y, 0.0]) - 1.6 * back + 0.8 * side + np.array([0, 0, 2.0])
-    cam.render_pose(sim.data, _look_at(eye, mid))
+    cam.render_pose(sim.data, look_at(eye, mid))
     return shade(cam.scene, sim.model, cam.idbuf)
 
 

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from gamma.sim.ik import dls_step, rotation_error
+from gamma.sim.tasks.grasps import clear_of_support, lowest_point
 from gamma.sim.tasks.pick import PickSim
 
 
@@ -215,14 +216,9 @@ class ScriptedPolicy:
         """(N,) bool: the lowest finger corner of each grasp stays above the target's bottom
         (its support surface), for fingers of ScriptedConfig.finger_* size."""
         cfg = self.cfg
-        mesh = self.sim.episode.target_object.mesh
-        T = self.sim.target_pose()
-        bottom = float((np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3])[:, 2].min())
-        R = grasps.rotations
-        low = (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * cfg.finger_reach)
-               - np.abs(R[:, 2, 1]) * cfg.finger_half_span
-               - np.abs(R[:, 2, 2]) * cfg.finger_half_height)
-        return low > bottom + 0.003
+        bottom = lowest_point(self.sim.episode.target_object.mesh, self.sim.target_pose())
+        return clear_of_support(grasps, bottom, 0.003, cfg.finger_reach, cfg.finger_half_span,
+                                cfg.finger_half_height)
 
     def _try_grasp(self, T: np.ndarray, yaws):
         """A base pose (one of ``yaws``, a few distances) from which grasp T is reachable:

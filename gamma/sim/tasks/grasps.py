@@ -168,3 +168,25 @@ if __name__ == "__main__":
     for key, value in result.items():
         print(key, value)
     print(f"{len(result)} instances in {time.perf_counter() - t0:.0f} s")
+
+
+def clear_of_support(grasps: GraspSet, support_z: float, margin: float, finger_reach: float,
+                     finger_half_span: float, finger_half_height: float) -> np.ndarray:
+    """(N,) bool: the lowest corner of each grasp's open fingers stays ``margin`` metres above
+    a horizontal support surface at height ``support_z`` (world frame, z up).
+
+    The fingers are boxes reaching ``finger_reach`` past the grasp point along the approach
+    axis, ``finger_half_span`` to each side along the closing axis and ``finger_half_height``
+    along the height axis.
+    """
+    R = grasps.rotations
+    low = (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * finger_reach)
+           - np.abs(R[:, 2, 1]) * finger_half_span - np.abs(R[:, 2, 2]) * finger_half_height)
+    return low > support_z + margin
+
+
+def lowest_point(mesh, pose) -> float:
+    """World height of a mesh's lowest vertex: ``mesh`` in its object frame, ``pose`` (4, 4)
+    ``T_world_object``; for a resting object, the height of its support surface."""
+    T = np.asarray(pose, dtype=np.float64)
+    return float((np.asarray(mesh.vertices) @ T[:3, :3].T + T[:3, 3])[:, 2].min())
