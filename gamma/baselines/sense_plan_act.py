@@ -200,9 +200,25 @@ class SensePlanActPolicy(ScriptedPolicy):
                                 cfg.finger_reach, cfg.finger_half_span, cfg.finger_half_height)
 
     def _candidates(self, graspability) -> GraspSet:
+        """Grasps to plan with, as a GraspSet whose scores are planning priorities: grasps
+        approached from the robot's side of the target first (a grasp from the far side needs
+        a drive around the receptacle), then by score."""
         if self.spa.grasps == "none":
             return reach_grasp(self.sim.goal(), self.sim.gripper.pose(self.sim.data)[:3, 3])
-        return self.pipeline.maps.grasps(0)
+        grasps = self.pipeline.maps.grasps(0)
+        if len(grasps) == 0:
+            return grasps
+        x, y, _ = self.sim.base_pose()
+        goal = self.sim.goal()
+        toward = np.array([goal[0] - x, goal[1] - y])
+        toward /= max(np.linalg.norm(toward), 1e-9)
+        a = grasps.approach
+        horiz = np.linalg.norm(a[:, :2], axis=1)
+        # top-down grasps (small horizontal part) count as facing the robot
+        facing = np.where(horiz < 0.3, 1.0, (a[:, :2] @ toward) / np.maximum(horiz, 1e-9))
+        score = grasps.scores / max(grasps.scores.max(), 1e-9)
+        priority = (facing > 0.5) * 2.0 + score
+        return GraspSet(grasps.quaternions, grasps.positions, priority, widths=grasps.widths)
 
     # -- acting ---------------------------------------------------------------------------------
 
@@ -242,3 +258,4 @@ class SensePlanActPolicy(ScriptedPolicy):
                 return self.act()
             self.phase = "drive"
         return super().act()
+

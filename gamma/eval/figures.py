@@ -57,7 +57,8 @@ def plot_fig6(records: list[dict], path, methods: list[str] | None = None) -> Pa
     axes[1].set(xlabel="step", ylabel="D_gg (Eq. 7)", title="distance to grasping poses")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_lines():
+            ax.legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
