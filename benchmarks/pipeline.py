@@ -83,14 +83,17 @@ def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int) -> dict[s
     # p_goal in the world from the observation (goal in the gripper frame, gripper pose)
     goals = [(o[0]["gripper_pose"] @ np.r_[o[0]["goal_gripper"], 1.0])[:3] for o in obs_per_env]
     pipe.reset(np.arange(E), np.array(goals))
+    calls = 0
     for t in range(steps):
         o = [obs_per_env[e][t] for e in range(E)]
-        pipe.step(np.stack([x["gripper_depth"] for x in o]),
+        calls += pipe.step(np.stack([x["gripper_depth"] for x in o]),
                   np.stack([x["gripper_intrinsics"] for x in o]),
                   np.stack([x["gripper_camera_pose"] for x in o]),
-                  np.stack([x["gripper_pose"] for x in o]))
+                  np.stack([x["gripper_pose"] for x in o])).detected.sum()
     per_step = pipe.time_per_step()
-    return {k: v / E for k, v in per_step.items()}  # seconds per environment step
+    out = {k: v / E for k, v in per_step.items()}  # seconds per environment step
+    out["calls"] = calls
+    return out
 
 
 def main() -> int:
@@ -105,21 +108,24 @@ def main() -> int:
     rows = []
     sim_step = None
     for E in (1, 16):
-        obs, grasps, sim_step_e = rollout(args.robot, E, args.steps, seed=0)
+        obs, grasps, sim_step_e = rollout(args.robot, E, args.steps, seed=1)
         sim_step = sim_step_e if sim_step is None else sim_step
         for det in ("oracle", "antipodal"):
             time_pipeline(det, [o[:12] for o in obs], grasps, 12)  # warm-up (JIT, caches)
             t = time_pipeline(det, obs, grasps, args.steps)
             rows.append((E, det, t, sim_step_e))
     print(f"{'E':>3} {'detector':<10} " + " ".join(f"{k:>12}" for k in
-          ("backproject", "detect", "fuse", "encode", "total")) + f" {'sim step':>10} {'ratio':>6}")
+          ("backproject", "detect", "fuse", "encode", "total")) + f" {'sim step':>10} {'ratio':>6}"
+          f" {'calls':>6}")
     for E, det, t, sim_t in rows:
+        calls = t.pop("calls")
         total = sum(t.values())
         print(f"{E:>3} {det:<10} " + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in
               ("backproject", "detect", "fuse", "encode")) + f" {1e3 * total:>10.3f}ms"
-              f" {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f}")
-    print("\ntimes are per environment step (mean over steps; the detector runs on one step "
-          "in ten); ratio = pipeline / simulator step; target for the oracle: ratio < 1")
+              f" {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f} {calls:>6}")
+    print("\ntimes are per environment step (mean over steps; the detector runs at most on one"
+          " step in ten, when the RoI holds points); calls = detector calls over all"
+          " environments; ratio = pipeline / simulator step; target for the oracle: ratio < 1")
     return 0
 
 
