@@ -14,8 +14,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("gamma.demo", "the main job on the embedded default (the README's first command)"),
     "fusion-demo": ("gamma.fusion.demo", "fuse a synthetic multi-view grasp stream, draw it"),
-    "eval": ("gamma.eval.command", "evaluate methods on the fixed episode sets (Table I, Figs. 5-6)"
-             ),
+    "eval": ("gamma.eval.command", "evaluate methods on the fixed episode sets, Table I"),
     "grasps-demo": ("gamma.perception.demo", "detect grasps on a rendered shape, draw them"),
     "render-episode": ("gamma.sim.render_episode", "run one pick episode, write an image strip"),
 }
