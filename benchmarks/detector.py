@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import statistics
 import time
 
 import numpy as np
 import torch
+from hardware import describe
 
 from gamma.geometry.camera import roi_mask
 from gamma.perception import render, shapes
@@ -38,17 +37,6 @@ from gamma.perception.oracle import OracleConfig, OracleDetector
 from gamma.perception.quality import MeshTruth, grasp_rotation_angle
 
 TOP = 20
-
-
-def hardware() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return (f"{cpu}; {os.cpu_count()} logical cores; Python {platform.python_version()}, "
-            f"torch {torch.__version__}")
 
 
 def scene(mesh, rng):
@@ -306,7 +294,7 @@ def main() -> int:
                         choices=["quality", "speed", "annotation", "oracle"])
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else 5
-    print(f"hardware: {hardware()}")
+    print(f"hardware: {describe('torch')}")
     rng = np.random.default_rng(2024)
     cases = []
     for fam in shapes.FAMILIES:

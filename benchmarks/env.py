@@ -15,28 +15,11 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
-import platform
 import time
 import warnings
 
 import numpy as np
-
-
-def _hardware() -> str:
-    model = "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    import mujoco
-    import numba
-
-    return (f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"mujoco {mujoco.__version__}, numba {numba.__version__}")
+from hardware import describe
 
 
 def _no_grasps(obj):
@@ -139,7 +122,7 @@ def main() -> None:
     robots = ["b1z1"] + (["fetch"] if importlib.util.find_spec("gymnasium_robotics") else [])
     resolutions = [64] if args.quick else [64, 128]
     kin_steps, phys_steps, repeats = (100, 10, 2) if args.quick else (400, 30, 3)
-    print(f"hardware: {_hardware()}")
+    print(f"hardware: {describe('mujoco', 'numba')}")
     print(f"batched env: E={args.envs}, workers={args.workers}, cluttered, random actions, "
           f"median of {repeats} repeats after a warm-up round")
     print(f"{'robot':6} {'mode':9} {'res':>5} {'env steps/s':>12} {'physics-only mj_step/s':>23} "

@@ -12,31 +12,17 @@ map (< 1 MB), and the speed-up over the plain baseline (>= 25x).
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import time
 
 import numpy as np
+from hardware import describe
 
 from gamma.fusion import BatchedGraspFusion, FusionConfig, GraspFusion
 from gamma.fusion.reference import ReferenceGraspFusion
 from gamma.geometry import quat_from_axis_angle, quat_multiply, random_quaternions
 from gamma.grasps import GraspSet
-
-
-def hardware() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    import numba
-
-    return (f"{cpu}; {os.cpu_count()} logical cores; Python {platform.python_version()}, "
-            f"numpy {np.__version__}, numba {numba.__version__}; single-threaded kernels")
 
 
 def make_frames(n_true: int, n_frames: int, per_frame: int, seed: int) -> list[GraspSet]:
@@ -70,7 +56,7 @@ def main() -> int:
     args = parser.parse_args()
     repeats = 3 if args.quick else 7
     cfg = FusionConfig()
-    print(f"hardware: {hardware()}")
+    print(f"hardware: {describe('numpy', 'numba')}; single-threaded kernels")
     print(f"config: {cfg}\n")
 
     frames = make_frames(n_true=1500, n_frames=30, per_frame=200, seed=0)

@@ -11,25 +11,14 @@ Target: with the oracle detector the pipeline costs less than the simulator's st
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 
 import numpy as np
 import torch
+from hardware import describe
 
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
-
-
-def hardware() -> str:
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as fh:
-            cpu = next(line.split(":", 1)[1].strip() for line in fh if "model name" in line)
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}; {os.cpu_count()} logical cores; torch {torch.__version__} (1 thread)"
 
 
 def rollout(robot: str, n_envs: int, steps: int, seed: int):
@@ -102,7 +91,7 @@ def main() -> int:
     parser.add_argument("--robot", default="b1z1")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    print(f"hardware: {hardware()}")
+    print(f"hardware: {describe('torch', 'mujoco')}; torch on 1 thread")
     print(f"robot {args.robot}, cluttered evaluation episodes, {args.steps} steps, detector "
           f"every {PipelineConfig().detect_every} steps\n")
     rows = []
