@@ -290,10 +290,13 @@ def main() -> int:
     global N_SHAPES
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 shapes per family")
+    parser.add_argument("--shapes", type=int, default=5,
+                        help="shapes per family (5 is quick but noisy: a convex view yields "
+                             "only a few grasps; use 30 or more for the convex figure)")
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["quality", "speed", "annotation", "oracle"])
     args = parser.parse_args()
-    N_SHAPES = 2 if args.quick else 5
+    N_SHAPES = 2 if args.quick else args.shapes
     print(f"hardware: {describe('torch')}")
     rng = np.random.default_rng(2024)
     cases = []

@@ -10,7 +10,13 @@ from gamma.geometry.camera import roi_mask
 from gamma.grasps import GraspSet
 from gamma.perception import GraspDetector, render, shapes
 from gamma.perception.candidates import pair_frames, single_view_frames
-from gamma.perception.detector import FULL_CLOUD, AntipodalConfig, AntipodalDetector
+from gamma.perception.collision import OcclusionGrid
+from gamma.perception.detector import (
+    FULL_CLOUD,
+    AntipodalConfig,
+    AntipodalDetector,
+    deep_unseen_wall,
+)
 from gamma.perception.quality import MeshTruth
 
 POSE = render.look_at([0.3, 0.2, 0.35], [0, 0, 0.03])
@@ -58,6 +64,47 @@ def test_bad_inputs_raise():
         AntipodalDetector(AntipodalConfig(depths=(0.1,)))
     with pytest.raises(ValueError, match="normal_orientation"):
         AntipodalConfig(normal_orientation="up")
+    with pytest.raises(ValueError, match="min_planarity"):
+        AntipodalConfig(min_planarity=1.5)
+    with pytest.raises(ValueError, match="hidden_view_max"):
+        AntipodalConfig(hidden_view_max=-0.1)
+    with pytest.raises(ValueError, match="probe_tol"):
+        AntipodalConfig(probe_tol=-0.001)
+
+
+def test_deep_unseen_wall_analytic():
+    # Camera at the origin looking along +z at grasps at z = 1: a closing axis at angle t to
+    # the ray has |cos| = |cos t|.
+    t = np.radians([0.0, 60.0, 80.0, 90.0, 120.0, 0.0])
+    closing = torch.as_tensor(np.c_[np.sin(t), np.zeros(6), np.cos(t)])
+    pos = torch.as_tensor(np.tile([0.0, 0.0, 1.0], (6, 1)))
+    hidden = torch.as_tensor([1, 2, 1, 1, 1, 0])
+    out = deep_unseen_wall(pos, closing, hidden, torch.zeros(3, dtype=torch.float64), 0.3)
+    # cos: 1, 0.5, 0.17, 0, 0.5 (sign ignored); the last has both walls seen.
+    assert out.tolist() == [True, True, False, False, True, False]
+
+
+def test_contact_probe_rejects_hidden_space_beyond_a_contact():
+    # A camera above an observed horizontal patch at z = 0, grasps approaching straight down
+    # with fingertips 5 mm under the patch: within the fingers' occlusion tolerance (1 cm),
+    # so the fingers pass, but beyond the probes' (3 mm): with probes the grasp is dropped.
+    # Tips 2 mm above the patch pass either way.
+    det = AntipodalDetector(AntipodalConfig(dtype="float64"))
+    g = np.arange(-0.05, 0.05, 0.002)
+    a, b = np.meshgrid(g, g)
+    patch = torch.as_tensor(np.c_[a.ravel(), b.ravel(), np.zeros(a.size)])
+    pose = torch.as_tensor(render.look_at([0.0, 0.0, 0.5], [0.0, 0.0, 0.0], up=[0, 1, 0]))
+    grid = OcclusionGrid(patch, pose, 0.002 / 0.5)
+    # Columns approach (down), closing (x), height (y).
+    rot = torch.as_tensor([[0.0, 1, 0], [0, 0, -1], [-1, 0, 0]], dtype=torch.float64)
+    rots = rot.expand(2, 3, 3)
+    pos = torch.as_tensor([[0.0, 0.0, 0.005], [0.0, 0.0, 0.012]], dtype=torch.float64)
+    widths = torch.full((2,), 0.04, dtype=torch.float64)
+    depths = torch.full((2,), 0.01, dtype=torch.float64)
+    off = torch.zeros(2, dtype=torch.bool)
+    on = torch.ones(2, dtype=torch.bool)
+    assert det._fingers_visible(grid, pos, rots, widths, depths, off).tolist() == [True, True]
+    assert det._fingers_visible(grid, pos, rots, widths, depths, on).tolist() == [False, True]
 
 
 def test_candidate_frames_are_rotations():

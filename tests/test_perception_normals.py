@@ -9,6 +9,7 @@ from gamma.perception.candidates import farthest_point_sampling, voxel_downsampl
 from gamma.perception.normals import (
     estimate_normals,
     knn_indices,
+    masked_pca,
     masked_pca_normals,
     orient_towards,
     voxel_neighbours,
@@ -77,6 +78,36 @@ def test_masked_pca_flags_edges():
     assert curvature.numpy()[near_edge].min() > 0.03
     assert curvature.numpy()[far].max() < 1e-6
     np.testing.assert_allclose(np.abs(frames[far][:, :, 2].numpy()[:, 2]), 1.0, atol=1e-6)
+
+
+def test_masked_pca_matches_numpy_with_padding():
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(40, 3))
+    nb = rng.integers(0, 40, size=(40, 9))
+    nb[:, 6:] = -1                                  # padded slots are ignored
+    nb[:, 0] = np.arange(40)
+    frames, evals, counts = masked_pca(_t(pts), torch.as_tensor(nb))
+    np.testing.assert_array_equal(counts.numpy(), 6)
+    for i in range(40):
+        q = pts[nb[i, :6]]
+        w, v = np.linalg.eigh(np.cov(q.T, bias=True))
+        np.testing.assert_allclose(evals[i].numpy(), w[::-1], rtol=1e-9, atol=1e-12)
+        assert abs(abs(frames[i, :, 2].numpy() @ v[:, 0]) - 1) < 1e-8
+    _, curvature = masked_pca_normals(_t(pts), torch.as_tensor(nb))
+    np.testing.assert_allclose(curvature.numpy(), (evals[:, 2] / evals.sum(1)).numpy())
+
+
+def test_line_neighbourhood_has_flat_variation_but_no_planarity():
+    # One scan line along a grazing wall: surface variation ~0 like a plane, so curvature alone
+    # passes it as a wall, but its normal is arbitrary about the line; the second variance
+    # (what ``AntipodalConfig.min_planarity`` tests) is ~0.
+    line = np.c_[np.arange(0, 0.02, 0.004), np.zeros(5), np.zeros(5)]
+    pts = voxel_downsample(_t(line), 0.004)
+    _, evals, counts = masked_pca(pts, voxel_neighbours(pts, 0.004, 2))
+    e = evals.numpy()
+    assert np.all(e[:, 2] / e.sum(1) < 1e-9)
+    assert np.all(e[:, 1] < 1e-9 * e[:, 0])
+    assert counts.numpy().min() >= 3
 
 
 def test_orient_towards_flips():

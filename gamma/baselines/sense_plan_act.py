@@ -54,6 +54,9 @@ class SPAConfig:
     exact grasps)."""
     max_view_wait: int = 20
     """Steps after which a viewpoint's steps count even if the arm has not settled on it."""
+    replan_budget: int = 150
+    """With fewer than ``min_grasps`` grasps after the last view, the views are visited again
+    while more than this many steps remain."""
     min_grasps: int = 1
     """Grasps needed to plan; with fewer after the last view, the episode is ended."""
     scripted: ScriptedConfig = field(
@@ -252,6 +255,9 @@ class SensePlanActPolicy(ScriptedPolicy):
             if self._view < self.spa.n_views and budget_left > 60:
                 return a
             grasps = self._candidates(graspability)
+            if len(grasps) < self.spa.min_grasps and budget_left > self.spa.replan_budget:
+                self._view = 0  # nothing to plan with yet: look again while time allows
+                return a
             self.plan_ok = len(grasps) >= self.spa.min_grasps and self._plan(grasps)
             if not self.plan_ok:
                 self.phase = "failed"

@@ -4,7 +4,8 @@ Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Pi
 
 1. drop non-finite points (counted), voxel-downsample, PCA normals over voxel-hashed
    neighbourhoods, oriented towards the camera; points on edges (high surface variation) have
-   blended normals and are neither seeds nor contact walls;
+   blended normals and points whose neighbourhood is a line (sparse grazing walls) have none:
+   they are neither seeds nor contact walls;
 2. seeds by farthest-point sampling, off the dominant plane (the table); candidates in
    single-view mode (approach along the inward normal, closing axes turned about it) and pair
    mode (an opposing point inside the friction cone, approaches all around the closing axis),
@@ -18,7 +19,9 @@ Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Pi
 5. reject candidates whose opening exceeds the gripper, with too few points between the jaws,
    needing more friction than ``friction_max``, whose fingers or palm lie in space hidden
    behind the observed surface (single views), or whose fingers, palm or approach corridor hit
-   any observed point (RoI and scene);
+   any observed point (RoI and scene); single views also reject an unseen contact wall that
+   faces away from the camera (closing axis near the line of sight) and, where both walls are
+   seen, hidden space just beyond a contact (the object may widen there, out of sight);
 6. score = min(1, 1.1 - mu) with mu = tan(the larger contact angle), the smallest friction
    coefficient that holds the grasp (GraspNet-1Billion's convention), times
    ``hidden_penalty`` per unseen side; non-maximum suppression; top-k.
@@ -46,7 +49,7 @@ from gamma.perception.candidates import (
 from gamma.perception.collision import OcclusionGrid, collision_free
 from gamma.perception.normals import (
     knn_indices,
-    masked_pca_normals,
+    masked_pca,
     orient_towards,
     pca_normals,
     voxel_neighbours,
@@ -107,6 +110,28 @@ class AntipodalConfig:
     max_curvature: float = 0.03
     """Points with a larger surface variation (edges, corners) have blended normals and do not
     count as observed contact walls."""
+    min_planarity: float = 0.2
+    """Points whose neighbourhood's second variance is below this fraction of the first (a
+    line of points, e.g. the one or two scan lines a grazing wall gets) fix no normal: their
+    PCA normal is arbitrary about the line, yet their surface variation is ~0, so without
+    this test they pass as walls and the best-aligned of them decides the contact angle."""
+    hidden_view_max: float = 0.45
+    """Single views: a candidate with an unseen contact wall is dropped when its closing axis
+    is more aligned with the camera ray than this (|cos|): that wall then faces away from
+    the camera, the object's shadow behind it is deep and the assumed wall along the approach
+    axis is a guess; near-grazing closing axes leave a thin shadow. Measured on 40 random
+    convex hulls: such grasps were 79 % good at |cos| < 0.27, 38 % at |cos| > 0.6; 0.3 gains
+    ~3 points of precision there but halves the grasps on boxes; 1 disables the test."""
+    probe_offset: float = 0.002
+    """Single views, both contact walls observed: space this far beyond each observed
+    extreme (at half and full finger depth) must not hide behind the surface, metres; if it
+    does, the object may widen there, out of sight, and the true contact lies elsewhere."""
+    hidden_friction_max: float = 0.4
+    """``friction_max`` for candidates with an unseen contact wall, whose angle is only
+    read from the outline. Measured: 0.3 gains 2 to 3 points of precision on random convex
+    hulls for ~10 % fewer grasps on every family, below the recall the tests ask for."""
+    probe_tol: float = 0.003
+    """Depth behind the observed surface a probe may lie at, metres."""
     support_plane_fraction: float = 0.3
     """A plane holding at least this fraction of the RoI points (the table) gives no seeds
     (it stays an obstacle); 1 disables the test."""
@@ -150,6 +175,13 @@ class AntipodalConfig:
                              f"{self.normal_orientation!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype: expected 'float32' or 'float64', got {self.dtype!r}")
+        if not 0 <= self.min_planarity <= 1:
+            raise ValueError(f"min_planarity: must be in [0, 1], got {self.min_planarity}")
+        if not 0 <= self.hidden_view_max <= 1:
+            raise ValueError(f"hidden_view_max: must be in [0, 1], got {self.hidden_view_max}")
+        for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if not (self.single_view or self.pair):
             raise ValueError("single_view, pair: enable at least one candidate mode")
 
@@ -254,8 +286,9 @@ class AntipodalDetector:
                 obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
                                                            2 * cfg.voxel_size)])
         t1 = time.perf_counter()
-        frames, curvature = masked_pca_normals(P, voxel_neighbours(P, cfg.voxel_size,
-                                                                   cfg.normal_radius))
+        frames, evals, _ = masked_pca(P, voxel_neighbours(P, cfg.voxel_size,
+                                                          cfg.normal_radius))
+        curvature = evals[:, 2] / evals.sum(-1).clamp_min(1e-20)
         normals = frames[:, :, 2]
         if cfg.normal_orientation == "camera":
             normals = orient_towards(normals, P, self._tensor(pose[:3, 3]))
@@ -269,7 +302,8 @@ class AntipodalDetector:
                 seedable[:] = True
         # Blended normals on edges are neither a face nor a contact wall: no seeds there, and
         # such points do not count as observed contact walls.
-        normal_ok = curvature < cfg.max_curvature
+        normal_ok = (curvature < cfg.max_curvature) & \
+            (evals[:, 1] >= cfg.min_planarity * evals[:, 0])
         if int((seedable & normal_ok).sum()) >= cfg.min_points:
             seedable &= normal_ok
         seed_pool = torch.nonzero(seedable)[:, 0]
@@ -300,6 +334,9 @@ class AntipodalDetector:
         dep = torch.cat([g[2].reshape(-1) for g in groups])
         info.n_candidates = rot.shape[0]
         valid = res["valid"]
+        if cfg.occlusion_check and cfg.hidden_view_max < 1:
+            valid = valid & ~deep_unseen_wall(res["positions"], rot[:, :, 1], res["hidden"],
+                                              self._tensor(pose[:3, 3]), cfg.hidden_view_max)
         info.n_valid = int(valid.sum())
         t4 = time.perf_counter()
         # Collision and occlusion checks cost most per candidate, so they run on the best
@@ -321,7 +358,8 @@ class AntipodalDetector:
             if cfg.occlusion_check and idx.numel():
                 grid = grid or self._occlusion_grid(pts, scene, pose)
                 idx = idx[self._fingers_visible(grid, res["positions"][idx], rot[idx],
-                                                res["widths"][idx], dep[idx])]
+                                                res["widths"][idx], dep[idx],
+                                                res["hidden"][idx] == 0)]
             ok = collision_free(obstacles, res["positions"][idx], rot[idx], res["widths"][idx],
                                 dep[idx], grip, cfg.corridor)
             pool = torch.cat([keep, idx[ok]])
@@ -350,8 +388,9 @@ class AntipodalDetector:
         depth = ((cloud_t - pose_t[:3, 3]) @ pose_t[:3, 2]).median().clamp_min(0.05)
         return OcclusionGrid(cloud_t, pose_t, float(self.config.occlusion_cell / depth))
 
-    def _fingers_visible(self, grid, positions, rotations, widths, depths):
-        """(V,) bool: no finger sample of each grasp hides behind the observed surface."""
+    def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
+        """(V,) bool: no finger sample of each grasp hides behind the observed surface, nor,
+        where ``probe`` (V,) bool is set, a probe just beyond an observed contact."""
         cfg, grip = self.config, self.gripper
         # 11 samples per grasp: each finger's centre line at mid and full depth at +-h/4, and
         # the palm's centre line at its middle and ends (a palm in unseen space may sit in
@@ -369,7 +408,41 @@ class AntipodalDetector:
         local = torch.cat([fingers.reshape(positions.shape[0], -1, 3), palm], 1)
         world = positions[:, None] + local @ rotations.transpose(1, 2)
         hidden = grid.occluded(world.reshape(-1, 3), cfg.occlusion_tol)
-        return ~hidden.reshape(positions.shape[0], -1).any(1)
+        out = ~hidden.reshape(positions.shape[0], -1).any(1)
+        if bool(probe.any()):
+            # The re-centred opening is the observed extent plus ``clearance`` per side.
+            off = cfg.probe_offset - cfg.clearance
+            sel = torch.nonzero(probe)[:, 0]
+            qy = torch.stack([-(widths[sel] / 2 + off), widths[sel] / 2 + off], -1)
+            qx = torch.stack([depths[sel] / 2, depths[sel]], -1)
+            q = torch.stack(torch.broadcast_tensors(
+                qx[:, :, None, None], qy[:, None, :, None], fz[None, None, None, :]), -1)
+            q = positions[sel, None] + q.reshape(sel.numel(), -1, 3) @ \
+                rotations[sel].transpose(1, 2)
+            behind = grid.occluded(q.reshape(-1, 3), cfg.probe_tol)
+            out[sel] &= ~behind.reshape(sel.numel(), -1).any(1)
+        return out
+
+
+def deep_unseen_wall(positions: torch.Tensor, closing: torch.Tensor, hidden: torch.Tensor,
+                     camera_position: torch.Tensor, max_cos: float) -> torch.Tensor:
+    """(C,) bool: candidates with an unseen contact wall whose closing axis is more aligned
+    with the camera ray than ``max_cos``.
+
+    Such a wall faces away from the camera, behind a deep shadow of the object: what it
+    looks like (the detector assumes a wall along the approach axis) is a guess. A closing
+    axis across the line of sight leaves unseen walls near grazing, with a thin shadow.
+
+    Args:
+        positions: (C, 3) grasp points, world frame, metres.
+        closing: (C, 3) unit closing axes, world frame.
+        hidden: (C,) unseen contact walls per candidate (0 to 2).
+        camera_position: (3,) camera centre, world frame, metres.
+        max_cos: largest allowed |cos| between the closing axis and the ray to the camera.
+    """
+    ray = positions - camera_position
+    cos = ((ray * closing).sum(1) / ray.norm(dim=1).clamp_min(1e-12)).abs()
+    return (hidden > 0) & (cos > max_cos)
 
 
 def dominant_plane(points: torch.Tensor, tol: float, min_fraction: float,
@@ -495,7 +568,9 @@ def evaluate_groups(points, normals, positions, rotations, depths, neighbours,
                                          ymax.reshape(-1)[rows], ymin.reshape(-1)[rows], hh,
                                          cfg)
         mu[rows], hidden[rows] = m_sub, h_sub
-    ok = ok.reshape(-1) & (mu <= cfg.friction_max)
+    # An unseen wall's angle is read from the outline, a coarser estimate: a tighter cone.
+    ok = ok.reshape(-1) & (mu <= torch.where(hidden > 0, cfg.hidden_friction_max,
+                                             cfg.friction_max))
     score = (1.1 - mu.clamp_max(10)).clamp(0, 1) * cfg.hidden_penalty ** hidden.to(mu.dtype)
     ok_f = ok.to(mu.dtype)
     new_pos = positions.reshape(-1, 3) + (centre.reshape(-1) * ok_f)[:, None] * \

@@ -130,6 +130,25 @@ def masked_pca_normals(points: torch.Tensor, neighbours: torch.Tensor) -> tuple[
         curvature: (N,) surface variation lambda_min / sum(lambda): ~0 on a plane, large on
             edges and corners, where the normal is a blend of the faces.
     """
+    frames, evals, _ = masked_pca(points, neighbours)
+    return frames, evals[:, 2] / evals.sum(-1).clamp_min(1e-20)
+
+
+def masked_pca(points: torch.Tensor, neighbours: torch.Tensor) -> tuple[torch.Tensor,
+                                                                         torch.Tensor,
+                                                                         torch.Tensor]:
+    """Principal axes of neighbourhoods padded with -1 (as ``voxel_neighbours`` returns).
+
+    Args:
+        points: (N, 3) points, metres.
+        neighbours: (N, B) indices into ``points``, -1 for none.
+
+    Returns:
+        frames: (N, 3, 3) eigenvector columns, largest variance first (column 2: the
+            unoriented normal).
+        eigenvalues: (N, 3) the matching variances, largest first, square metres.
+        counts: (N,) neighbours used (the point itself included).
+    """
     w = (neighbours >= 0).to(points.dtype)                          # (N, B)
     nb = points[neighbours.clamp_min(0)]                            # (N, B, 3)
     cnt = w.sum(1)
@@ -137,7 +156,7 @@ def masked_pca_normals(points: torch.Tensor, neighbours: torch.Tensor) -> tuple[
     d = (nb - mean[:, None]) * w[..., None]
     cov = d.transpose(1, 2) @ d / cnt[:, None, None]
     evals, evecs = torch.linalg.eigh(cov)
-    return evecs.flip(-1), evals[:, 0] / evals.sum(-1).clamp_min(1e-20)
+    return evecs.flip(-1), evals.flip(-1), cnt
 
 
 def estimate_normals(points: torch.Tensor, k: int = 16,
