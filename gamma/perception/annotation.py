@@ -31,7 +31,7 @@ from gamma.perception.normals import knn_indices
 from gamma.perception.quality import MeshTruth
 
 #: Bump when the algorithm changes, so that old cache entries are not reused.
-ANNOTATION_VERSION = 1
+ANNOTATION_VERSION = 2
 
 
 @dataclass(frozen=True)
