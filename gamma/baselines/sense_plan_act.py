@@ -202,6 +202,11 @@ class SensePlanActPolicy(ScriptedPolicy):
         return clear_of_support(grasps, self._support_z, self.spa.support_clearance,
                                 cfg.finger_reach, cfg.finger_half_span, cfg.finger_half_height)
 
+    def _ik_seed(self) -> np.ndarray:
+        """Plan from where the arm is (a viewpoint), not from home: the nearest IK solution
+        saves the long joint-space moves that otherwise use up the step budget."""
+        return self.sim.arm_target().astype(np.float64)
+
     def _candidates(self, graspability) -> GraspSet:
         """Grasps to plan with, as a GraspSet whose scores are planning priorities: grasps
         approached from the robot's side of the target first (a grasp from the far side needs

@@ -220,6 +220,11 @@ class ScriptedPolicy:
         return clear_of_support(grasps, bottom, 0.003, cfg.finger_reach, cfg.finger_half_span,
                                 cfg.finger_half_height)
 
+    def _ik_seed(self) -> np.ndarray:
+        """Arm joints the grasp IK starts from (the home pose; subclasses that plan with the
+        arm elsewhere start from where it is, for a solution near it)."""
+        return np.asarray(self.sim.robot.arm_home, dtype=np.float64)
+
     def _try_grasp(self, T: np.ndarray, yaws):
         """A base pose (one of ``yaws``, a few distances) from which grasp T is reachable:
         (staging pose, base goal, T_grasp, T_pre, q_grasp, q_pre), or None."""
@@ -233,7 +238,7 @@ class ScriptedPolicy:
             for dist in reach[0] * np.asarray(cfg.reach_scales):
                 base = np.array([p[0] - (c * dist - s * reach[1]),
                                  p[1] - (s * dist + c * reach[1]), _wrap(yaw)])
-                q, pe, re = self._solve(base, T, sim.robot.arm_home)
+                q, pe, re = self._solve(base, T, self._ik_seed())
                 if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
                     continue
                 q_pre, pe2, re2 = self._solve(base, T_pre, q)
