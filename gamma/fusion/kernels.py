@@ -152,6 +152,26 @@ def _remove(q, p, s, width, support, members, last_frame, vkey, nxt, hkeys, hhea
     return last
 
 
+@nb.njit(cache=True, inline="always")
+def _nearest_in_voxel(q, nxt, e, head, w, x, y, z, symmetric, exclude):
+    """The grasp of a voxel's list (starting at ``head``) closest in angle to the quaternion
+    (w, x, y, z), skipping index ``exclude``: (index or -1, closeness, use_flip, second-best
+    closeness)."""
+    best, best_c, best_flip, second_c = -1, -1.0, False, -1.0
+    j = head
+    while j != -1:
+        if j != exclude:
+            c, fl = _closeness4(q[e, j, 0], q[e, j, 1], q[e, j, 2], q[e, j, 3], w, x, y, z,
+                                symmetric)
+            if c > best_c:
+                second_c = best_c
+                best, best_c, best_flip = j, c, fl
+            elif c > second_c:
+                second_c = c
+        j = nxt[e, j]
+    return best, best_c, best_flip, second_c
+
+
 @nb.njit(cache=True)
 def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count,
                   hkeys, hheads, hcount, centers, frame,
@@ -196,23 +216,8 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
             hheads[e, slot] = -1
             hcount[e] += 1
         # The fused grasp of this voxel with the smallest angle to the new one.
-        best = -1
-        best_c = -1.0
-        second_c = -1.0
-        best_flip = False
-        j = hheads[e, slot]
-        nw, nx, ny, nz = qn[g, 0], qn[g, 1], qn[g, 2], qn[g, 3]
-        while j != -1:
-            c, fl = _closeness4(q[e, j, 0], q[e, j, 1], q[e, j, 2], q[e, j, 3],
-                                nw, nx, ny, nz, symmetric)
-            if c > best_c:
-                second_c = best_c
-                best_c = c
-                best = j
-                best_flip = fl
-            elif c > second_c:
-                second_c = c
-            j = nxt[e, j]
+        best, best_c, best_flip, second_c = _nearest_in_voxel(
+            q, nxt, e, hheads[e, slot], qn[g, 0], qn[g, 1], qn[g, 2], qn[g, 3], symmetric, -1)
         if best == -1 or best_c <= cos_half_angle:
             i = count[e]
             q[e, i] = qn[g]
@@ -248,20 +253,9 @@ def insert_grasps(q, p, s, width, support, members, last_frame, vkey, nxt, count
         if theta2 - (1.0 - w_new) * theta > angle_threshold + 1e-9:
             continue
         while True:
-            other = -1
-            other_c = -1.0
-            other_flip = False
-            j = hheads[e, slot]
-            fw, fx, fy, fz = q[e, f, 0], q[e, f, 1], q[e, f, 2], q[e, f, 3]
-            while j != -1:
-                if j != f:
-                    c, fl = _closeness4(q[e, j, 0], q[e, j, 1], q[e, j, 2], q[e, j, 3],
-                                        fw, fx, fy, fz, symmetric)
-                    if c > other_c:
-                        other_c = c
-                        other = j
-                        other_flip = fl
-                j = nxt[e, j]
+            other, other_c, other_flip, _ = _nearest_in_voxel(
+                q, nxt, e, hheads[e, slot], q[e, f, 0], q[e, f, 1], q[e, f, 2], q[e, f, 3],
+                symmetric, f)
             if other == -1 or other_c <= cos_half_angle:
                 break
             qo[:] = q[e, other]
