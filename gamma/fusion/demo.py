@@ -28,14 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_stream(config: FusionConfig, stream) -> tuple[GraspFusion, dict]:
     """Fuse every frame of a stream; returns the map and per-frame curves."""
     fusion = GraspFusion(config, center=stream.center)
-    curves = {"n_valid": [], "n_fused": [], "n_observed": [], "outliers_valid": []}
+    curves = {"n_valid": [], "n_observed": [], "outliers_valid": []}
     seen = np.zeros(len(stream.truth), dtype=bool)
     for frame, src in zip(stream.frames, stream.source):
         fusion.update(frame)
         seen[src[src >= 0]] = True
         valid = fusion.valid()
         curves["n_valid"].append(len(valid))
-        curves["n_fused"].append(len(fusion))
         curves["n_observed"].append(int(seen.sum()))
         curves["outliers_valid"].append(int((~match_matrix(valid, stream.truth).any(1)).sum()))
     return fusion, curves
