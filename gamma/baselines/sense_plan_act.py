@@ -31,6 +31,9 @@ from gamma.grasps import GraspSet
 from gamma.sim.scripted import ScriptedConfig, ScriptedPolicy, _wrap
 from gamma.sim.tasks.grasps import clear_of_support
 
+#: Half turn about the gripper's approach (x) axis, as a right-multiplied rotation matrix.
+_HALF_TURN = np.diag([1.0, -1.0, -1.0])
+
 
 @dataclass(frozen=True)
 class SPAConfig:
@@ -40,23 +43,32 @@ class SPAConfig:
     """Grasps to plan with (see the module docstring)."""
     gaze_distance: float = 0.35
     """Camera-to-target distance while observing, metres."""
-    gaze_elevation_deg: float = 45.0
-    """Elevation of the viewpoints above the target's horizontal plane, degrees."""
+    gaze_elevation_deg: tuple[float, ...] = (45.0, 60.0, 30.0)
+    """Elevations of the viewpoints above the target's horizontal plane tried, degrees; with
+    ``n_rolls`` camera rolls about the optical axis each, the view whose arm joints are the
+    shortest move from home wins (gazing does not care, the arm's speed limit does)."""
+    n_rolls: int = 8
+    """Camera rolls about the optical axis tried per elevation (evenly spaced)."""
     sweep_deg: float = 60.0
     """The viewpoints span this arc around the target (centred on the robot's side)."""
-    n_views: int = 3
-    """Viewpoints visited while observing."""
-    steps_per_view: int = 12
-    """Steps spent at each viewpoint (>= detect_every, so each view is detected on)."""
+    sweep_steps: int = 60
+    """Steps the viewpoint takes to travel the arc (it waits whenever the arm lags behind, so
+    the camera stays on the target; the detector runs every ``detect_every`` of them)."""
+    track_tol: float = 0.1
+    """The viewpoint advances only while the arm is within this many radians (largest joint)
+    of the current viewpoint's joints."""
+    max_observe_steps: int = 90
+    """The sweep ends after this many observing steps even if the arc is not finished."""
     support_clearance: float = 0.005
     """Least height of the fingers above the observed support surface when choosing a grasp,
     metres (fused grasps carry a few millimetres of noise; the scripted policy uses 3 mm on
     exact grasps)."""
-    max_view_wait: int = 20
-    """Steps after which a viewpoint's steps count even if the arm has not settled on it."""
     replan_budget: int = 150
-    """With fewer than ``min_grasps`` grasps after the last view, the views are visited again
-    while more than this many steps remain."""
+    """With fewer than ``min_grasps`` grasps after the sweep, the arc is swept again (the other
+    way) while more than this many steps remain."""
+    stuck_steps: int = 20
+    """The approach ends where it is when the base has moved less than 2 cm and turned less
+    than 0.05 rad over this many steps (blocked by the scene)."""
     min_grasps: int = 1
     """Grasps needed to plan; with fewer after the last view, the episode is ended."""
     scripted: ScriptedConfig = field(
@@ -67,8 +79,12 @@ class SPAConfig:
     def __post_init__(self):
         if self.grasps not in ("fused", "frame", "none"):
             raise ValueError(f"SPAConfig.grasps: invalid value {self.grasps!r}")
-        if self.n_views < 1 or self.steps_per_view < 1:
-            raise ValueError("SPAConfig.n_views, steps_per_view: must be >= 1")
+        if not self.gaze_elevation_deg or self.n_rolls < 1:
+            raise ValueError("SPAConfig.gaze_elevation_deg, n_rolls: need at least one view")
+        if self.sweep_steps < 1 or self.max_observe_steps < 1:
+            raise ValueError("SPAConfig.sweep_steps, max_observe_steps: must be >= 1")
+        if self.track_tol <= 0:
+            raise ValueError(f"SPAConfig.track_tol: must be positive, got {self.track_tol}")
 
 
 def reach_grasp(goal, camera_position) -> GraspSet:
@@ -111,13 +127,16 @@ class SensePlanActPolicy(ScriptedPolicy):
         goal = sim.goal()
         x, y, _ = sim.base_pose()
         start_side = math.atan2(y - goal[1], x - goal[0])  # from the target towards the robot
-        self.view_base, self._side, self._views = self._choose_view_base(start_side)
+        self._elevation = math.radians(self.spa.gaze_elevation_deg[0])
+        self.view_base, self._side, self._view_q = self._choose_view_base(start_side)
         self._support_z: float | None = None
         self._support_hist = None
         self.phase = "approach"
-        self._view = 0
-        self._view_steps = 0
-        self._view_wait = 0
+        self._sweep = 0.0  # progress along the arc, 0 .. 1
+        self._sweep_dir = 1.0
+        self._observe_steps = 0
+        self._base_track: list = []
+        self.candidates: GraspSet | None = None  # what was planned with (priorities as scores)
         self.plan_ok = False
 
     # -- observing ------------------------------------------------------------------------------
@@ -133,8 +152,9 @@ class SensePlanActPolicy(ScriptedPolicy):
                          heading])
 
     def _choose_view_base(self, start_side: float):
-        """The first viewing base pose, nearest the robot's side of the target first, from which
-        every viewpoint's IK solves and the robot is clear of the scene."""
+        """The viewing base pose, nearest the robot's side of the target first, from which the
+        arc's start, middle and end viewpoints solve by IK with the robot clear of the scene;
+        returns (base, side, arm joints at the arc's start)."""
         reach = float(self.sim.robot.reach[0])
         sides = [start_side + math.radians(d) for d in (0, 30, -30, 60, -60, 90, -90, 135, -135,
                                                           180)]
@@ -145,32 +165,66 @@ class SensePlanActPolicy(ScriptedPolicy):
                 self._side = side
                 views, ok = self._view_joints(base)
                 if fallback is None:
-                    fallback = (base, side, views)
+                    fallback = (base, side, views[0])
                 if ok and all(self._free(base, q) for q in views):
-                    return base, side, views
+                    return base, side, views[0]
         return fallback
 
-    def _view_pose(self, k: int) -> np.ndarray:
-        """T_world_gripper that puts the gripper camera on viewpoint k looking at p_goal."""
+    def _view_pose(self, u: float, up=(0.0, 0.0, 1.0), roll: float = 0.0) -> np.ndarray:
+        """T_world_gripper that puts the gripper camera at fraction ``u`` in [0, 1] of the arc,
+        at the chosen elevation, looking at p_goal with world direction ``up`` (3,) upwards in
+        the image, then turned by ``roll`` rad about the optical axis."""
         spa = self.spa
         goal = self.sim.goal()
-        n = spa.n_views
-        offset = 0.0 if n == 1 else (k / (n - 1) - 0.5) * math.radians(spa.sweep_deg)
-        az, el = self._side + offset, math.radians(spa.gaze_elevation_deg)
+        az = self._side + (u - 0.5) * math.radians(spa.sweep_deg)
+        el = self._elevation
         eye = goal + spa.gaze_distance * np.array([math.cos(el) * math.cos(az),
                                                    math.cos(el) * math.sin(az), math.sin(el)])
-        return look_at(eye, goal) @ self._grip_from_cam
+        T = look_at(eye, goal, up)
+        c, s = math.cos(roll), math.sin(roll)
+        T[:3, :3] = T[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return T @ self._grip_from_cam
 
     def _view_joints(self, base) -> tuple[list, bool]:
-        """Arm joints of every viewpoint from ``base``, and whether all IK solves converged."""
-        q0 = np.asarray(self.sim.robot.arm_home, dtype=float)
-        out, ok = [], True
-        for k in range(self.spa.n_views):
-            q, pos_err, rot_err = self._solve(base, self._view_pose(k), q0)
+        """Arm joints at the arc's start, middle and end from ``base`` for the elevation and
+        roll whose start is the shortest joint move from home, and whether all three IK solves
+        converged (sets the elevation used from then on)."""
+        spa = self.spa
+        home = np.asarray(self.sim.robot.arm_home, dtype=float)
+        best = None
+        for el in spa.gaze_elevation_deg:
+            self._elevation = math.radians(el)
+            for j in range(spa.n_rolls):
+                roll = 2 * math.pi * j / spa.n_rolls
+                q, pos_err, rot_err = self._solve(base, self._view_pose(0.0, roll=roll), home)
+                if pos_err < 0.03 and rot_err < math.radians(10):
+                    move = float(np.abs(q - home).max())
+                    if best is None or move < best[0]:
+                        best = (move, self._elevation, roll, q)
+        if best is None:
+            self._elevation = math.radians(spa.gaze_elevation_deg[0])
+            q, _, _ = self._solve(base, self._view_pose(0.0), home)
+            return [q], False
+        _, self._elevation, roll, q = best
+        out, ok = [q], True
+        for u in (0.5, 1.0):  # the rest of the arc keeps the camera's roll
+            up = -(self._view_pose(0.0, roll=roll) @ np.linalg.inv(self._grip_from_cam))[:3, 1]
+            q, pos_err, rot_err = self._solve(base, self._view_pose(u, up), q)
             ok &= pos_err < 0.03 and rot_err < math.radians(10)
             out.append(q)
-            q0 = q
         return out, ok
+
+    def _track_view(self, u: float, iters: int) -> np.ndarray:
+        """Arm joints of viewpoint ``u`` from the base pose as it is now, refined from the last
+        ones (a few IK iterations per step: closed-loop gaze while the base or the arc moves).
+        The camera keeps its roll about the optical axis (which does not matter for gazing), so
+        the wrist does not turn for it."""
+        up = -self.sim.gripper.pose(self.sim.data)[:3, 1]  # image "up" is the optical -y
+        if abs(up[2]) < 0.2:  # camera rolled sideways: level it again
+            up = np.array([0.0, 0.0, 1.0])
+        self._view_q, _, _ = self._solve(self.sim.base_pose(), self._view_pose(u, up),
+                                         self._view_q, iters)
+        return self._view_q
 
     def _observe_support(self, obs) -> None:
         """Estimate the support surface's height from the gripper camera's RoI points: the
@@ -228,19 +282,83 @@ class SensePlanActPolicy(ScriptedPolicy):
         priority = (facing > 0.5) * 2.0 + score
         return GraspSet(grasps.quaternions, grasps.positions, priority, widths=grasps.widths)
 
+    # -- planning -------------------------------------------------------------------------------
+
+    def _plan(self, grasps=None) -> bool:
+        """Plan from the base pose the robot observed from first (no drive: the arm is already
+        near the target), then with the scripted policy's base pose search."""
+        self._bases_only = True
+        try:
+            if super()._plan(grasps):
+                return True
+        finally:
+            self._bases_only = False
+        return super()._plan(grasps)
+
+    def _try_grasp(self, T: np.ndarray, yaws):
+        """The scripted policy's search (only the current base pose in the first pass), for the
+        grasp and then for its half turn about the approach: a parallel-jaw grasp and its twin
+        are the same grasp, and the arm may reach only one of them (wrist joint limits)."""
+        twin = T.copy()
+        twin[:3, :3] = T[:3, :3] @ _HALF_TURN
+        for G in (T, twin):
+            plan = (self._try_here(G) if getattr(self, "_bases_only", None)
+                    else super()._try_grasp(G, yaws))
+            if plan is not None:
+                return plan
+        return None
+
+    def _try_here(self, T: np.ndarray):
+        """A plan for grasp T from the current base pose (no drive), with the arm's straight
+        move from where it is to the pre-grasp collision-free, or None."""
+        cfg, base = self.cfg, self.sim.base_pose()
+        T_pre = T.copy()
+        T_pre[:3, 3] = T[:3, 3] - cfg.pregrasp * T[:3, 0]
+        q, pe, re = self._solve(base, T, self._ik_seed())
+        if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
+            return None
+        q_pre, pe2, re2 = self._solve(base, T_pre, q)
+        if pe2 > 2 * cfg.ik_pos_tol or re2 > 2 * cfg.ik_rot_tol:
+            return None
+        if self._line_free(base, self.sim.arm_target(), q_pre) and self._free(base, q):
+            return base, base, T, T_pre, q, q_pre
+        return None
+
+    def _line_free(self, base, q0, q1, n: int = 8) -> bool:
+        """Is the straight joint-space move q0 -> q1 (how the arm moves) collision-free from
+        ``base``? Sampled at ``n`` points after q0."""
+        return all(self._free(base, q0 + t * (q1 - q0)) for t in np.linspace(0, 1, n + 1)[1:])
+
     # -- acting ---------------------------------------------------------------------------------
+
+    def _drive(self) -> np.ndarray:
+        """The scripted drive, with the arm folding back home on the way: the observing pose
+        reaches over the receptacle, and the drive's path was checked with the arm at home."""
+        a = super()._drive()
+        if a is not None:
+            arm, _ = self._arm_towards(np.asarray(self.sim.robot.arm_home, dtype=float))
+            n = self.sim.robot.n_arm
+            a[3:3 + n] = arm[3:3 + n]
+        return a
 
     def act(self, obs=None, graspability=None) -> np.ndarray:
         """The next action; ``graspability`` is this step's PipelineOutput (unused here: the
         grasps are read from the pipeline's map when planning)."""
-        sim = self.sim
+        sim, spa = self.sim, self.spa
         if self.phase == "approach":
             a = self._drive_to(*self.view_base)
-            arm, _ = self._arm_towards(self._views[0])
-            if a is not None:
+            # the arm moves to the arc's first viewpoint as planned from the viewing base (a
+            # fixed goal: re-solving it from every base pose on the way makes it wander)
+            arm, _ = self._arm_towards(self._view_q)
+            self._base_track.append(sim.base_pose())
+            first, last = self._base_track[-min(spa.stuck_steps, len(self._base_track))], \
+                self._base_track[-1]
+            stuck = (len(self._base_track) > spa.stuck_steps
+                     and np.linalg.norm(last[:2] - first[:2]) < 0.02
+                     and abs(_wrap(last[2] - first[2])) < 0.05)
+            if a is not None and not stuck:
                 a[3:3 + sim.robot.n_arm] = arm[3:3 + sim.robot.n_arm]
                 return a
-            self._views, _ = self._view_joints(sim.base_pose())  # where the base stopped
             self.phase = "observe"
         if self.phase == "failed":
             a = np.zeros(sim.action_dim)
@@ -248,25 +366,24 @@ class SensePlanActPolicy(ScriptedPolicy):
             return a
         if self.phase == "observe":
             self._observe_support(obs)
-            a, arrived = self._arm_towards(self._views[min(self._view, self.spa.n_views - 1)])
-            # a view's steps count once the arm holds it (or after a while, if it never does)
-            self._view_wait += 1
-            self._view_steps += arrived or self._view_wait > self.spa.max_view_wait
-            if self._view_steps >= self.spa.steps_per_view:
-                self._view_wait = 0
-                self._view += 1
-                self._view_steps = 0
+            self._observe_steps += 1
+            q = self._track_view(self._sweep, self.cfg.track_iters)
+            a, _ = self._arm_towards(q)
+            if np.abs(q - sim.arm_target()).max() < spa.track_tol:  # the arm keeps up
+                self._sweep = min(max(self._sweep + self._sweep_dir / spa.sweep_steps, 0.0), 1.0)
+            swept = self._sweep == (1.0 if self._sweep_dir > 0 else 0.0)
             budget_left = sim.config.max_steps - sim.steps
-            if self._view < self.spa.n_views and budget_left > 60:
+            if not swept and self._observe_steps < spa.max_observe_steps and budget_left > 60:
                 return a
             grasps = self._candidates(graspability)
-            if len(grasps) < self.spa.min_grasps and budget_left > self.spa.replan_budget:
-                self._view = 0  # nothing to plan with yet: look again while time allows
+            if len(grasps) < spa.min_grasps and budget_left > spa.replan_budget:
+                self._sweep_dir = -self._sweep_dir  # nothing to plan with yet: sweep back
+                self._observe_steps = 0
                 return a
-            self.plan_ok = len(grasps) >= self.spa.min_grasps and self._plan(grasps)
+            self.candidates = grasps
+            self.plan_ok = len(grasps) >= spa.min_grasps and self._plan(grasps)
             if not self.plan_ok:
                 self.phase = "failed"
                 return self.act()
             self.phase = "drive"
         return super().act()
-
