@@ -18,7 +18,7 @@ from gamma.fusion import demo as fusion_demo
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
-    parser.add_argument("--episodes", type=int, default=10,
+    parser.add_argument("--episodes", type=int, default=24,
                         help="episodes per robot and set in the evaluation")
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
     parser.add_argument("--skip-eval", action="store_true", help="only the fusion demo")

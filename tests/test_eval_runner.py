@@ -33,3 +33,28 @@ def test_evaluate_rejects_unknown_methods():
     with pytest.raises(ValueError, match="method"):
         evaluate(EvalConfig(method="nope", n_episodes=1), progress=False)
     assert {"scripted", "spa-fused", "spa-frame", "spa-reach"} <= set(METHODS)
+
+
+def test_planned_grasp_error_against_known_grasps():
+    from types import SimpleNamespace
+
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from gamma.eval.runner import planned_grasp_error
+    from gamma.grasps import GraspSet
+
+    R0 = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()
+    far = Rotation.from_euler("z", 90, degrees=True).as_matrix() @ R0
+    grasps = GraspSet.from_matrices(np.stack([R0, far]), [[0, 0, 0], [0.5, 0, 0]], [1, 1])
+    sim = SimpleNamespace(target_grasps=lambda: grasps,
+                          config=SimpleNamespace(grasp_max_distance=0.1))
+    T = np.eye(4)
+    # 7 degrees off the near grasp, turned half about its approach (the twin counts the same)
+    T[:3, :3] = R0 @ Rotation.from_euler("xy", [180, 7], degrees=True).as_matrix()
+    T[:3, 3] = [0.02, 0, 0]
+    policy = SimpleNamespace(plan_ok=True, T_grasp=T)
+    assert planned_grasp_error(policy, sim) == pytest.approx(7.0, abs=1e-6)
+    T[:3, 3] = [0.3, 0, 0]  # no annotated grasp within 10 cm
+    assert planned_grasp_error(policy, sim) is None
+    assert planned_grasp_error(SimpleNamespace(plan_ok=False, T_grasp=None), sim) is None

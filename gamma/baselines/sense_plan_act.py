@@ -1,12 +1,18 @@
 """A non-learned sense-plan-act baseline that uses the graspability pipeline's grasps.
 
-1. Approach: drive to a base pose facing the target (at the robot's comfortable reach), with the
-   arm holding the gripper camera on the target (IK on the camera pose).
-2. Observe: from that base pose, look at the target from a few viewpoints spread over an arc,
+1. Approach: drive to a base pose facing the target (at the robot's comfortable reach) while
+   the arm moves to the first viewpoint. The viewpoint (elevation and camera roll about its
+   optical axis) is the one whose arm joints are the shortest move from home: the arm's joint
+   speed limit, not the gaze, decides how soon the camera sees the target.
+2. Observe: the viewpoint travels an arc around the target (closed-loop IK every step, camera
+   roll kept), advancing only while the arm keeps up, so the gripper camera stays on the target
    while the pipeline detects and fuses grasps (the detector runs every ``detect_every`` steps).
-3. Plan and act: take the grasps the pipeline offers, best first, and execute the first one the
-   arm can reach without collision (the motion code of the privileged scripted policy:
-   base pose search, damped least-squares IK, pre-grasp, grasp, then the grasp call).
+   With no grasp at the end of the arc, it sweeps back while time allows.
+3. Plan and act: take the grasps the pipeline offers (those approached from the robot's side
+   first, then by score) and execute the first one the arm reaches, or whose half-turn twin it
+   reaches: first from where the base already stands, with the arm's straight joint-space move
+   to the pre-grasp collision-checked; else with the scripted policy's base pose search (the arm
+   folds home while the base drives). Then pre-grasp, grasp and the grasp call.
 
 Which grasps it plans with (``SPAConfig.grasps``):
 - ``"fused"``: the valid fused grasps (GAMMA's fusion module);
@@ -49,6 +55,8 @@ class SPAConfig:
     shortest move from home wins (gazing does not care, the arm's speed limit does)."""
     n_rolls: int = 8
     """Camera rolls about the optical axis tried per elevation (evenly spaced)."""
+    search_ik_iters: int = 60
+    """IK iterations per view tried in that search (the chosen view is refined after)."""
     sweep_deg: float = 60.0
     """The viewpoints span this arc around the target (centred on the robot's side)."""
     sweep_steps: int = 60
@@ -158,17 +166,25 @@ class SensePlanActPolicy(ScriptedPolicy):
         reach = float(self.sim.robot.reach[0])
         sides = [start_side + math.radians(d) for d in (0, 30, -30, 60, -60, 90, -90, 135, -135,
                                                           180)]
+        home = np.asarray(self.sim.robot.arm_home, dtype=float)
         fallback = None
         for side in sides:
             for dist in (reach, 1.2 * reach, 0.85 * reach, 1.4 * reach):
                 base = self._base_at(side, dist)
                 self._side = side
-                views, ok = self._view_joints(base)
+                self._elevation = math.radians(self.spa.gaze_elevation_deg[0])
+                # one quick solve screens the base; the view search runs only where it passes
+                q, pos_err, rot_err = self._solve(base, self._view_pose(0.0), home)
                 if fallback is None:
-                    fallback = (base, side, views[0])
+                    fallback = (base, side, q, self._elevation)
+                if pos_err > 0.05 or rot_err > math.radians(20):
+                    continue
+                views, ok = self._view_joints(base)
                 if ok and all(self._free(base, q) for q in views):
                     return base, side, views[0]
-        return fallback
+        base, side, q, self._elevation = fallback
+        self._side = side
+        return base, side, q
 
     def _view_pose(self, u: float, up=(0.0, 0.0, 1.0), roll: float = 0.0) -> np.ndarray:
         """T_world_gripper that puts the gripper camera at fraction ``u`` in [0, 1] of the arc,
@@ -196,7 +212,8 @@ class SensePlanActPolicy(ScriptedPolicy):
             self._elevation = math.radians(el)
             for j in range(spa.n_rolls):
                 roll = 2 * math.pi * j / spa.n_rolls
-                q, pos_err, rot_err = self._solve(base, self._view_pose(0.0, roll=roll), home)
+                q, pos_err, rot_err = self._solve(base, self._view_pose(0.0, roll=roll), home,
+                                                  self.spa.search_ik_iters)
                 if pos_err < 0.03 and rot_err < math.radians(10):
                     move = float(np.abs(q - home).max())
                     if best is None or move < best[0]:
@@ -206,6 +223,7 @@ class SensePlanActPolicy(ScriptedPolicy):
             q, _, _ = self._solve(base, self._view_pose(0.0), home)
             return [q], False
         _, self._elevation, roll, q = best
+        q, _, _ = self._solve(base, self._view_pose(0.0, roll=roll), q)  # refine the winner
         out, ok = [q], True
         for u in (0.5, 1.0):  # the rest of the arc keeps the camera's roll
             up = -(self._view_pose(0.0, roll=roll) @ np.linalg.inv(self._grip_from_cam))[:3, 1]

@@ -122,6 +122,26 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def planned_grasp_error(policy, sim) -> float | None:
+    """Angle from the grasp a policy planned to the nearest annotated grasp within the GraspSR
+    distance, degrees (symmetric, as GraspSR); None when it planned none or none is near.
+
+    A measurement of the planner's grasp quality apart from whether the arm got there; it
+    reads the annotations, so only the harness calls it, never a policy."""
+    from gamma.eval import metrics
+    from gamma.geometry.rotations import matrix_to_quat
+
+    policy = getattr(policy, "policy", policy)  # the scripted wrapper
+    T = getattr(policy, "T_grasp", None)
+    grasps = sim.target_grasps()
+    if not getattr(policy, "plan_ok", False) or T is None or grasps is None or not len(grasps):
+        return None
+    dist, angle = metrics.grasp_errors(T[None, :3, 3], matrix_to_quat(T[:3, :3])[None],
+                                       grasps.positions[None], grasps.quaternions[None])
+    near = dist[0] < sim.config.grasp_max_distance
+    return float(np.degrees(angle[0][near].min())) if near.any() else None
+
+
 def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
     """Run episode ``index`` of the configured set; returns its record.
 
@@ -167,6 +187,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "collisions": int(info["collisions"]),
         "path_length": float(info["path_length"]),
         "final_n_valid": n_valid[-1] if n_valid else 0,
+        "planned_grasp_error_deg": planned_grasp_error(policy, sim),
         "seconds": time.perf_counter() - t0,
         "pipeline_seconds_per_step": pipeline.time_per_step(),
     }
@@ -232,8 +253,13 @@ def summary_line(records: list[dict]) -> str:
     g = np.mean([r["gaze_success"] for r in records])
     s = np.mean([r["grasp_success"] for r in records])
     t = np.mean([r["seconds"] for r in records])
-    return f"{n} episodes: GazeSR {100 * g:.1f}%, GraspSR {100 * s:.1f}%, {t:.2f} s/episode"
+    err = [r["planned_grasp_error_deg"] for r in records
+           if r.get("planned_grasp_error_deg") is not None]
+    planned = (f", planned-grasp error median {np.median(err):.1f} deg ({len(err)} plans)"
+               if err else "")
+    return (f"{n} episodes: GazeSR {100 * g:.1f}%, GraspSR {100 * s:.1f}%{planned}, "
+            f"{t:.2f} s/episode")
 
 
-__all__ = ["METHODS", "EvalConfig", "Method", "config_dict", "evaluate",
+__all__ = ["METHODS", "EvalConfig", "Method", "config_dict", "evaluate", "planned_grasp_error",
            "register_method", "run_episode", "summary_line"]
