@@ -26,8 +26,9 @@ def test_reach_grasp_approaches_along_the_view():
     assert np.linalg.det(R) == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("field,value", [("grasps", "all"), ("sweep_steps", 0),
-                                         ("max_observe_steps", 0), ("track_tol", 0.0)])
+@pytest.mark.parametrize("field,value", [
+    ("grasps", "all"), ("sweep_steps", 0), ("max_observe_steps", 0), ("track_tol", 0.0),
+    ("n_rolls", 0), ("gaze_elevation_deg", ()), ("stuck_steps", 0), ("min_grasps", 0)])
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=field):
         SPAConfig(**{field: value})
@@ -92,7 +93,7 @@ def test_camera_stays_on_the_target_while_observing(fused_episode):
 
 
 def test_fused_grasps_pick_the_target(fused_episode):
-    policy, info, trace = fused_episode
+    policy, info, _ = fused_episode
     assert policy.plan_ok and info["grasp_called"] and info["grasp_success"]
     # the executed grasp is one of the fused grasps offered at planning time (or its half-turn
     # twin), not an annotation

@@ -30,6 +30,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+import mujoco
 import numpy as np
 
 from gamma.geometry.camera import depth_to_world_points, look_at
@@ -78,7 +79,8 @@ class SPAConfig:
     """The approach ends where it is when the base has moved less than 2 cm and turned less
     than 0.05 rad over this many steps (blocked by the scene)."""
     min_grasps: int = 1
-    """Grasps needed to plan; with fewer after the last view, the episode is ended."""
+    """Grasps needed to plan; with fewer when no time is left for another sweep, the episode
+    is ended (grasp called on nothing)."""
     scripted: ScriptedConfig = field(
         default_factory=lambda: ScriptedConfig(max_candidates=12))
     """Motion settings shared with the scripted policy (more candidates: fused grasps are
@@ -93,6 +95,9 @@ class SPAConfig:
             raise ValueError("SPAConfig.sweep_steps, max_observe_steps: must be >= 1")
         if self.track_tol <= 0:
             raise ValueError(f"SPAConfig.track_tol: must be positive, got {self.track_tol}")
+        for name in ("search_ik_iters", "stuck_steps", "min_grasps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"SPAConfig.{name}: must be >= 1, got {getattr(self, name)}")
 
 
 def reach_grasp(goal, camera_position) -> GraspSet:
@@ -123,6 +128,14 @@ class SensePlanActPolicy(ScriptedPolicy):
         sim: the simulator, just reset.
         pipeline: the episode's GraspabilityPipeline (E = 1), already reset.
         config: SPAConfig.
+
+    Attributes:
+        phase: "approach", "observe", "drive", "pregrasp", "grasp" or "failed".
+        view_base: (3,) base pose (x, y, yaw) it observes from, world frame.
+        candidates: the GraspSet it planned with (world frame; scores are its planning
+            priorities), None before planning.
+        plan_ok: whether a reachable grasp was found; then ``T_grasp`` (4, 4) is the grasp
+            pose it executes (T_world_gripper, GraspNet axes).
     """
 
     def __init__(self, sim, pipeline, config: SPAConfig | None = None):
@@ -231,6 +244,27 @@ class SensePlanActPolicy(ScriptedPolicy):
             ok &= pos_err < 0.03 and rot_err < math.radians(10)
             out.append(q)
         return out, ok
+
+    def _gaze_from_here(self) -> np.ndarray:
+        """Arm joints near the first viewpoint's that turn the camera onto p_goal from the base
+        pose as it is now (same camera position as the viewpoint's joints give here, optical
+        axis through p_goal, roll kept): the camera looks at the target while driving."""
+        sim, d, ix = self.sim, self._ik_data, self.sim.index
+        base = sim.base_pose()
+        d.qpos[:] = sim.data.qpos
+        d.qpos[ix.base_qpos] = base
+        d.qpos[ix.arm_qpos] = self._view_q
+        mujoco.mj_kinematics(sim.model, d)
+        mujoco.mj_comPos(sim.model, d)
+        mujoco.mj_camlight(sim.model, d)  # camera poses
+        cam = sim.gripper.pose(d)
+        ray = sim.goal() - cam[:3, 3]
+        up = -cam[:3, 1]
+        if np.linalg.norm(ray) < 0.05 or abs(up @ ray) > 0.95 * np.linalg.norm(ray):
+            return self._view_q
+        T = look_at(cam[:3, 3], sim.goal(), up) @ self._grip_from_cam
+        q, pos_err, _ = self._solve(base, T, self._view_q, self.spa.search_ik_iters // 3)
+        return q if pos_err < 0.02 else self._view_q
 
     def _track_view(self, u: float, iters: int) -> np.ndarray:
         """Arm joints of viewpoint ``u`` from the base pose as it is now, refined from the last
@@ -365,9 +399,10 @@ class SensePlanActPolicy(ScriptedPolicy):
         sim, spa = self.sim, self.spa
         if self.phase == "approach":
             a = self._drive_to(*self.view_base)
-            # the arm moves to the arc's first viewpoint as planned from the viewing base (a
-            # fixed goal: re-solving it from every base pose on the way makes it wander)
-            arm, _ = self._arm_towards(self._view_q)
+            # the arm moves to the arc's first viewpoint as planned from the viewing base,
+            # turned so that the camera looks at the target from wherever the base is (seeded
+            # from the viewpoint's joints every step, so that it does not wander)
+            arm, _ = self._arm_towards(self._gaze_from_here())
             self._base_track.append(sim.base_pose())
             first, last = self._base_track[-min(spa.stuck_steps, len(self._base_track))], \
                 self._base_track[-1]
