@@ -46,3 +46,35 @@ def test_rates_and_table(tmp_path):
     assert "fetch cluttered: 20" in table
     path = write_records(tmp_path / "r.jsonl", recs)
     assert read_records(path) == recs
+
+
+@pytest.mark.parametrize("only_a,only_b", [(0, 0), (1, 0), (8, 3), (3, 8), (2, 2), (0, 12),
+                                           (30, 12)])
+def test_mcnemar_exact_is_a_two_sided_binomial_test(only_a, only_b):
+    from scipy.stats import binomtest
+
+    from gamma.eval.tables import mcnemar_exact
+
+    n = only_a + only_b
+    expected = 1.0 if n == 0 else binomtest(only_a, n, 0.5).pvalue
+    assert mcnemar_exact(only_a, only_b) == pytest.approx(expected, rel=1e-12)
+    with pytest.raises(ValueError, match="only_a"):
+        mcnemar_exact(-1, 2)
+
+
+def test_paired_comparison_counts_discordant_episodes():
+    from gamma.eval.tables import paired_comparison
+
+    def rec(method, ep, ok, robot="fetch"):
+        return {"method": method, "robot": robot, "clutter": "cluttered", "episode": ep,
+                "grasp_success": ok}
+
+    a = [True, True, False, True, False]
+    b = [True, False, False, False, True]
+    records = [rec("A", i, x) for i, x in enumerate(a)] + [rec("B", i, x) for i, x in
+                                                             enumerate(b)]
+    records.append(rec("A", 9, True))  # no partner episode: not paired
+    records.append(rec("C", 0, True))  # another method: ignored
+    lines = paired_comparison(records, "A", "B").splitlines()
+    assert lines[2] == "| fetch cluttered | 5 | 2 | 1 | 1.00 |"
+    assert len(lines) == 3

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
-from gamma.eval.tables import format_table, write_records
+from gamma.eval.tables import format_table, paired_comparison, write_records
 
 DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
 
@@ -75,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - t0
     write_records(args.out / "records.jsonl", records)
     table = format_table(records, methods=args.methods)
+    if {"spa-fused", "spa-frame"} <= set(args.methods):  # the value of fusion, paired
+        table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
+                  + paired_comparison(records, "spa-fused", "spa-frame"))
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}, "
               f"{args.mode} mode; {len(records)} episodes in {elapsed / 60:.1f} min.")
     (args.out / "table.md").write_text(header + "\n\n" + table + "\n")

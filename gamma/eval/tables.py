@@ -106,6 +106,48 @@ def format_table(records: Iterable[dict], methods: list[str] | None = None) -> s
     return "\n".join(lines)
 
 
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """Two-sided exact McNemar p-value for paired successes: under "the two methods succeed
+    equally often", the discordant episodes split as a fair coin.
+
+    Args:
+        only_a: episodes where only method A succeeded.
+        only_b: episodes where only method B succeeded.
+
+    Returns:
+        p in [0, 1] (1.0 with no discordant episode).
+    """
+    if only_a < 0 or only_b < 0:
+        raise ValueError(f"only_a, only_b: must be >= 0, got {only_a}, {only_b}")
+    n, k = only_a + only_b, min(only_a, only_b)
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    return min(1.0, 2.0 * tail)
+
+
+def paired_comparison(records: Iterable[dict], a: str, b: str,
+                      metric: str = "grasp_success") -> str:
+    """Markdown table comparing methods ``a`` and ``b`` on the same episodes, per robot and
+    clutter setting: episodes where only one of them succeeded, and the exact McNemar p-value
+    (paired: it uses that both ran the very same episodes, which the Wilson intervals of the
+    main table do not)."""
+    pairs: dict[tuple[str, str], dict[int, dict[str, bool]]] = {}
+    for r in records:
+        if r["method"] in (a, b) and r.get(metric) is not None:
+            ep = pairs.setdefault((r["robot"], r["clutter"]), {}).setdefault(r["episode"], {})
+            ep[r["method"]] = bool(r[metric])
+    lines = [f"| setting | paired episodes | only {a} | only {b} | McNemar p |",
+             "|---|---|---|---|---|"]
+    for (robot, clutter), eps in pairs.items():
+        both = [e for e in eps.values() if a in e and b in e]
+        only_a = sum(e[a] and not e[b] for e in both)
+        only_b = sum(e[b] and not e[a] for e in both)
+        lines.append(f"| {robot} {clutter} | {len(both)} | {only_a} | {only_b} | "
+                     f"{mcnemar_exact(only_a, only_b):.2f} |")
+    return "\n".join(lines)
+
+
 def write_records(path, records: Iterable[dict]) -> Path:
     """Write records as JSON lines."""
     path = Path(path)
