@@ -100,3 +100,35 @@ def test_no_detection_without_roi_points_and_bad_input():
         pipe.step(np.zeros((2, 64, 64)), K, np.eye(4)[None], np.eye(4)[None])
     with pytest.raises(ValueError, match="camera_poses"):
         pipe.step(np.zeros((1, 64, 64)), K, np.eye(3)[None], np.eye(4)[None])
+
+
+def test_pipeline_with_the_built_in_detector_and_an_adapter():
+    """The same pipeline drives the built-in detector and a learned-detector adapter: fused,
+    valid grasps end up on the sphere (independent truth: its analytic surface)."""
+    from gamma.geometry.conventions import quat_to_graspnet_rotation
+    from gamma.perception.adapters import GraspNetArrayDetector
+    from gamma.perception.detector import AntipodalDetector
+
+    cams = [look_at(GOAL + 0.3 * np.array([np.cos(a), np.sin(a), 0.6]), GOAL)
+            for a in np.linspace(-0.4, 0.4, 4)]
+
+    def fake_gsnet(points_cam):
+        # one grasp per call at the cloud's centroid, approach along the camera's z
+        # (GraspNet rows in the camera frame: score, width, height, depth, R, t, object id)
+        R = quat_to_graspnet_rotation(np.array([[np.sqrt(0.5), 0, -np.sqrt(0.5), 0]]))[0]
+        row = np.concatenate([[0.8, 0.06, 0.02, 0.02], R.ravel(), points_cam.mean(0), [-1]])
+        return row[None]
+
+    for det in (AntipodalDetector(), GraspNetArrayDetector(fake_gsnet)):
+        pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(detect_every=1))
+        pipe.reset([0], [GOAL])
+        for cam in cams:
+            out = pipe.step(sphere_depth(cam)[None], K, cam[None], np.eye(4)[None])
+        fused = pipe.maps.grasps(0, valid_only=False)
+        assert len(fused) > 0 and out.detected[0]
+        # grasp points lie inside the sphere's neighbourhood (within the finger depth)
+        assert np.all(np.linalg.norm(fused.positions - GOAL, axis=1) < RADIUS + 0.03)
+        if isinstance(det, GraspNetArrayDetector):
+            # the adapter's camera-frame approach (+z of each camera) comes out in the world
+            # frame: it points from the cameras towards the sphere
+            assert np.all(fused.approach @ (GOAL - cams[0][:3, 3]) > 0)
