@@ -3,6 +3,7 @@ the noise of the oracle measured against the detector on the same views.
 
     python benchmarks/detector.py             # full run (~5 minutes on 2 cores)
     python benchmarks/detector.py --quick     # 2 shapes per family, fewer repeats
+    python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
 
 Figures:
 - quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
@@ -293,12 +294,15 @@ def main() -> int:
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
+    parser.add_argument("--seed", type=int, default=2024,
+                        help="seed of the shapes and views (2024: the figures quoted in the "
+                             "detector's docs; another seed checks they are not tuned to it)")
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["quality", "speed", "annotation", "oracle"])
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
-    print(f"hardware: {describe('torch')}")
-    rng = np.random.default_rng(2024)
+    print(f"hardware: {describe('torch')}; shapes seed {args.seed}")
+    rng = np.random.default_rng(args.seed)
     cases = []
     for fam in shapes.FAMILIES:
         for _ in range(N_SHAPES):

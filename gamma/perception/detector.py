@@ -19,9 +19,13 @@ Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Pi
 5. reject candidates whose opening exceeds the gripper, with too few points between the jaws,
    needing more friction than ``friction_max``, whose fingers or palm lie in space hidden
    behind the observed surface (single views), or whose fingers, palm or approach corridor hit
-   any observed point (RoI and scene); single views also reject an unseen contact wall that
-   faces away from the camera (closing axis near the line of sight) and, where both walls are
-   seen, hidden space just beyond a contact (the object may widen there, out of sight);
+   any observed point (RoI and scene); single views also reject, where both walls are seen,
+   hidden space just beyond a contact (the object may widen there, out of sight), and an
+   unseen contact wall whose assumed direction what is seen does not support: one that faces
+   away from the camera (closing axis near the line of sight) unless the candidate is
+   prismatic (nothing oblique around, the seen opposite wall square: a box), and one among
+   visible faces tilted in the closing plane (a polyhedron, whose hidden face may widen or
+   narrow) unless the side is a smooth silhouette seen square (a cylinder's side);
 6. score = min(1, 1.1 - mu) with mu = tan(the larger contact angle), the smallest friction
    coefficient that holds the grasp (GraspNet-1Billion's convention), times
    ``hidden_penalty`` per unseen side; non-maximum suppression; top-k.
@@ -121,7 +125,46 @@ class AntipodalConfig:
     the camera, the object's shadow behind it is deep and the assumed wall along the approach
     axis is a guess; near-grazing closing axes leave a thin shadow. Measured on 40 random
     convex hulls: such grasps were 79 % good at |cos| < 0.27, 38 % at |cos| > 0.6; 0.3 gains
-    ~3 points of precision there but halves the grasps on boxes; 1 disables the test."""
+    ~3 points of precision there but halves the grasps on boxes; 1 disables the test.
+    Prismatic candidates (``prismatic_view_max``) are held to a looser limit."""
+    hidden_oblique_max: float = 0.02
+    """Single views: a candidate with an unseen contact wall is dropped when more than this
+    fraction of the reliable normals among its ``neighbourhood`` points are oblique in its
+    closing plane (``oblique_fraction``, ``oblique_range_deg``). The unseen wall is assumed
+    to run along the approach axis; that holds on prismatic surfaces (boxes; cylinders
+    from above or along their axis), whose visible faces are parallel or perpendicular to
+    the approach, and is a guess where the visible faces around are tilted (polyhedra):
+    there the face hidden behind the silhouette may widen or narrow by anything the shadow
+    allows. Measured on the views of benchmarks/detector.py (300 random convex hulls, 10
+    seeds), top-20 grasps with an unseen wall and more than 2 % oblique normals around:
+    56 % good on the hulls (467 of 827), versus 1 of 558 such grasps on 90 boxes; on
+    cylinders and spheres (90 % and 96 % good) ``silhouette_turn_deg`` keeps most of them.
+    1 disables the test."""
+    oblique_range_deg: tuple[float, float] = (25.0, 65.0)
+    """Tilts of a normal from the approach axis, in the closing plane, that count as oblique,
+    degrees: away from faces that face the gripper (0) and walls along the approach (90),
+    with a margin for PCA noise and rounded edges."""
+    silhouette_turn_deg: float = 45.0
+    """Exception to ``hidden_oblique_max``: kept where, on every unseen side, a reliable normal
+    within two ``extreme_tol`` of the observed extreme is tilted more than this from the
+    approach axis and none at the extreme faces the gripper: the visible surface turns
+    towards the approach there, a smooth silhouette (a cylinder's side, a sphere) whose
+    hidden rest continues the turn, not a crease into an unknown face. 90 disables it."""
+    silhouette_view_max: float = 0.2
+    """... and only where the closing axis is within this |cos| of square to the camera ray:
+    the shadow behind a silhouette, where the surface may still widen, opens with it."""
+    prismatic_view_max: float = 1.0
+    """``hidden_view_max`` for prismatic candidates: one unseen wall, at most
+    ``prismatic_oblique_max`` oblique normals around and a seen wall within
+    ``prismatic_seen_angle_deg`` of square to the closing axis (a box's opposite faces):
+    there the assumed wall is supported by what is seen, so a deep shadow is no reason to
+    drop it. Measured (benchmarks/detector.py, seeds 2024 and 7): boxes return 9.2 and 9.5
+    grasps per view instead of 7.8 and 7.6, 97 % and 95 % good as before."""
+    prismatic_oblique_max: float = 0.02
+    """Largest oblique fraction (``oblique_fraction``) of a prismatic candidate."""
+    prismatic_seen_angle_deg: float = 10.0
+    """Largest angle between a prismatic candidate's seen contact normal and its closing
+    axis, degrees."""
     probe_offset: float = 0.002
     """Single views, both contact walls observed: space this far beyond each observed
     extreme (at half and full finger depth) must not hide behind the surface, metres; if it
@@ -179,6 +222,17 @@ class AntipodalConfig:
             raise ValueError(f"min_planarity: must be in [0, 1], got {self.min_planarity}")
         if not 0 <= self.hidden_view_max <= 1:
             raise ValueError(f"hidden_view_max: must be in [0, 1], got {self.hidden_view_max}")
+        for name in ("hidden_oblique_max", "silhouette_view_max", "prismatic_view_max",
+                     "prismatic_oblique_max"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name}: must be in [0, 1], got {getattr(self, name)}")
+        for name in ("silhouette_turn_deg", "prismatic_seen_angle_deg"):
+            if not 0 <= getattr(self, name) <= 90:
+                raise ValueError(f"{name}: must be in [0, 90], got {getattr(self, name)}")
+        lo, hi = self.oblique_range_deg
+        if not 0 <= lo < hi <= 90:
+            raise ValueError(f"oblique_range_deg: expected 0 <= low < high <= 90, got "
+                             f"{self.oblique_range_deg}")
         for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
@@ -334,9 +388,9 @@ class AntipodalDetector:
         dep = torch.cat([g[2].reshape(-1) for g in groups])
         info.n_candidates = rot.shape[0]
         valid = res["valid"]
-        if cfg.occlusion_check and cfg.hidden_view_max < 1:
-            valid = valid & ~deep_unseen_wall(res["positions"], rot[:, :, 1], res["hidden"],
-                                              self._tensor(pose[:3, 3]), cfg.hidden_view_max)
+        if cfg.occlusion_check:
+            valid = valid & ~self._unsupported_hidden_walls(
+                P, normals, normal_ok, groups, res, rot, dep, valid, self._tensor(pose[:3, 3]))
         info.n_valid = int(valid.sum())
         t4 = time.perf_counter()
         # Collision and occlusion checks cost most per candidate, so they run on the best
@@ -380,6 +434,49 @@ class AntipodalDetector:
             widths=res["widths"][idx].double().cpu().numpy(),
             heights=np.full(n, grip.finger_height), depths=dep[idx].double().cpu().numpy())
 
+
+    def _unsupported_hidden_walls(self, P, normals, normal_ok, groups, res, rot, dep, valid,
+                                  camera_position) -> torch.Tensor:
+        """(C,) bool: valid single-view candidates with an unseen contact wall whose assumed
+        direction (along the approach axis) what is seen does not support: a deep shadow
+        (``hidden_view_max``) unless prismatic (``prismatic_view_max``), or oblique normals
+        around (``hidden_oblique_max``) unless a smooth silhouette (``silhouette_turn_deg``,
+        ``silhouette_view_max``). Judged on the candidates' ``neighbourhood`` points."""
+        cfg = self.config
+        out = torch.zeros_like(valid)
+        sel = torch.nonzero(valid & (res["hidden"] > 0))[:, 0]
+        if sel.numel() == 0:
+            return out
+        # The neighbourhood of each selected candidate: the groups' candidates are
+        # concatenated, J per group.
+        nbs, start = [], 0
+        for g in groups:
+            n_group, j = g[1].shape[:2]
+            m = (sel >= start) & (sel < start + n_group * j)
+            nbs.append(g[3][torch.div(sel[m] - start, j, rounding_mode="floor")])
+            start += n_group * j
+        nb = torch.cat(nbs)
+        pos, r, hidden = res["positions"][sel], rot[sel], res["hidden"][sel]
+        b = r[:, :, 1]
+        oblique = oblique_fraction(normals, nb, r, normal_ok, cfg.oblique_range_deg)
+        deep = deep_unseen_wall(pos, b, hidden, camera_position, cfg.hidden_view_max)
+        # The contact sides decide the two exceptions; only their candidates need them.
+        maybe_prismatic = deep & (oblique <= cfg.prismatic_oblique_max) & (hidden == 1) & \
+            ~deep_unseen_wall(pos, b, hidden, camera_position, cfg.prismatic_view_max)
+        tilted = oblique > cfg.hidden_oblique_max
+        maybe_smooth = tilted & ~deep & ~deep_unseen_wall(pos, b, hidden, camera_position,
+                                                          cfg.silhouette_view_max)
+        ask = torch.nonzero(maybe_prismatic | maybe_smooth)[:, 0]
+        if ask.numel():
+            seen_angle, smooth = contact_sides(P, normals, normal_ok, pos[ask], r[ask],
+                                               res["widths"][sel[ask]], dep[sel[ask]], nb[ask],
+                                               self.gripper, cfg)
+            square = (seen_angle >= 0) & \
+                (seen_angle <= math.radians(cfg.prismatic_seen_angle_deg))
+            deep[ask[maybe_prismatic[ask] & square]] = False
+            tilted[ask[maybe_smooth[ask] & smooth]] = False
+        out[sel[deep | tilted]] = True
+        return out
 
     def _occlusion_grid(self, pts, scene, pose) -> OcclusionGrid:
         """z-buffer of every observed point, cells ``occlusion_cell`` wide at median depth."""
@@ -443,6 +540,90 @@ def deep_unseen_wall(positions: torch.Tensor, closing: torch.Tensor, hidden: tor
     ray = positions - camera_position
     cos = ((ray * closing).sum(1) / ray.norm(dim=1).clamp_min(1e-12)).abs()
     return (hidden > 0) & (cos > max_cos)
+
+
+def oblique_fraction(normals: torch.Tensor, neighbours: torch.Tensor, rotations: torch.Tensor,
+                     normal_ok: torch.Tensor, range_deg: tuple[float, float]) -> torch.Tensor:
+    """Fraction of the reliable normals around each grasp that are tilted in its closing
+    plane: neither facing the gripper nor a wall along the approach axis.
+
+    A normal's tilt is the angle of its projection on the (approach, closing) plane from the
+    approach axis; normals nearly along the height axis (projection below half their length)
+    do not count, so that a surface curved only about the closing axis (a cylinder grasped
+    along its axis) reads as prismatic.
+
+    Args:
+        normals: (N, 3) unit normals (sign ignored).
+        neighbours: (C, K) indices of the points around each grasp.
+        rotations: (C, 3, 3) grasp rotations (columns approach, closing, height).
+        normal_ok: (N,) bool, points whose normal is reliable.
+        range_deg: (low, high) tilts that count as oblique, degrees.
+
+    Returns:
+        (C,) fraction in [0, 1] (0 where a grasp has no reliable normal around).
+    """
+    c, k = neighbours.shape
+    flat = neighbours.reshape(-1)
+    nb = normals.index_select(0, flat).reshape(c, k, 3)
+    ok = normal_ok.index_select(0, flat).reshape(c, k)
+    ab = torch.bmm(nb, rotations[:, :, :2]).abs()                     # (C, K, 2)
+    na, nc = ab[..., 0], ab[..., 1]
+    # tan(low) < |n.b| / |n.a| < tan(high), without the division.
+    lo, hi = (math.tan(math.radians(a)) for a in range_deg)
+    oblique = (nc > lo * na) & (nc < hi * na) & (na * na + nc * nc > 0.25) & ok
+    return oblique.sum(-1).to(normals.dtype) / ok.sum(-1).clamp_min(1).to(normals.dtype)
+
+
+def contact_sides(points, normals, normal_ok, positions, rotations, widths, depths,
+                  neighbours, gripper: GripperModel,
+                  cfg: AntipodalConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per grasp, the observed contact walls' worst angle and whether every unseen side is a
+    smooth silhouette; the sides as ``evaluate_groups`` judges them (a side is seen if a
+    reliable wall normal lies within ``extreme_tol`` of its extreme).
+
+    Args:
+        points: (N, 3) downsampled RoI points, world frame, metres.
+        normals: (N, 3) their unit normals.
+        normal_ok: (N,) bool, reliable normals.
+        positions: (C, 3) re-centred grasp points; rotations: (C, 3, 3); widths, depths:
+            (C,) metres, as ``evaluate_groups`` returns them.
+        neighbours: (C, K) indices of the points each grasp was judged on.
+        gripper: gripper dimensions.
+        cfg: detector settings (``wall_angle_deg``, ``extreme_tol``, ``silhouette_turn_deg``).
+
+    Returns:
+        seen_angle: (C,) the larger angle between a seen wall's best-aligned normal and the
+            closing axis, radians (-1 where no wall is seen);
+        smooth: (C,) bool, on every unseen side a reliable normal within two
+            ``extreme_tol`` of the extreme is tilted more than ``silhouette_turn_deg`` from
+            the approach axis and none at the extreme faces the gripper.
+    """
+    c, k = neighbours.shape
+    flat = neighbours.reshape(-1)
+    local = torch.bmm(points.index_select(0, flat).reshape(c, k, 3) - positions[:, None],
+                      rotations)
+    nl = torch.bmm(normals.index_select(0, flat).reshape(c, k, 3), rotations)
+    ok = normal_ok.index_select(0, flat).reshape(c, k)
+    x, y, z = local.unbind(-1)
+    inside = (z.abs() < gripper.finger_height / 2) & (y.abs() < widths[:, None] / 2) & \
+        (x > (depths - gripper.finger_depth)[:, None]) & (x < depths[:, None])
+    na, nb = nl[..., 0].abs(), nl[..., 1].abs()
+    wall = ok & (na < math.cos(math.radians(cfg.wall_angle_deg)))
+    turned = ok & (na < math.cos(math.radians(cfg.silhouette_turn_deg)))
+    smooth = torch.ones(c, dtype=torch.bool, device=points.device)
+    seen_angle = torch.full((c,), -1.0, dtype=points.dtype, device=points.device)
+    for sy in (y, -y):
+        ext = ((sy + _BIG) * inside.to(sy.dtype)).amax(-1, keepdim=True) - _BIG
+        at = inside & (sy >= ext - cfg.extreme_tol)
+        best = ((nb + 1.0) * (at & wall).to(nb.dtype)).amax(-1) - 1.0
+        seen = best > -1.0
+        seen_angle = torch.where(seen, torch.maximum(seen_angle,
+                                                     torch.arccos(best.clamp(0, 1))), seen_angle)
+        turns = (inside & turned & (sy >= ext - 2 * cfg.extreme_tol)).any(-1)
+        # A reliable normal facing the gripper at the extreme: a face ends there (a crease).
+        crease = (at & ok & ~wall).any(-1)
+        smooth &= seen | (turns & ~crease)
+    return seen_angle, smooth
 
 
 def dominant_plane(points: torch.Tensor, tol: float, min_fraction: float,
