@@ -1,7 +1,6 @@
 """The sense-plan-act baseline: its geometry, its gaze while observing, and whole episodes."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -44,18 +43,11 @@ class _Nothing:
 def _episode(robot, index, grasps="fused", detector=None, kind="noncluttered"):
     """Run one episode; returns (policy, info, per-step (camera pose, goal, phase) list)."""
     import gamma.eval.methods  # noqa: F401
-    from gamma.eval.runner import EvalConfig, _make_detector, _sim
-    from gamma.pipeline import GraspabilityPipeline
-    from gamma.sim.episodes import eval_episode
+    from gamma.eval.runner import EvalConfig, start_episode
 
-    config = EvalConfig(robot=robot, kind=kind)
-    sim = _sim(robot, "kinematic")
-    obs, info = sim.reset(eval_episode(robot, kind, index))
-    det = detector if detector is not None else _make_detector(config, sim, index)
-    pipe = GraspabilityPipeline(det, 1, replace(config.pipeline, use_fusion=grasps == "fused"),
-                                index)
-    pipe.reset([0], [sim.goal()])
-    policy = SensePlanActPolicy(sim, pipe, replace(SPAConfig(), grasps=grasps))
+    config = EvalConfig(method=f"spa-{grasps}", robot=robot, kind=kind)
+    sim, _, pipe, policy, obs = start_episode(config, index, detector)
+    assert isinstance(policy, SensePlanActPolicy) and policy.spa.grasps == grasps
     trace, done = [], False
     while not done:
         g = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],

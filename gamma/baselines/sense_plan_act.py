@@ -27,6 +27,7 @@ pipeline's output and the robot's own kinematics.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -140,6 +141,7 @@ class SensePlanActPolicy(ScriptedPolicy):
 
     def __init__(self, sim, pipeline, config: SPAConfig | None = None):
         self.spa = config if config is not None else SPAConfig()
+        self._here_only = False  # _plan's first pass: grasps from the current base pose only
         super().__init__(sim, self.spa.scripted, plan=False)
         self.pipeline = pipeline
         T_grip = sim.gripper_pose()
@@ -156,7 +158,8 @@ class SensePlanActPolicy(ScriptedPolicy):
         self._sweep = 0.0  # progress along the arc, 0 .. 1
         self._sweep_dir = 1.0
         self._observe_steps = 0
-        self._base_track: list = []
+        # base poses of the last stuck_steps + 1 approach steps (blocked-approach test)
+        self._base_track: deque = deque(maxlen=self.spa.stuck_steps + 1)
         self.candidates: GraspSet | None = None  # what was planned with (priorities as scores)
         self.plan_ok = False
 
@@ -238,8 +241,9 @@ class SensePlanActPolicy(ScriptedPolicy):
         _, self._elevation, roll, q = best
         q, _, _ = self._solve(base, self._view_pose(0.0, roll=roll), q)  # refine the winner
         out, ok = [q], True
-        for u in (0.5, 1.0):  # the rest of the arc keeps the camera's roll
-            up = -(self._view_pose(0.0, roll=roll) @ np.linalg.inv(self._grip_from_cam))[:3, 1]
+        # the rest of the arc keeps the camera's roll: the start's image "up" (optical -y)
+        up = -(self._view_pose(0.0, roll=roll) @ np.linalg.inv(self._grip_from_cam))[:3, 1]
+        for u in (0.5, 1.0):
             q, pos_err, rot_err = self._solve(base, self._view_pose(u, up), q)
             ok &= pos_err < 0.03 and rot_err < math.radians(10)
             out.append(q)
@@ -249,12 +253,8 @@ class SensePlanActPolicy(ScriptedPolicy):
         """Arm joints near the first viewpoint's that turn the camera onto p_goal from the base
         pose as it is now (same camera position as the viewpoint's joints give here, optical
         axis through p_goal, roll kept): the camera looks at the target while driving."""
-        sim, d, ix = self.sim, self._ik_data, self.sim.index
-        base = sim.base_pose()
-        d.qpos[:] = sim.data.qpos
-        d.qpos[ix.base_qpos] = base
-        d.qpos[ix.arm_qpos] = self._view_q
-        mujoco.mj_kinematics(sim.model, d)
+        sim, base = self.sim, self.sim.base_pose()
+        d = self._scratch(base, self._view_q)
         mujoco.mj_comPos(sim.model, d)
         mujoco.mj_camlight(sim.model, d)  # camera poses
         cam = sim.gripper.pose(d)
@@ -339,12 +339,12 @@ class SensePlanActPolicy(ScriptedPolicy):
     def _plan(self, grasps=None) -> bool:
         """Plan from the base pose the robot observed from first (no drive: the arm is already
         near the target), then with the scripted policy's base pose search."""
-        self._bases_only = True
+        self._here_only = True
         try:
             if super()._plan(grasps):
                 return True
         finally:
-            self._bases_only = False
+            self._here_only = False
         return super()._plan(grasps)
 
     def _try_grasp(self, T: np.ndarray, yaws):
@@ -354,8 +354,7 @@ class SensePlanActPolicy(ScriptedPolicy):
         twin = T.copy()
         twin[:3, :3] = T[:3, :3] @ _HALF_TURN
         for G in (T, twin):
-            plan = (self._try_here(G) if getattr(self, "_bases_only", None)
-                    else super()._try_grasp(G, yaws))
+            plan = self._try_here(G) if self._here_only else super()._try_grasp(G, yaws)
             if plan is not None:
                 return plan
         return None
@@ -363,15 +362,11 @@ class SensePlanActPolicy(ScriptedPolicy):
     def _try_here(self, T: np.ndarray):
         """A plan for grasp T from the current base pose (no drive), with the arm's straight
         move from where it is to the pre-grasp collision-free, or None."""
-        cfg, base = self.cfg, self.sim.base_pose()
-        T_pre = T.copy()
-        T_pre[:3, 3] = T[:3, 3] - cfg.pregrasp * T[:3, 0]
-        q, pe, re = self._solve(base, T, self._ik_seed())
-        if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
+        base, T_pre = self.sim.base_pose(), self._pregrasp_pose(T)
+        solved = self._solve_grasp(base, T, T_pre)
+        if solved is None:
             return None
-        q_pre, pe2, re2 = self._solve(base, T_pre, q)
-        if pe2 > 2 * cfg.ik_pos_tol or re2 > 2 * cfg.ik_rot_tol:
-            return None
+        q, q_pre = solved
         if self._line_free(base, self.sim.arm_target(), q_pre) and self._free(base, q):
             return base, base, T, T_pre, q, q_pre
         return None
@@ -403,12 +398,11 @@ class SensePlanActPolicy(ScriptedPolicy):
             # turned so that the camera looks at the target from wherever the base is (seeded
             # from the viewpoint's joints every step, so that it does not wander)
             arm, _ = self._arm_towards(self._gaze_from_here())
-            self._base_track.append(sim.base_pose())
-            first, last = self._base_track[-min(spa.stuck_steps, len(self._base_track))], \
-                self._base_track[-1]
-            stuck = (len(self._base_track) > spa.stuck_steps
-                     and np.linalg.norm(last[:2] - first[:2]) < 0.02
-                     and abs(_wrap(last[2] - first[2])) < 0.05)
+            track = self._base_track
+            track.append(sim.base_pose())
+            stuck = (len(track) == track.maxlen  # compare over the last stuck_steps poses
+                     and np.linalg.norm(track[-1][:2] - track[1][:2]) < 0.02
+                     and abs(_wrap(track[-1][2] - track[1][2])) < 0.05)
             if a is not None and not stuck:
                 a[3:3 + sim.robot.n_arm] = arm[3:3 + sim.robot.n_arm]
                 return a

@@ -142,24 +142,42 @@ def planned_grasp_error(policy, sim) -> float | None:
     return float(np.degrees(angle[0][near].min())) if near.any() else None
 
 
-def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
-    """Run episode ``index`` of the configured set; returns its record.
+def start_episode(config: EvalConfig, index: int, detector=None):
+    """Reset the simulator to episode ``index`` of the configured set and build the method's
+    pipeline (E = 1) and policy for it.
 
-    ``on_step(pipeline, obs, output)``, if given, is called after every pipeline step with the
-    episode's pipeline, the observation it processed and its PipelineOutput.
+    Args:
+        config: the evaluation; its ``method`` must be registered.
+        index: episode index in the fixed set.
+        detector: the pipeline's grasp detector (default: ``config.detector``'s, seeded from
+            ``config.seed`` and ``index``).
+
+    Returns:
+        (sim, episode, pipeline, policy, first observation).
     """
     from gamma.sim.episodes import eval_episode
 
     method = METHODS[config.method]
     sim = _sim(config.robot, config.mode)
     episode = eval_episode(config.robot, config.kind, index)
-    t0 = time.perf_counter()
-    obs, info = sim.reset(episode)
+    obs, _ = sim.reset(episode)
     seed = config.seed * 1_000_003 + index
+    if detector is None:
+        detector = _make_detector(config, sim, seed)
     pipe_cfg = replace(config.pipeline, use_fusion=method.use_fusion)
-    pipeline = GraspabilityPipeline(_make_detector(config, sim, seed), 1, pipe_cfg, seed)
+    pipeline = GraspabilityPipeline(detector, 1, pipe_cfg, seed)
     pipeline.reset([0], [sim.goal()])
-    policy = method.make(sim, pipeline, config)
+    return sim, episode, pipeline, method.make(sim, pipeline, config), obs
+
+
+def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
+    """Run episode ``index`` of the configured set; returns its record.
+
+    ``on_step(pipeline, obs, output)``, if given, is called after every pipeline step with the
+    episode's pipeline, the observation it processed and its PipelineOutput.
+    """
+    t0 = time.perf_counter()
+    sim, episode, pipeline, policy, obs = start_episode(config, index)
     n_valid, dgg = [], []
     terminated = truncated = False
     while not (terminated or truncated):
@@ -262,4 +280,4 @@ def summary_line(records: list[dict]) -> str:
 
 
 __all__ = ["METHODS", "EvalConfig", "Method", "config_dict", "evaluate", "planned_grasp_error",
-           "register_method", "run_episode", "summary_line"]
+           "register_method", "run_episode", "start_episode", "summary_line"]

@@ -126,15 +126,21 @@ class ScriptedPolicy:
                                                       d.site_xmat[ix.ee_site].reshape(3, 3))))
         return q, pos_err, rot_err
 
-    def _free(self, base, q) -> bool:
-        """Is the robot at base (x, y, yaw) with arm joints q clear of everything but the
-        target?"""
-        sim, m, d = self.sim, self.sim.model, self._ik_data
+    def _scratch(self, base, q) -> mujoco.MjData:
+        """The scratch MjData with the current state, the base at (x, y, yaw) ``base`` and the
+        arm at joints ``q``, kinematics computed."""
+        sim, d = self.sim, self._ik_data
         d.qpos[:] = sim.data.qpos
         d.qpos[sim.index.base_qpos] = base
         d.qpos[sim.index.arm_qpos] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
+        mujoco.mj_kinematics(sim.model, d)
+        return d
+
+    def _free(self, base, q) -> bool:
+        """Is the robot at base (x, y, yaw) with arm joints q clear of everything but the
+        target?"""
+        sim, d = self.sim, self._scratch(base, q)
+        mujoco.mj_collision(sim.model, d)
         saved = sim.data
         sim.data = d  # reuse the task's collision test on the scratch state
         try:
@@ -225,25 +231,40 @@ class ScriptedPolicy:
         arm elsewhere start from where it is, for a solution near it)."""
         return np.asarray(self.sim.robot.arm_home, dtype=np.float64)
 
+    def _pregrasp_pose(self, T: np.ndarray) -> np.ndarray:
+        """(4, 4) the pre-grasp of grasp pose T: ``pregrasp`` m back along its approach."""
+        T_pre = T.copy()
+        T_pre[:3, 3] = T[:3, 3] - self.cfg.pregrasp * T[:3, 0]
+        return T_pre
+
+    def _solve_grasp(self, base, T: np.ndarray, T_pre: np.ndarray):
+        """Arm joints (q, q_pre) reaching grasp T and pre-grasp T_pre from ``base`` within the
+        IK tolerances (twice as loose for the pre-grasp), or None. No collision check."""
+        cfg = self.cfg
+        q, pe, re = self._solve(base, T, self._ik_seed())
+        if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
+            return None
+        q_pre, pe2, re2 = self._solve(base, T_pre, q)
+        if pe2 > 2 * cfg.ik_pos_tol or re2 > 2 * cfg.ik_rot_tol:
+            return None
+        return q, q_pre
+
     def _try_grasp(self, T: np.ndarray, yaws):
         """A base pose (one of ``yaws``, a few distances) from which grasp T is reachable:
         (staging pose, base goal, T_grasp, T_pre, q_grasp, q_pre), or None."""
         sim, cfg = self.sim, self.cfg
         reach = np.asarray(sim.robot.reach)
-        p, approach = T[:3, 3], T[:3, 0]
-        T_pre = T.copy()
-        T_pre[:3, 3] = p - cfg.pregrasp * approach
+        p = T[:3, 3]
+        T_pre = self._pregrasp_pose(T)
         for yaw in yaws:
             c, s = math.cos(yaw), math.sin(yaw)
             for dist in reach[0] * np.asarray(cfg.reach_scales):
                 base = np.array([p[0] - (c * dist - s * reach[1]),
                                  p[1] - (s * dist + c * reach[1]), _wrap(yaw)])
-                q, pe, re = self._solve(base, T, self._ik_seed())
-                if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
+                solved = self._solve_grasp(base, T, T_pre)
+                if solved is None:
                     continue
-                q_pre, pe2, re2 = self._solve(base, T_pre, q)
-                if pe2 > 2 * cfg.ik_pos_tol or re2 > 2 * cfg.ik_rot_tol:
-                    continue
+                q, q_pre = solved
                 # the robot at the pre-grasp and at the grasp must be collision-free (the
                 # target may be touched)
                 if not (self._free(base, q_pre) and self._free(base, q)):
