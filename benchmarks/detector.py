@@ -4,6 +4,8 @@ the noise of the oracle measured against the detector on the same views.
     python benchmarks/detector.py             # full run (~5 minutes on 2 cores)
     python benchmarks/detector.py --quick     # 2 shapes per family, fewer repeats
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
+    python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
+        --seed 17 23 31 37 41 43       # 180 shapes per family, pooled, with intervals
 
 Figures:
 - quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
@@ -56,7 +58,8 @@ def split(points, centre):
 
 
 def quality(cases, detectors) -> dict:
-    """{(detector name, cloud kind, family): (good, antipodal, free, returned)} totals."""
+    """{(detector name, cloud kind, family): (V, 4) per view (good, antipodal, free,
+    returned)}."""
     out = {}
     for fam, mesh, centre, pose, single, full in cases:
         truth = MeshTruth(mesh)
@@ -65,32 +68,47 @@ def quality(cases, detectors) -> dict:
             for name, det in detectors[kind].items():
                 g = det.detect(roi, pose, scene_points=rest)[:TOP]
                 t = truth.check(g)
-                acc = out.setdefault((name, kind, fam), np.zeros(4))
-                acc += [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)]
-    return out
+                out.setdefault((name, kind, fam), []).append(
+                    [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)])
+    return {k: np.array(v, dtype=np.float64) for k, v in out.items()}
+
+
+def bootstrap_interval(views: np.ndarray, n_boot: int = 2000, seed: int = 0):
+    """95 % interval of the pooled good share, resampling whole views: the grasps of one view
+    share its errors, so a per-grasp interval would be too narrow. ``views``: (V, 4)."""
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(views), size=(n_boot, len(views)))
+    good, n = views[idx, 0].sum(1), views[idx, 3].sum(1)
+    share = good[n > 0] / n[n > 0]
+    return np.percentile(share, [2.5, 97.5]) if share.size else (np.nan, np.nan)
 
 
 def print_quality(q, names):
     print(f"\n## Quality: top-{TOP} grasps antipodal (mu 0.4) and collision-free, true geometry")
     print(f"{'detector':<10} {'cloud':<7} {'family':<9} {'good':>6} {'antip.':>7} {'free':>6} "
-          f"{'grasps/view':>12}")
+          f"{'grasps/view':>12} {'views w/ grasps':>16} {'95% CI (views)':>15}")
     for kind in ("single", "full"):
         for name in names:
             tot = np.zeros(4)
-            per_family = []
+            per_family, n_views = [], 0
             for fam in shapes.FAMILIES:
-                v = q.get((name, kind, fam))
-                if v is None:
+                views = q.get((name, kind, fam))
+                if views is None:
                     continue
+                v = views.sum(0)
                 tot += v
+                n_views += len(views)
                 n = max(v[3], 1)
                 per_family.append(v[0] / n)
-                print(f"{name:<10} {kind:<7} {fam:<9} {v[0] / n:6.0%} {v[1] / n:7.0%} "
-                      f"{v[2] / n:6.0%} {v[3] / N_SHAPES:12.1f}")
+                lo, hi = bootstrap_interval(views)
+                print(f"{name:<10} {kind:<7} {fam:<9} {v[0] / n:6.1%} {v[1] / n:7.0%} "
+                      f"{v[2] / n:6.0%} {v[3] / len(views):12.1f} "
+                      f"{int((views[:, 3] > 0).sum()):>7d} of {len(views):<6d} "
+                      f"{lo:6.1%}-{hi:.1%}")
             n = max(tot[3], 1)
             target = 0.8 if kind == "single" else 0.9
-            print(f"{name:<10} {kind:<7} {'ALL':<9} {tot[0] / n:6.0%} {tot[1] / n:7.0%} "
-                  f"{tot[2] / n:6.0%} {tot[3] / (N_SHAPES * 4):12.1f}   target >= {target:.0%}"
+            print(f"{name:<10} {kind:<7} {'ALL':<9} {tot[0] / n:6.1%} {tot[1] / n:7.0%} "
+                  f"{tot[2] / n:6.0%} {tot[3] / max(n_views, 1):12.1f}   target >= {target:.0%}"
                   f" (pooled grasps; mean of families {np.mean(per_family):.0%}, worst "
                   f"{min(per_family):.0%})")
 
@@ -294,20 +312,22 @@ def main() -> int:
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
-    parser.add_argument("--seed", type=int, default=2024,
-                        help="seed of the shapes and views (2024: the figures quoted in the "
-                             "detector's docs; another seed checks they are not tuned to it)")
+    parser.add_argument("--seed", type=int, nargs="+", default=[2024],
+                        help="seeds of the shapes and views, --shapes per family each, pooled "
+                             "(2024: the figures quoted in the README; the detector's defaults "
+                             "were chosen on 2024 7 99 5 11 13 and checked on 17 23 31 37 41 43)")
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["quality", "speed", "annotation", "oracle"])
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
-    print(f"hardware: {describe('torch')}; shapes seed {args.seed}")
-    rng = np.random.default_rng(args.seed)
+    print(f"hardware: {describe('torch')}; shapes seeds {args.seed}")
     cases = []
-    for fam in shapes.FAMILIES:
-        for _ in range(N_SHAPES):
-            mesh = shapes.random_shape(fam, rng)
-            cases.append((fam, mesh, *scene(mesh, rng)))
+    for seed in args.seed:
+        rng = np.random.default_rng(seed)
+        for fam in shapes.FAMILIES:
+            for _ in range(N_SHAPES):
+                mesh = shapes.random_shape(fam, rng)
+                cases.append((fam, mesh, *scene(mesh, rng)))
     if "quality" not in args.skip:
         base = dataclasses.replace(AntipodalConfig(), occlusion_check=False, friction_max=1.0)
         detectors = {
@@ -322,9 +342,9 @@ def main() -> int:
         print(f"(baseline: no occlusion check, friction up to 1.0; {time.perf_counter() - t:.0f}"
               " s)")
     if "speed" not in args.skip:
-        speed(cases, 5 if args.quick else 15)
+        speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)      # the first seed's
     if "annotation" not in args.skip:
-        meshes = [(f"{c[0]}-{i % N_SHAPES}", c[1]) for i, c in enumerate(cases)]
+        meshes = [(f"{c[0]}-{i % N_SHAPES}", c[1]) for i, c in enumerate(cases[:4 * N_SHAPES])]
         annotation_coverage(meshes[::N_SHAPES] if args.quick else meshes[::max(1, N_SHAPES // 2)])
     if "oracle" not in args.skip:
         oracle_noise(cases)

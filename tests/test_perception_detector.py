@@ -1,6 +1,8 @@
 """The built-in antipodal detector: interface behaviour and quality on fixed shapes, checked
 against the true meshes (MeshTruth)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -70,6 +72,32 @@ def test_bad_inputs_raise():
         AntipodalConfig(hidden_view_max=-0.1)
     with pytest.raises(ValueError, match="probe_tol"):
         AntipodalConfig(probe_tol=-0.001)
+    with pytest.raises(ValueError, match="contact_normal"):
+        AntipodalConfig(contact_normal="mean")
+
+
+def test_contact_normal_extreme_vs_aligned():
+    """Analytic contact: on the +y side the outermost wall point's normal is tilted 30 deg
+    from the closing axis, a point 1.5 mm further in has one along it (a better-aligned face
+    the finger does not reach); the -y side is square. 'extreme' reads tan(30 deg),
+    'aligned' reads 0; the unseen-wall count is 0 either way."""
+    from gamma.perception.detector import evaluate_groups
+
+    t = np.radians(30.0)
+    # x (approach), y (closing), z (height): all inside the jaws of a grasp at the origin.
+    pts = np.array([[0.0, 0.02, 0.0], [0.0, 0.0185, 0.004], [0.0, -0.02, 0.0],
+                    [0.0, -0.02, 0.004]] + [[0.0, y, -0.004] for y in np.linspace(-0.015,
+                                                                                  0.015, 6)])
+    nrm = np.array([[-np.sin(t), np.cos(t), 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0],
+                    [0.0, -1.0, 0.0]] + [[1.0, 0.0, 0.0]] * 6)   # fillers face the gripper
+    P, N = torch.as_tensor(pts), torch.as_tensor(nrm)
+    pos, rot = torch.zeros(1, 1, 3, dtype=P.dtype), torch.eye(3, dtype=P.dtype)[None, None]
+    dep, nb = torch.full((1, 1), 0.02, dtype=P.dtype), torch.arange(len(P))[None]
+    for how, mu in (("extreme", np.tan(t)), ("aligned", 0.0)):
+        cfg = AntipodalConfig(contact_normal=how, min_inner_points=4, friction_max=1.0)
+        res = evaluate_groups(P, N, pos, rot, dep, nb, AntipodalDetector().gripper, cfg)
+        assert res["hidden"].tolist() == [0]
+        assert float(res["mu"][0]) == pytest.approx(mu, abs=1e-9), how
 
 
 def test_deep_unseen_wall_analytic():
@@ -147,6 +175,20 @@ def test_output_is_consistent_and_deterministic():
     assert np.all((g1.scores >= 0) & (g1.scores <= 1))
     assert np.all(g1.widths <= det.gripper.max_width + 1e-9)
     assert np.all(np.isin(np.round(g1.depths, 6), np.round(det.config.depths, 6)))
+    # Per-grasp diagnostics line up with the grasps: the score is the friction score times
+    # the penalty per unseen wall, and each grasp passed its friction limit.
+    info, cfg = det.last_info, det.config
+    assert info.mu.shape == info.hidden.shape == info.pair.shape == (len(g1),)
+    expected = np.clip(1.1 - info.mu, 0, 1) * cfg.hidden_penalty ** info.hidden
+    np.testing.assert_allclose(g1.scores, expected, atol=1e-6)
+    limit = np.where(info.hidden > 0, cfg.hidden_friction_max, cfg.friction_max)
+    assert np.all(info.mu <= limit + 1e-6) and np.all((info.hidden >= 0) & (info.hidden <= 2))
+    # The mode flag: each mode alone on a full cloud, where both find grasps.
+    full = _full_cloud(mesh)
+    for mode in ("pair", "single_view"):
+        d = AntipodalDetector(dataclasses.replace(FULL_CLOUD, **{mode: False}))
+        assert len(d.detect(full, POSE)) > 5
+        assert np.all(d.last_info.pair == (mode == "single_view")), mode
     # float64 finds grasps of the same quality (thresholds flip a few candidates).
     g64 = AntipodalDetector(AntipodalConfig(dtype="float64")).detect(roi, pose,
                                                                       scene_points=rest)
@@ -176,8 +218,10 @@ def test_single_view_quality(meshes):
         good += int(t.good.sum())
         total += len(g)
     # Precision is the target; recall is low on some convex views (see the benchmark), so
-    # only most views must give grasps.
-    assert with_grasps >= len(CASES) - 1 and total >= 50
+    # only most views must give grasps. The floor guards against a collapse of recall: 44
+    # grasps at the defaults (51 before the margins of ``hidden_friction_max`` 0.3 and
+    # ``contact_normal`` 'extreme', which trade grasps for precision).
+    assert with_grasps >= len(CASES) - 1 and total >= 40
     assert good / total >= 0.8, f"{good}/{total} antipodal and collision-free"
 
 

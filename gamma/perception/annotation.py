@@ -125,8 +125,12 @@ def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> Gra
     N = torch.as_tensor(np.asarray(mesh.face_normals)[face], dtype=torch.float64)
     rng = np.random.default_rng(seed)
     seeds = torch.as_tensor(rng.choice(len(P), size=min(cfg.n_seeds, len(P)), replace=False))
+    # Candidate settings of the annotation's own, not the single-view detector's defaults
+    # (exact normals: the best-aligned one near the extreme; the ground-truth test below
+    # decides). Changing them changes every annotation: bump ANNOTATION_VERSION.
     det_cfg = AntipodalConfig(depths=cfg.depths, corridor=cfg.corridor, friction_max=1.0,
-                              min_inner_points=3)
+                              min_inner_points=3, contact_normal="aligned", extreme_tol=0.003,
+                              hidden_friction_max=0.4)
     pos, rot, dep, mid = pair_frames(P, N, seeds, min_distance=grip.min_width + 0.002,
                                      max_distance=grip.max_width - 2 * det_cfg.clearance,
                                      friction=cfg.friction, n_approaches=cfg.n_approaches,

@@ -13,9 +13,9 @@ Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Pi
 3. per candidate, the opening from the *observed* extent of the points between the fingers
    (the grasp is re-centred between the extremes, plus a clearance): the far side of an object
    is usually not seen, so the extent is what the camera shows;
-4. the contact angle on each side: the best-aligned wall normal among the points at the
-   extreme; if there is no wall point there (the side is not seen), the wall is assumed to run
-   along the approach axis and its tilt across the finger height is read from the outline;
+4. the contact angle on each side: the normal of the outermost wall point at the extreme;
+   if there is no wall point there (the side is not seen), the wall is assumed to run along
+   the approach axis and its tilt across the finger height is read from the outline;
 5. reject candidates whose opening exceeds the gripper, with too few points between the jaws,
    needing more friction than ``friction_max``, whose fingers or palm lie in space hidden
    behind the observed surface (single views), or whose fingers, palm or approach corridor hit
@@ -64,7 +64,8 @@ from gamma.perception.protocol import clean_points
 @dataclass(frozen=True)
 class AntipodalConfig:
     """Settings of ``AntipodalDetector`` (single views; ``FULL_CLOUD`` for complete clouds).
-    What the defaults reach is measured by benchmarks/detector.py."""
+    What the defaults reach is measured by benchmarks/detector.py; the figures quoted per
+    field were measured when the field got its default, with the other defaults of then."""
 
     n_seeds: int = 64
     """Seed points per call (farthest-point sampling over the downsampled RoI)."""
@@ -111,9 +112,11 @@ class AntipodalConfig:
     wall_angle_deg: float = 20.0
     """A normal within this angle of the approach axis faces the gripper and is not a contact
     wall: a side with only such points at its extreme is treated as unseen (hidden)."""
-    max_curvature: float = 0.03
+    max_curvature: float = 0.02
     """Points with a larger surface variation (edges, corners) have blended normals and do not
-    count as observed contact walls."""
+    count as observed contact walls. Measured on 360 random convex hulls (benchmarks/
+    detector.py, seeds 2024, 7, 99, 5, 11, 13 and, held out, 17, 23, 31, 37, 41, 43) with the
+    other defaults: 0.03 gave 1 to 2 points less precision on hulls and boxes."""
     min_planarity: float = 0.2
     """Points whose neighbourhood's second variance is below this fraction of the first (a
     line of points, e.g. the one or two scan lines a grazing wall gets) fix no normal: their
@@ -169,10 +172,12 @@ class AntipodalConfig:
     """Single views, both contact walls observed: space this far beyond each observed
     extreme (at half and full finger depth) must not hide behind the surface, metres; if it
     does, the object may widen there, out of sight, and the true contact lies elsewhere."""
-    hidden_friction_max: float = 0.4
+    hidden_friction_max: float = 0.3
     """``friction_max`` for candidates with an unseen contact wall, whose angle is only
-    read from the outline. Measured: 0.3 gains 2 to 3 points of precision on random convex
-    hulls for ~10 % fewer grasps on every family, below the recall the tests ask for."""
+    read from the outline (a coarser estimate: a margin under the 0.4 the benchmark's
+    ground truth assumes). Measured (360 hulls, seeds as ``max_curvature``): 0.4 instead
+    gives 1 to 2 points less precision on hulls and boxes and ~10 % more grasps on
+    cylinders."""
     probe_tol: float = 0.003
     """Depth behind the observed surface a probe may lie at, metres."""
     support_plane_fraction: float = 0.3
@@ -183,8 +188,18 @@ class AntipodalConfig:
     (a corner or a thin edge: the contact's orientation is unknown, so mu = 1)."""
     hidden_penalty: float = 0.9
     """Score factor per contact side whose wall was not observed."""
-    extreme_tol: float = 0.003
-    """Points within this of the extreme along the closing axis count as the contact, m."""
+    extreme_tol: float = 0.002
+    """Points within this of the extreme along the closing axis count as the contact, m
+    (half the voxel: the points of the extreme's own layer)."""
+    contact_normal: str = "extreme"
+    """Which normal of a seen contact wall gives its contact angle: 'extreme', that of the
+    wall point farthest out along the closing axis (the finger touches there first; on a
+    polyhedron the best-aligned normal near the extreme is often a neighbouring face that
+    the finger does not reach); 'aligned', the best-aligned wall normal within
+    ``extreme_tol`` of the extreme (optimistic; what mesh annotation uses, whose normals
+    are exact and whose grasps the ground-truth test filters). Measured (360 hulls, seeds
+    as ``max_curvature``): 'extreme' alone raises hull precision from 82.7 % to 84.8 % for
+    ~20 % fewer hull grasps."""
     nms_distance: float = 0.01
     """Non-maximum suppression: grasps closer than this (metres) ..."""
     nms_angle_deg: float = 30.0
@@ -236,6 +251,9 @@ class AntipodalConfig:
         for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if self.contact_normal not in ("extreme", "aligned"):
+            raise ValueError("contact_normal: expected 'extreme' or 'aligned', got "
+                             f"{self.contact_normal!r}")
         if not (self.single_view or self.pair):
             raise ValueError("single_view, pair: enable at least one candidate mode")
 
@@ -260,6 +278,12 @@ class DetectionInfo:
     """Candidates whose opening, inner points and friction passed (before collisions)."""
     seconds: dict = field(default_factory=dict)
     """Wall time per stage, seconds."""
+    mu: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(G,) friction coefficient each returned grasp needs, as estimated (best first)."""
+    hidden: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """(G,) contact walls of each returned grasp that were not observed (0 to 2)."""
+    pair: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """(G,) bool, returned grasps proposed by the pair mode (else single-view mode)."""
 
 
 class AntipodalDetector:
@@ -428,6 +452,10 @@ class AntipodalDetector:
         if idx.numel() == 0:
             return GraspSet.empty()
         n = idx.numel()
+        n_single = groups[0][1].shape[0] * groups[0][1].shape[1] if cfg.single_view else 0
+        info.mu = res["mu"][idx].double().cpu().numpy()
+        info.hidden = res["hidden"][idx].cpu().numpy()
+        info.pair = idx.cpu().numpy() >= n_single
         return GraspSet.from_matrices(
             rot[idx].double().cpu().numpy(), res["positions"][idx].double().cpu().numpy(),
             res["scores"][idx].double().cpu().numpy(),
@@ -772,8 +800,9 @@ def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: Antipo
         hh: half the finger height, metres.
         cfg: detector settings.
 
-    Per side: the best-aligned wall normal among the points within ``extreme_tol`` of the
-    extreme; with no wall point there, the wall is unseen and assumed to run along the
+    Per side: the normal of the wall point farthest out (``contact_normal='extreme'``) or
+    the best-aligned wall normal (``'aligned'``) among the points within ``extreme_tol`` of
+    the extreme; with no wall point there, the wall is unseen and assumed to run along the
     approach axis, its tilt across the finger height taken from the outline: the extremes in
     the outermost occupied quarters of the finger band.
     """
@@ -786,6 +815,10 @@ def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: Antipo
         near = (wall & (sy >= (sign * ext)[:, None] - cfg.extreme_tol)).to(y.dtype)
         best = ((nb + 1.0) * near).amax(-1) - 1.0
         seen = best > -1.0
+        if cfg.contact_normal == "extreme":
+            # The wall point farthest out (rows without one keep best = -1: unseen).
+            outer = ((sy + _BIG) * near).argmax(-1, keepdim=True)
+            best = torch.where(seen, nb.gather(-1, outer)[:, 0], best)
         # Extreme per quarter in one scatter; empty quarters stay at 0, i.e. -_BIG after.
         shifted = (sy + _BIG) * inside_f
         qext = torch.zeros((y.shape[0], 4), dtype=y.dtype, device=y.device).scatter_reduce_(

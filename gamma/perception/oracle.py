@@ -26,7 +26,10 @@ class OracleConfig:
 
     # Defaults measured by benchmarks/detector.py ("Oracle noise": 20 single views of the four
     # shape families; each of the built-in detector's grasps matched to the annotated grasp of
-    # the same object nearest by 1 cm ~ 10 degrees, within 2 cm and 30 degrees).
+    # the same object nearest by 1 cm ~ 10 degrees, within 2 cm and 30 degrees). The current
+    # detector measures 4.3 mm per axis, RMS 6.5 degrees, 0 % outliers, 4 % recall and 0.07
+    # duplicates on the same views (python benchmarks/detector.py --skip quality speed
+    # annotation); the defaults are kept, close to these, so that evaluations stay comparable.
     position_std: float = 0.005
     """Per-axis Gaussian position noise, metres (measured: 5.1 mm)."""
     rotation_std_deg: float = 7.5
