@@ -6,6 +6,8 @@ the noise of the oracle measured against the detector on the same views.
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
         --seed 17 23 31 37 41 43       # 180 shapes per family, pooled, with intervals
+    python benchmarks/detector.py --skip annotation oracle speed full baseline --shapes 30 \
+        --seed 2024 7 99 5 11 13 17 23 31 37 41 43    # single views of 360 shapes per family
 
 Figures:
 - quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
@@ -98,19 +100,25 @@ def print_quality(q, names):
                 v = views.sum(0)
                 tot += v
                 n_views += len(views)
-                n = max(v[3], 1)
+                found = f"{int((views[:, 3] > 0).sum()):>7d} of {len(views):<6d}"
+                if v[3] == 0:       # no grasp at all: no precision to report
+                    print(f"{name:<10} {kind:<7} {fam:<9} {'-':>6} {'-':>7} {'-':>6} "
+                          f"{0.0:12.1f} {found}")
+                    continue
+                n = v[3]
                 per_family.append(v[0] / n)
                 lo, hi = bootstrap_interval(views)
                 print(f"{name:<10} {kind:<7} {fam:<9} {v[0] / n:6.1%} {v[1] / n:7.0%} "
-                      f"{v[2] / n:6.0%} {v[3] / len(views):12.1f} "
-                      f"{int((views[:, 3] > 0).sum()):>7d} of {len(views):<6d} "
+                      f"{v[2] / n:6.0%} {v[3] / len(views):12.1f} {found} "
                       f"{lo:6.1%}-{hi:.1%}")
+            if not per_family:
+                continue
             n = max(tot[3], 1)
             target = 0.8 if kind == "single" else 0.9
             print(f"{name:<10} {kind:<7} {'ALL':<9} {tot[0] / n:6.1%} {tot[1] / n:7.0%} "
                   f"{tot[2] / n:6.0%} {tot[3] / max(n_views, 1):12.1f}   target >= {target:.0%}"
-                  f" (pooled grasps; mean of families {np.mean(per_family):.0%}, worst "
-                  f"{min(per_family):.0%})")
+                  f" (pooled grasps; mean of the {len(per_family)} families with grasps "
+                  f"{np.mean(per_family):.0%}, worst {min(per_family):.0%})")
 
 
 def median_ms(fn, repeats):
@@ -317,7 +325,10 @@ def main() -> int:
                              "(2024: the figures quoted in the README; the detector's defaults "
                              "were chosen on 2024 7 99 5 11 13 and checked on 17 23 31 37 41 43)")
     parser.add_argument("--skip", nargs="*", default=[],
-                        choices=["quality", "speed", "annotation", "oracle"])
+                        choices=["quality", "speed", "annotation", "oracle", "full",
+                                 "baseline"],
+                        help="parts to skip; 'full' and 'baseline' skip the full clouds and the "
+                             "baseline detector of the quality part")
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
     print(f"hardware: {describe('torch')}; shapes seeds {args.seed}")
@@ -336,11 +347,17 @@ def main() -> int:
                      "baseline": AntipodalDetector(dataclasses.replace(FULL_CLOUD,
                                                                        friction_max=1.0))},
         }
+        if "full" in args.skip:
+            detectors["full"] = {}
+        if "baseline" in args.skip:
+            for kind in detectors.values():
+                kind.pop("baseline", None)
         t = time.perf_counter()
         q = quality(cases, detectors)
-        print_quality(q, ["built-in", "baseline"])
-        print(f"(baseline: no occlusion check, friction up to 1.0; {time.perf_counter() - t:.0f}"
-              " s)")
+        print_quality(q, [n for n in ("built-in", "baseline") if n in detectors["single"]])
+        what = "baseline: no occlusion check, friction up to 1.0; " \
+            if "baseline" in detectors["single"] else ""
+        print(f"({what}{time.perf_counter() - t:.0f} s)")
     if "speed" not in args.skip:
         speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)      # the first seed's
     if "annotation" not in args.skip:
