@@ -44,11 +44,16 @@ from gamma.perception.quality import MeshTruth, grasp_rotation_angle
 TOP = 20
 
 
+#: Single-view image width, pixels (height 3/4 of it; 45 degree vertical field of view, 0.45 m
+#: away: 240 gives ~2.1 mm between neighbouring points on the object); ``--width``.
+WIDTH = 240
+
+
 def scene(mesh, rng):
     """One random single view and an 8-view full cloud of a shape on a table (world frame)."""
     centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
     pose = render.orbit_poses(centre, 0.45, rng.uniform(30, 70), rng.uniform(0, 360))[0]
-    single = render.render_points(mesh, pose, width=240, height=180)
+    single = render.render_points(mesh, pose, width=WIDTH, height=WIDTH * 3 // 4)
     ring = render.orbit_poses(centre, 0.45, [25, 60], np.arange(0, 360, 90) + rng.uniform(0, 90))
     full = np.concatenate([render.render_points(mesh, p, width=160, height=120) for p in ring])
     return centre, pose, single, full
@@ -314,9 +319,12 @@ N_SHAPES = 5
 
 
 def main() -> int:
-    global N_SHAPES
+    global N_SHAPES, WIDTH
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 shapes per family")
+    parser.add_argument("--width", type=int, default=WIDTH,
+                        help="single-view image width in pixels (the point density: the "
+                             "detector's precision falls on sparse clouds; see the README)")
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
@@ -331,7 +339,9 @@ def main() -> int:
                              "baseline detector of the quality part")
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
-    print(f"hardware: {describe('torch')}; shapes seeds {args.seed}")
+    WIDTH = args.width
+    print(f"hardware: {describe('torch')}; shapes seeds {args.seed}; single views "
+          f"{WIDTH}x{WIDTH * 3 // 4} px")
     cases = []
     for seed in args.seed:
         rng = np.random.default_rng(seed)

@@ -100,6 +100,26 @@ def test_contact_normal_extreme_vs_aligned():
         assert float(res["mu"][0]) == pytest.approx(mu, abs=1e-9), how
 
 
+def test_grid_pitch_of_depth_images():
+    """A cloud back-projected from a depth image has the image's pitch 1 / fx (whatever the
+    depths, noise included); scattered points and a cloud seen from another pose have none."""
+    from gamma.geometry.camera import intrinsics_from_fov
+    from gamma.perception.detector import grid_pitch
+
+    mesh = shapes.random_shape("convex", 3)
+    centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
+    pose = render.orbit_poses(centre, 0.45, 50, 30)[0]
+    for width in (64, 96, 240):
+        fx = intrinsics_from_fov(width, width * 3 // 4, 45.0)[0, 0]
+        pts = render.render_points(mesh, pose, width=width, height=width * 3 // 4,
+                                   noise_std=0.002, rng=0)
+        assert grid_pitch(pts, pose) == pytest.approx(1 / fx, rel=1e-6), width
+    rng = np.random.default_rng(0)
+    assert grid_pitch(rng.normal(0, 0.05, (2000, 3)) + centre, pose) == 0.0
+    other = render.orbit_poses(centre, 0.45, 30, 100)[0]
+    assert grid_pitch(pts, other) == 0.0
+
+
 def test_deep_unseen_wall_analytic():
     # Camera at the origin looking along +z at grasps at z = 1: a closing axis at angle t to
     # the ray has |cos| = |cos t|.

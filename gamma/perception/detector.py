@@ -99,6 +99,14 @@ class AntipodalConfig:
     occlusion_cell: float = 0.002
     """Cell size of the occlusion z-buffer at the cloud's median depth, metres (finer cells
     keep space just beside a silhouette free; empty cells count as free)."""
+    occlusion_pixels: float = 1.0
+    """... but at least this many pixels of the depth image the cloud came from, when its
+    points lie on a pixel grid as seen from ``camera_pose`` (``grid_pitch``): cells finer
+    than the pixels leave holes in the z-buffer, which count as free. Measured on 120 views
+    per family (0 -> 1): 96x72 images (5 mm between points) boxes 79 -> 92 %, cylinders
+    77 -> 87 %, spheres 60 -> 77 %, convex hulls 30 -> 31 %, with about half the grasps;
+    240x180 (2 mm) hulls 84 -> 85 %, the rest unchanged. 1.5 gains 2 points on hulls at
+    240x180 but costs a quarter of the cylinder grasps. 0 disables it."""
     corridor: float = 0.05
     """Approach distance behind the palm checked for collisions, metres (GraspNet: 5 cm)."""
     min_inner_points: int = 8
@@ -248,7 +256,8 @@ class AntipodalConfig:
         if not 0 <= lo < hi <= 90:
             raise ValueError(f"oblique_range_deg: expected 0 <= low < high <= 90, got "
                              f"{self.oblique_range_deg}")
-        for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max"):
+        for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max",
+                     "occlusion_pixels"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.contact_normal not in ("extreme", "aligned"):
@@ -507,11 +516,16 @@ class AntipodalDetector:
         return out
 
     def _occlusion_grid(self, pts, scene, pose) -> OcclusionGrid:
-        """z-buffer of every observed point, cells ``occlusion_cell`` wide at median depth."""
+        """z-buffer of every observed point, cells ``occlusion_cell`` wide at median depth and
+        at least ``occlusion_pixels`` of the image's pixel pitch."""
+        cfg = self.config
         cloud_t = self._tensor(pts if scene is None else np.concatenate([pts, scene]))
         pose_t = self._tensor(pose)
         depth = ((cloud_t - pose_t[:3, 3]) @ pose_t[:3, 2]).median().clamp_min(0.05)
-        return OcclusionGrid(cloud_t, pose_t, float(self.config.occlusion_cell / depth))
+        cell = float(cfg.occlusion_cell / depth)
+        if cfg.occlusion_pixels > 0:
+            cell = max(cell, cfg.occlusion_pixels * grid_pitch(pts, pose))
+        return OcclusionGrid(cloud_t, pose_t, cell)
 
     def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
         """(V,) bool: no finger sample of each grasp hides behind the observed surface, nor,
@@ -547,6 +561,40 @@ class AntipodalDetector:
             behind = grid.occluded(q.reshape(-1, 3), cfg.probe_tol)
             out[sel] &= ~behind.reshape(sel.numel(), -1).any(1)
         return out
+
+
+def grid_pitch(points: np.ndarray, camera_pose: np.ndarray, min_gaps: int = 20) -> float:
+    """Pixel pitch of a cloud back-projected from a depth image, radians (0 if none shows).
+
+    The points of a depth image lie on rays through a pixel grid: their normalised image
+    coordinates x/z, y/z take a few distinct values one pitch apart. Sorted, the gaps
+    between distinct values are the pitch (or multiples, where columns are empty); a cloud
+    from elsewhere (fused views, mesh samples, a wrong pose) has no such gaps and gives 0.
+
+    Args:
+        points: (N, 3) world frame, metres.
+        camera_pose: (4, 4) ``T_world_camera`` (OpenCV optical frame).
+        min_gaps: fewer distinct coordinate steps than this give 0.
+
+    Returns:
+        The median gap between distinct image coordinates (both axes), radians at the
+        optical axis (tan of the pixel angle).
+    """
+    local = (np.asarray(points, dtype=np.float64) - camera_pose[:3, 3]) @ camera_pose[:3, :3]
+    local = local[local[:, 2] > 1e-6]
+    gaps = []
+    for axis in (0, 1):
+        c = np.sort(local[:, axis] / local[:, 2])
+        d = np.diff(c)
+        # Points of one pixel column share the coordinate up to rounding (~1e-7 here): a
+        # pixel of a 4,000-pixel-wide image at 90 degrees is 5e-4.
+        gaps.append(d[d > 1e-5])
+    gaps = np.concatenate(gaps)
+    if gaps.size < min_gaps:
+        return 0.0
+    pitch = float(np.median(gaps))
+    # A grid has most gaps at one pitch; scattered points have gaps of every size.
+    return pitch if np.mean(np.abs(gaps - pitch) < 0.05 * pitch) > 0.5 else 0.0
 
 
 def deep_unseen_wall(positions: torch.Tensor, closing: torch.Tensor, hidden: torch.Tensor,
