@@ -58,3 +58,18 @@ def test_planned_grasp_error_against_known_grasps():
     T[:3, 3] = [0.3, 0, 0]  # no annotated grasp within 10 cm
     assert planned_grasp_error(policy, sim) is None
     assert planned_grasp_error(SimpleNamespace(plan_ok=False, T_grasp=None), sim) is None
+
+
+def test_depth_size_sets_both_cameras():
+    import gamma.eval.methods  # noqa: F401
+    from gamma.eval.runner import start_episode
+
+    with pytest.raises(ValueError, match="depth_size"):
+        EvalConfig(depth_size=(0, 64))
+    config = EvalConfig(method="spa-frame", robot="b1z1", depth_size=(96, 72))
+    _, _, _, _, obs = start_episode(config, 0)
+    assert obs["gripper_depth"].shape == (72, 96)
+    assert obs["head_depth"].shape == (72, 96)
+    # The principal point sits at the image centre of the requested size.
+    assert obs["gripper_intrinsics"][0, 2] == pytest.approx(48.0)
+    assert obs["gripper_intrinsics"][1, 2] == pytest.approx(36.0)

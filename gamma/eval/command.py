@@ -26,6 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="episodes per set (the first n of each fixed set of 1,000)")
     parser.add_argument("--detector", choices=["oracle", "antipodal"], default="oracle")
     parser.add_argument("--mode", choices=["kinematic", "physics"], default="kinematic")
+    parser.add_argument("--depth-size", type=int, nargs=2, default=[64, 64],
+                        metavar=("W", "H"), help="depth image size of both cameras, pixels "
+                        "(the built-in detector is weak on the default 64x64's sparse clouds)")
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
@@ -68,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
             for method in args.methods:
                 cfg = EvalConfig(method=method, robot=robot, kind=kind,
                                  n_episodes=args.episodes, detector=args.detector,
-                                 mode=args.mode, workers=args.workers, seed=args.seed)
+                                 mode=args.mode, workers=args.workers, seed=args.seed,
+                                 depth_size=tuple(args.depth_size))
                 recs = evaluate(cfg, progress=not args.no_progress)
                 print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
                 records.extend(recs)
@@ -79,17 +83,20 @@ def run(args: argparse.Namespace) -> int:
         table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
                   + paired_comparison(records, "spa-fused", "spa-frame"))
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}, "
-              f"{args.mode} mode; {len(records)} episodes in {elapsed / 60:.1f} min.")
+              f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
+              f"{len(records)} episodes in {elapsed / 60:.1f} min.")
     (args.out / "table.md").write_text(header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: str(v) for k, v in vars(args).items()},
             "config": config_dict(replace(EvalConfig(), detector=args.detector,
-                                          mode=args.mode, seed=args.seed)),
+                                          mode=args.mode, seed=args.seed,
+                                          depth_size=tuple(args.depth_size))),
             "minutes": elapsed / 60}
     (args.out / "run.json").write_text(json.dumps(meta, indent=2))
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
     fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
     snap_cfg = EvalConfig(method=fig_method, robot=args.robots[0], kind=args.sets[-1],
-                          n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed)
+                          n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed,
+                          depth_size=tuple(args.depth_size))
     points, grasps, goal = episode_snapshot(snap_cfg, 0)
     fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
                      title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode 0: "

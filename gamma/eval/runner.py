@@ -78,6 +78,16 @@ class EvalConfig:
     """The graspability pipeline (its use_fusion is set by the method)."""
     traces: bool = True
     """Keep the per-step n_valid and D_gg traces in the records (Fig. 6)."""
+    depth_size: tuple[int, int] = (64, 64)
+    """Width and height of both cameras' depth images, pixels (the issue's 64x64). The
+    built-in detector's precision falls on sparse clouds (about 5 mm between points from the
+    64x64 gripper camera; see the README): a larger gripper image tests it denser."""
+
+    def __post_init__(self):
+        w, h = self.depth_size
+        if w < 1 or h < 1:
+            raise ValueError(f"depth_size: expected positive (width, height), got "
+                             f"{self.depth_size}")
 
 
 def _make_detector(config: EvalConfig, sim, seed: int):
@@ -107,14 +117,16 @@ def _make_detector(config: EvalConfig, sim, seed: int):
 _SIMS: dict = {}
 
 
-def _sim(robot: str, mode: str):
-    """One PickSim per (robot, mode) per process, reused across episodes."""
+def _sim(robot: str, mode: str, depth_size: tuple[int, int] = (64, 64)):
+    """One PickSim per (robot, mode, image size) per process, reused across episodes."""
+    from gamma.sim.depth import DepthConfig
     from gamma.sim.robots import get_robot
     from gamma.sim.tasks.pick import PickConfig, PickSim
 
-    key = (robot, mode)
+    key = (robot, mode, tuple(depth_size))
     if key not in _SIMS:
-        _SIMS[key] = PickSim(get_robot(robot), PickConfig(mode=mode))
+        depth = DepthConfig(width=depth_size[0], height=depth_size[1])
+        _SIMS[key] = PickSim(get_robot(robot), PickConfig(mode=mode, depth=depth))
     return _SIMS[key]
 
 
@@ -158,7 +170,7 @@ def start_episode(config: EvalConfig, index: int, detector=None):
     from gamma.sim.episodes import eval_episode
 
     method = METHODS[config.method]
-    sim = _sim(config.robot, config.mode)
+    sim = _sim(config.robot, config.mode, config.depth_size)
     episode = eval_episode(config.robot, config.kind, index)
     obs, _ = sim.reset(episode)
     seed = config.seed * 1_000_003 + index
@@ -197,6 +209,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "seed": int(episode.seed),
         "detector": config.detector,
         "mode": config.mode,
+        "depth_size": list(config.depth_size),
         "gaze_success": bool(info.get("gaze_success", False)),
         "grasp_success": bool(info.get("grasp_success", False)),
         "lift_success": info.get("lift_success"),
