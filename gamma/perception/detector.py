@@ -122,9 +122,9 @@ class AntipodalConfig:
     wall: a side with only such points at its extreme is treated as unseen (hidden)."""
     max_curvature: float = 0.02
     """Points with a larger surface variation (edges, corners) have blended normals and do not
-    count as observed contact walls. Measured on 360 random convex hulls (benchmarks/
-    detector.py, seeds 2024, 7, 99, 5, 11, 13 and, held out, 17, 23, 31, 37, 41, 43) with the
-    other defaults: 0.03 gave 1 to 2 points less precision on hulls and boxes."""
+    count as observed contact walls. Measured against 0.03 with the earlier defaults
+    (benchmarks/detector.py, 30 shapes per family and seed, seeds 2024 7 99 5 11 13): hulls
+    82.4 -> 83.6 %, boxes 96.3 -> 97.6 %; on seeds 17 23 31 37 41 43 hulls 83.0 -> 83.1 %."""
     min_planarity: float = 0.2
     """Points whose neighbourhood's second variance is below this fraction of the first (a
     line of points, e.g. the one or two scan lines a grazing wall gets) fix no normal: their
@@ -183,9 +183,9 @@ class AntipodalConfig:
     hidden_friction_max: float = 0.3
     """``friction_max`` for candidates with an unseen contact wall, whose angle is only
     read from the outline (a coarser estimate: a margin under the 0.4 the benchmark's
-    ground truth assumes). Measured (360 hulls, seeds as ``max_curvature``): 0.4 instead
-    gives 1 to 2 points less precision on hulls and boxes and ~10 % more grasps on
-    cylinders."""
+    ground truth assumes). Measured against 0.4 with the earlier defaults (seeds as
+    ``max_curvature``): hulls +1.8 and +1.6 points, boxes 96.3 -> 98.2 %, 11 % fewer cylinder
+    grasps."""
     probe_tol: float = 0.003
     """Depth behind the observed surface a probe may lie at, metres."""
     support_plane_fraction: float = 0.3
@@ -205,9 +205,9 @@ class AntipodalConfig:
     polyhedron the best-aligned normal near the extreme is often a neighbouring face that
     the finger does not reach); 'aligned', the best-aligned wall normal within
     ``extreme_tol`` of the extreme (optimistic; what mesh annotation uses, whose normals
-    are exact and whose grasps the ground-truth test filters). Measured (360 hulls, seeds
-    as ``max_curvature``): 'extreme' alone raises hull precision from 82.7 % to 84.8 % for
-    ~20 % fewer hull grasps."""
+    are exact and whose grasps the ground-truth test filters). Measured against 'aligned'
+    with the earlier defaults (360 hulls, seeds as ``max_curvature``): hulls 82.7 -> 84.8 %
+    for 19 % fewer hull grasps."""
     nms_distance: float = 0.01
     """Non-maximum suppression: grasps closer than this (metres) ..."""
     nms_angle_deg: float = 30.0
