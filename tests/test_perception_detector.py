@@ -120,6 +120,25 @@ def test_grid_pitch_of_depth_images():
     assert grid_pitch(pts, other) == 0.0
 
 
+def test_sparse_clouds_get_a_larger_normal_neighbourhood():
+    """Points 5 mm apart (a 96x72 image at 0.45 m) exceed ``sparse_spacing``; 2 mm apart
+    (240x180) do not; scattered points have no pitch and keep the configured radius."""
+    mesh = shapes.random_shape("convex", 3)
+    for size, radius in (((240, 180), 2), ((96, 72), 3)):
+        roi, rest, pose = _single_view(mesh, 50, 30, size=size)
+        det = AntipodalDetector()
+        det.detect(roi, pose, scene_points=rest)
+        assert det.last_info.normal_radius == radius, size
+        spacing = det.last_info.pixel_pitch * 0.45
+        assert (spacing > det.config.sparse_spacing) == (radius == 3)
+    off = AntipodalDetector(AntipodalConfig(sparse_spacing=0.0))
+    off.detect(roi, pose, scene_points=rest)
+    assert off.last_info.normal_radius == 2
+    scattered = roi + np.random.default_rng(0).normal(0, 1e-4, roi.shape)
+    det.detect(scattered, pose, scene_points=rest)
+    assert det.last_info.pixel_pitch == 0.0 and det.last_info.normal_radius == 2
+
+
 def test_deep_unseen_wall_analytic():
     # Camera at the origin looking along +z at grasps at z = 1: a closing axis at angle t to
     # the ray has |cos| = |cos t|.

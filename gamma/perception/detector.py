@@ -86,6 +86,14 @@ class AntipodalConfig:
     """Voxel edge of the downsampled cloud used for everything after cleaning, metres."""
     normal_radius: int = 2
     """Radius of the PCA normals' neighbourhood, in voxels."""
+    sparse_spacing: float = 0.0025
+    """Clouds from a depth image whose neighbouring points lie farther apart than this at
+    their median depth (``grid_pitch``), metres, get ``normal_radius + 1``: their normals
+    need the larger neighbourhood. Measured on 120 random convex hulls per density: at
+    3.1 mm 61 -> 84 % precise, at 5.2 mm 31 -> 48 % (cylinders 87 -> 96 %, spheres
+    77 -> 96 % but far fewer grasps); at 2.1 mm the larger radius keeps hull precision
+    (86 %) but costs a third of the cylinder grasps, so dense clouds keep the radius.
+    0 disables it."""
     normal_orientation: str = "camera"
     """'camera': normals towards the camera (single views); 'centroid': away from the
     cloud's centroid (complete clouds of one convex-ish object)."""
@@ -257,7 +265,7 @@ class AntipodalConfig:
             raise ValueError(f"oblique_range_deg: expected 0 <= low < high <= 90, got "
                              f"{self.oblique_range_deg}")
         for name in ("probe_offset", "probe_tol", "friction_max", "hidden_friction_max",
-                     "occlusion_pixels"):
+                     "occlusion_pixels", "sparse_spacing"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
         if self.contact_normal not in ("extreme", "aligned"):
@@ -287,6 +295,11 @@ class DetectionInfo:
     """Candidates whose opening, inner points and friction passed (before collisions)."""
     seconds: dict = field(default_factory=dict)
     """Wall time per stage, seconds."""
+    pixel_pitch: float = 0.0
+    """Pixel pitch of the depth image the cloud came from, radians (``grid_pitch``; 0: the
+    points are not on a pixel grid as seen from ``camera_pose``)."""
+    normal_radius: int = 0
+    """Radius of the normals' neighbourhood used, voxels (``sparse_spacing``)."""
     mu: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """(G,) friction coefficient each returned grasp needs, as estimated (best first)."""
     hidden: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
@@ -373,8 +386,12 @@ class AntipodalDetector:
                 obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
                                                            2 * cfg.voxel_size)])
         t1 = time.perf_counter()
-        frames, evals, _ = masked_pca(P, voxel_neighbours(P, cfg.voxel_size,
-                                                          cfg.normal_radius))
+        # The image's pixel pitch at the cloud's depth, if it came from one (0 otherwise).
+        pitch = grid_pitch(pts, pose)
+        depth = float(np.median((pts - pose[:3, 3]) @ pose[:3, 2]))
+        radius = cfg.normal_radius + int(0 < cfg.sparse_spacing < pitch * depth)
+        info.pixel_pitch, info.normal_radius = pitch, radius
+        frames, evals, _ = masked_pca(P, voxel_neighbours(P, cfg.voxel_size, radius))
         curvature = evals[:, 2] / evals.sum(-1).clamp_min(1e-20)
         normals = frames[:, :, 2]
         if cfg.normal_orientation == "camera":
@@ -443,7 +460,7 @@ class AntipodalDetector:
                                rot[keep], cfg.nms_distance, angle).any(1)
                 idx = idx[~near]
             if cfg.occlusion_check and idx.numel():
-                grid = grid or self._occlusion_grid(pts, scene, pose)
+                grid = grid or self._occlusion_grid(pts, scene, pose, pitch)
                 idx = idx[self._fingers_visible(grid, res["positions"][idx], rot[idx],
                                                 res["widths"][idx], dep[idx],
                                                 res["hidden"][idx] == 0)]
@@ -515,16 +532,16 @@ class AntipodalDetector:
         out[sel[deep | tilted]] = True
         return out
 
-    def _occlusion_grid(self, pts, scene, pose) -> OcclusionGrid:
+    def _occlusion_grid(self, pts, scene, pose, pitch: float) -> OcclusionGrid:
         """z-buffer of every observed point, cells ``occlusion_cell`` wide at median depth and
-        at least ``occlusion_pixels`` of the image's pixel pitch."""
+        at least ``occlusion_pixels`` of the image's pixel ``pitch`` (radians)."""
         cfg = self.config
         cloud_t = self._tensor(pts if scene is None else np.concatenate([pts, scene]))
         pose_t = self._tensor(pose)
         depth = ((cloud_t - pose_t[:3, 3]) @ pose_t[:3, 2]).median().clamp_min(0.05)
         cell = float(cfg.occlusion_cell / depth)
         if cfg.occlusion_pixels > 0:
-            cell = max(cell, cfg.occlusion_pixels * grid_pitch(pts, pose))
+            cell = max(cell, cfg.occlusion_pixels * pitch)
         return OcclusionGrid(cloud_t, pose_t, cell)
 
     def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
