@@ -121,19 +121,20 @@ def test_grid_pitch_of_depth_images():
 
 
 def test_sparse_clouds_get_a_larger_normal_neighbourhood():
-    """Points 5 mm apart (a 96x72 image at 0.45 m) exceed ``sparse_spacing``; 2 mm apart
-    (240x180) do not; scattered points have no pitch and keep the configured radius."""
+    """With ``sparse_spacing`` 2.5 mm, points 5 mm apart (a 96x72 image at 0.45 m) get the
+    larger radius and 2 mm apart (240x180) do not; off (the default) never; scattered
+    points have no pitch and keep the configured radius."""
     mesh = shapes.random_shape("convex", 3)
+    det = AntipodalDetector(AntipodalConfig(sparse_spacing=0.0025))
     for size, radius in (((240, 180), 2), ((96, 72), 3)):
         roi, rest, pose = _single_view(mesh, 50, 30, size=size)
-        det = AntipodalDetector()
         det.detect(roi, pose, scene_points=rest)
         assert det.last_info.normal_radius == radius, size
         spacing = det.last_info.pixel_pitch * 0.45
         assert (spacing > det.config.sparse_spacing) == (radius == 3)
-    off = AntipodalDetector(AntipodalConfig(sparse_spacing=0.0))
+    off = AntipodalDetector()
     off.detect(roi, pose, scene_points=rest)
-    assert off.last_info.normal_radius == 2
+    assert off.last_info.normal_radius == 2 and off.last_info.pixel_pitch > 0
     scattered = roi + np.random.default_rng(0).normal(0, 1e-4, roi.shape)
     det.detect(scattered, pose, scene_points=rest)
     assert det.last_info.pixel_pitch == 0.0 and det.last_info.normal_radius == 2

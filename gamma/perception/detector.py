@@ -86,14 +86,14 @@ class AntipodalConfig:
     """Voxel edge of the downsampled cloud used for everything after cleaning, metres."""
     normal_radius: int = 2
     """Radius of the PCA normals' neighbourhood, in voxels."""
-    sparse_spacing: float = 0.0025
-    """Clouds from a depth image whose neighbouring points lie farther apart than this at
-    their median depth (``grid_pitch``), metres, get ``normal_radius + 1``: their normals
-    need the larger neighbourhood. Measured on 120 random convex hulls per density: at
-    3.1 mm 61 -> 84 % precise, at 5.2 mm 31 -> 48 % (cylinders 87 -> 96 %, spheres
-    77 -> 96 % but far fewer grasps); at 2.1 mm the larger radius keeps hull precision
-    (86 %) but costs a third of the cylinder grasps, so dense clouds keep the radius.
-    0 disables it."""
+    sparse_spacing: float = 0.0
+    """If > 0: clouds from a depth image whose neighbouring points lie farther apart than
+    this at their median depth (``grid_pitch``), metres, get ``normal_radius + 1``. Off by
+    default: it trades recall on curved shapes for precision on polyhedra. Measured with
+    0.0025 (benchmarks/detector.py --width W, seeds 17 23 31, against off): 160x120 images
+    (3.1 mm) hulls 70.9 -> 79.4 %, boxes 97.6 -> 99.2 %, but sphere views with a grasp
+    64 -> 38 of 90; 96x72 (5.2 mm) hulls 35.1 -> 40.7 %, cylinders 92.6 -> 98.4 %, boxes
+    92.8 -> 88.5 %, sphere views with a grasp 53 -> 13 of 90; 240x180 (2.1 mm) unchanged."""
     normal_orientation: str = "camera"
     """'camera': normals towards the camera (single views); 'centroid': away from the
     cloud's centroid (complete clouds of one convex-ish object)."""
