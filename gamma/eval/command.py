@@ -63,16 +63,17 @@ def run(args: argparse.Namespace) -> int:
     from gamma.sim.episodes import eval_set_name
 
     args.out.mkdir(parents=True, exist_ok=True)
+    # What every run of this command shares (also the run's recorded configuration).
+    shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,
+                        depth_size=tuple(args.depth_size))
     records, sets = [], {}
     t0 = time.perf_counter()
     for robot in args.robots:
         for kind in args.sets:
             sets[f"{robot}/{kind}"] = eval_set_name(robot, kind, args.episodes)
             for method in args.methods:
-                cfg = EvalConfig(method=method, robot=robot, kind=kind,
-                                 n_episodes=args.episodes, detector=args.detector,
-                                 mode=args.mode, workers=args.workers, seed=args.seed,
-                                 depth_size=tuple(args.depth_size))
+                cfg = replace(shared, method=method, robot=robot, kind=kind,
+                              n_episodes=args.episodes, workers=args.workers)
                 recs = evaluate(cfg, progress=not args.no_progress)
                 print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
                 records.extend(recs)
@@ -87,16 +88,13 @@ def run(args: argparse.Namespace) -> int:
               f"{len(records)} episodes in {elapsed / 60:.1f} min.")
     (args.out / "table.md").write_text(header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: str(v) for k, v in vars(args).items()},
-            "config": config_dict(replace(EvalConfig(), detector=args.detector,
-                                          mode=args.mode, seed=args.seed,
-                                          depth_size=tuple(args.depth_size))),
+            "config": config_dict(shared),
             "minutes": elapsed / 60}
     (args.out / "run.json").write_text(json.dumps(meta, indent=2))
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
     fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
-    snap_cfg = EvalConfig(method=fig_method, robot=args.robots[0], kind=args.sets[-1],
-                          n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed,
-                          depth_size=tuple(args.depth_size))
+    snap_cfg = replace(shared, method=fig_method, robot=args.robots[0], kind=args.sets[-1],
+                       n_episodes=1)
     points, grasps, goal = episode_snapshot(snap_cfg, 0)
     fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
                      title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode 0: "

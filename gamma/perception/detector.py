@@ -297,7 +297,8 @@ class DetectionInfo:
     """Wall time per stage, seconds."""
     pixel_pitch: float = 0.0
     """Pixel pitch of the depth image the cloud came from, radians (``grid_pitch``; 0: the
-    points are not on a pixel grid as seen from ``camera_pose``)."""
+    points are not on a pixel grid as seen from ``camera_pose``, or no setting needed it:
+    ``sparse_spacing`` and ``occlusion_pixels`` both off)."""
     normal_radius: int = 0
     """Radius of the normals' neighbourhood used, voxels (``sparse_spacing``)."""
     mu: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -386,10 +387,15 @@ class AntipodalDetector:
                 obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
                                                            2 * cfg.voxel_size)])
         t1 = time.perf_counter()
-        # The image's pixel pitch at the cloud's depth, if it came from one (0 otherwise).
-        pitch = grid_pitch(pts, pose)
-        depth = float(np.median((pts - pose[:3, 3]) @ pose[:3, 2]))
-        radius = cfg.normal_radius + int(0 < cfg.sparse_spacing < pitch * depth)
+        # The image's pixel pitch, if the cloud came from one (0 otherwise); only the
+        # settings that use it pay for it (full clouds skip both).
+        pitch = 0.0
+        if cfg.sparse_spacing > 0 or (cfg.occlusion_check and cfg.occlusion_pixels > 0):
+            pitch = grid_pitch(pts, pose)
+        radius = cfg.normal_radius
+        if cfg.sparse_spacing > 0 and pitch > 0:
+            depth = float(np.median((pts - pose[:3, 3]) @ pose[:3, 2]))
+            radius += int(pitch * depth > cfg.sparse_spacing)
         info.pixel_pitch, info.normal_radius = pitch, radius
         frames, evals, _ = masked_pca(P, voxel_neighbours(P, cfg.voxel_size, radius))
         curvature = evals[:, 2] / evals.sum(-1).clamp_min(1e-20)
