@@ -8,6 +8,7 @@ import pytest
 from gamma.baselines import SensePlanActPolicy, SPAConfig
 from gamma.baselines.sense_plan_act import reach_grasp
 from gamma.grasps import GraspSet
+from gamma.sim.robots import get_robot
 
 
 def test_reach_grasp_approaches_along_the_view():
@@ -104,4 +105,4 @@ def test_nothing_detected_sweeps_again_then_gives_up():
     assert info["grasp_called"] and not info["grasp_success"]
     # looked again (longer than one sweep may take), and gave up before the step limit
     assert sum(phase == "observe" for _, _, phase in trace) > SPAConfig().max_observe_steps
-    assert len(trace) < 300
+    assert len(trace) < get_robot("b1z1").episode_steps

@@ -12,6 +12,7 @@ from gamma.rewards import (
     observe_to_grasp_reward,
     schedule_sigma,
     success_reward,
+    task_reward,
 )
 
 
@@ -39,8 +40,32 @@ def test_success_and_force_terms():
         force_penalty([-1.0])
 
 
+def test_success_on_grasp_or_distance():
+    # GraspSR (the default): a call 5 cm away that missed every grasp pays nothing, a call
+    # 30 cm away that the flag says met GraspSR (it cannot, but the rule reads only the flag)
+    # pays; the paper's distance rule pays the near call
+    d, called, ok = [0.05, 0.3, 0.05], [True, True, False], [False, True, True]
+    np.testing.assert_array_equal(success_reward(d, called, ok, on="grasp"), [0.0, 10.0, 0.0])
+    np.testing.assert_array_equal(success_reward(d, called, ok, on="distance"), [10.0, 0, 0])
+    with pytest.raises(ValueError, match="grasp_success"):
+        success_reward(d, called, on="grasp")
+    with pytest.raises(ValueError, match="on"):
+        success_reward(d, called, ok, on="near")
+    assert RewardConfig().success_on == "grasp"
+    assert RewardConfig.paper().success_on == "distance"
+
+
+def test_task_reward_is_success_plus_slack():
+    r = task_reward(ee_to_goal=[0.05, 0.05, np.inf], grasp_called=[True, True, False],
+                    grasp_success=[True, False, False])
+    np.testing.assert_allclose(r, [10.0 - 0.01, -0.01, -0.01])
+    r = task_reward(ee_to_goal=[0.05, 0.2], grasp_called=[True, True],
+                    grasp_success=[False, True], config=RewardConfig.paper())
+    np.testing.assert_allclose(r, [10.0 - 0.01, -0.01])
+
+
 def test_total_by_hand():
-    cfg = RewardConfig(t_max=100)
+    cfg = RewardConfig(t_max=100, success_on="distance")
     terms = observe_to_grasp_reward(
         graspability=[3.0, 1.0], graspability_prev=[1.0, 1.0], dgg=[0.05, 0.2],
         dgg_prev=[0.1, 0.1], step=[0, 100], ee_to_goal=[0.5, 0.1],
@@ -55,7 +80,8 @@ def test_total_by_hand():
     with pytest.raises(ValueError, match="shape"):
         observe_to_grasp_reward(graspability=[1.0], graspability_prev=[1.0], dgg=[0.1, 0.1],
                                 dgg_prev=[0.1, 0.1], step=[0, 0], ee_to_goal=[1, 1],
-                                grasp_called=[0, 0], contact_force=[0, 0])
+                                grasp_called=[0, 0], contact_force=[0, 0],
+                                grasp_success=[0, 0])
 
 
 def test_paper_preset():

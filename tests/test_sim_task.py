@@ -109,21 +109,39 @@ def _source_at(T_world_grasp):
 
 
 def test_grasp_success_at_the_call_with_hand_made_grasps():
-    sim, _, _ = _sim()
+    # seed 3: the gripper at home holds its fingers above the target's support, so a grasp
+    # there is feasible (GraspSR matches feasible grasps only, see the next test)
+    sim, _, _ = _sim(seed=3)
     T = sim.gripper_pose()
-    sim2, _, _ = _sim(source=_source_at(T))  # the same episode, a grasp at the gripper pose
+    sim2, _, _ = _sim(seed=3, source=_source_at(T))  # the same episode, a grasp at the gripper pose
     _, r, _, _, info = sim2.step(_action(sim2, grip=1.0))
     assert info["grasp_success"] and r == pytest.approx(10.0 - 0.01)
     T_far = T.copy()
     T_far[:3, 3] += [0.0, 0.0, 0.12]
-    sim3, _, _ = _sim(source=_source_at(T_far))
+    sim3, _, _ = _sim(seed=3, source=_source_at(T_far))
     assert not sim3.step(_action(sim3, grip=1.0))[4]["grasp_success"]
     # rotated 180 degrees about the approach axis: still the same parallel-jaw grasp
     T_flip = T @ np.diag([1.0, -1.0, -1.0, 1.0])
-    sim4, _, _ = _sim(source=_source_at(T_flip))
+    sim4, _, _ = _sim(seed=3, source=_source_at(T_flip))
     assert sim4.step(_action(sim4, grip=1.0))[4]["grasp_success"]
-    sim5, _, _ = _sim(PickConfig(grasp_symmetric=False), source=_source_at(T_flip))
+    sim5, _, _ = _sim(PickConfig(grasp_symmetric=False), seed=3, source=_source_at(T_flip))
     assert not sim5.step(_action(sim5, grip=1.0))[4]["grasp_success"]
+
+
+def test_grasp_success_ignores_grasps_whose_fingers_pass_through_the_support():
+    # seed 2: the target stands 6 mm above the gripper at home, so a grasp at the gripper pose
+    # would put the lower finger 2 cm into the table: annotated, but not feasible
+    sim, _, _ = _sim()
+    T = sim.gripper_pose()
+    sim2, _, _ = _sim(source=_source_at(T))
+    assert len(sim2.target_grasps()) == 1 and len(sim2.feasible_grasps()) == 0
+    info = sim2.step(_action(sim2, grip=1.0))[4]
+    assert info["grasp_called"] and not info["grasp_success"]
+    # the same grasp 5 cm higher clears the support and counts
+    T_up = T.copy()
+    T_up[2, 3] += 0.05
+    sim3, _, _ = _sim(source=_source_at(T_up))
+    assert len(sim3.feasible_grasps()) == 1
 
 
 def test_observations_are_consistent():

@@ -419,7 +419,7 @@ class SensePlanActPolicy(ScriptedPolicy):
             if np.abs(q - sim.arm_target()).max() < spa.track_tol:  # the arm keeps up
                 self._sweep = min(max(self._sweep + self._sweep_dir / spa.sweep_steps, 0.0), 1.0)
             swept = self._sweep == (1.0 if self._sweep_dir > 0 else 0.0)
-            budget_left = sim.config.max_steps - sim.steps
+            budget_left = sim.max_steps - sim.steps
             if not swept and self._observe_steps < spa.max_observe_steps and budget_left > 60:
                 return a
             grasps = self._candidates(graspability)

@@ -10,8 +10,9 @@ from gamma.rewards.observe_to_grasp import (
     schedule_sigma,
     slack_penalty,
     success_reward,
+    task_reward,
 )
 
 __all__ = ["RewardConfig", "RewardTerms", "force_penalty", "grasp_observation_reward",
            "gripper_to_grasp_reward", "observe_to_grasp_reward", "schedule_sigma",
-           "slack_penalty", "success_reward"]
+           "slack_penalty", "success_reward", "task_reward"]

@@ -36,10 +36,16 @@ class RewardConfig:
     t_max: int = 300
     """t_max of the sigma schedule: the episode's step limit."""
     success_reward: float = 10.0
-    """r_success, paid when the grasp is called with the gripper within ``success_distance``
-    of the target (Sec. V-B: 10)."""
+    """r_success (Sec. V-B: 10), paid once, at the grasp call, when ``success_on`` holds."""
+    success_on: Literal["grasp", "distance"] = "grasp"
+    """When r_success is paid: ``"grasp"`` (default) when the call meets GraspSR, the test
+    the evaluation reports (gripper within 10 cm and 10 degrees of a feasible annotated
+    grasp, gamma.eval.metrics.grasp_success); ``"distance"`` (the paper's text,
+    ``RewardConfig.paper()``) when the call is made with the end effector within
+    ``success_distance`` of p_goal, which a call 14 cm from the target with any orientation
+    also meets."""
     success_distance: float = 0.15
-    """D_ee threshold of r_success, metres (Sec. V-B: 15 cm)."""
+    """D_ee threshold of r_success when ``success_on="distance"``, metres (Sec. V-B: 15 cm)."""
     slack_penalty: float = 1e-2
     """Paid every step (Sec. V-B: 1e-2)."""
     force_penalty: float = 1e-4
@@ -53,6 +59,8 @@ class RewardConfig:
     def __post_init__(self):
         if self.graspability not in ("mean_score_sum", "score_sum"):
             raise ValueError(f"RewardConfig.graspability: invalid {self.graspability!r}")
+        if self.success_on not in ("grasp", "distance"):
+            raise ValueError(f"RewardConfig.success_on: invalid {self.success_on!r}")
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, float) and v < 0:
@@ -62,8 +70,8 @@ class RewardConfig:
 
     @classmethod
     def paper(cls, **overrides) -> RewardConfig:
-        """Sec. V-B literally: G is the sum of fused scores."""
-        return replace(cls(graspability="score_sum"), **overrides)
+        """Sec. V-B literally: G is the sum of fused scores, r_success on D_ee < 15 cm."""
+        return replace(cls(graspability="score_sum", success_on="distance"), **overrides)
 
 
 @dataclass(frozen=True)
@@ -120,13 +128,39 @@ def schedule_sigma(step, t_max: int) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(0.5 - t / float(t_max)))
 
 
-def success_reward(ee_to_goal, grasp_called, reward: float = 10.0,
-                   distance: float = 0.15) -> np.ndarray:
-    """r_success: ``reward`` where the grasp was called with the end effector within
-    ``distance`` metres of the target. Args: (E,) metres, (E,) bool."""
+def success_reward(ee_to_goal, grasp_called, grasp_success=None, reward: float = 10.0,
+                   distance: float = 0.15, on: str = "distance") -> np.ndarray:
+    """r_success: ``reward`` where the grasp was called and, for ``on="grasp"``, the call met
+    GraspSR (``grasp_success``, the environment's flag), or for ``on="distance"`` the end
+    effector was within ``distance`` metres of the target.
+
+    Args:
+        ee_to_goal: (E,) end-effector to p_goal distance, metres.
+        grasp_called: (E,) bool, the grasp call ended the episode this step.
+        grasp_success: (E,) bool GraspSR flags of the call; required for ``on="grasp"``.
+    """
     d = _f64(ee_to_goal, "ee_to_goal")
     called = np.atleast_1d(np.asarray(grasp_called, dtype=bool))
-    return np.where(called & (d < distance), reward, 0.0)
+    if on == "grasp":
+        if grasp_success is None:
+            raise ValueError("grasp_success: required when r_success is paid on GraspSR")
+        met = np.atleast_1d(np.asarray(grasp_success, dtype=bool))
+    elif on == "distance":
+        met = d < distance
+    else:
+        raise ValueError(f"on: expected 'grasp' or 'distance', got {on!r}")
+    return np.where(called & met, reward, 0.0)
+
+
+def task_reward(*, ee_to_goal, grasp_called, grasp_success,
+                config: RewardConfig | None = None) -> np.ndarray:
+    """The sparse terms alone, r_success + r_slack, (E,): what the simulator's Gymnasium
+    reward is (the shaping terms need the graspability pipeline's output). Arguments as
+    ``observe_to_grasp_reward``."""
+    cfg = config if config is not None else RewardConfig()
+    succ = success_reward(ee_to_goal, grasp_called, grasp_success, cfg.success_reward,
+                          cfg.success_distance, cfg.success_on)
+    return succ + slack_penalty(len(succ), cfg.slack_penalty)
 
 
 def slack_penalty(n_envs: int, penalty: float = 1e-2) -> np.ndarray:
@@ -154,7 +188,7 @@ def force_penalty(contact_force, penalty: float = 1e-4, threshold: float = 20.0,
 
 
 def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, step,
-                            ee_to_goal, grasp_called, contact_force,
+                            ee_to_goal, grasp_called, contact_force, grasp_success=None,
                             config: RewardConfig | None = None) -> RewardTerms:
     """All terms of Sec. V-B for E environments.
 
@@ -166,6 +200,8 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
         ee_to_goal: (E,) end-effector to target distance, metres.
         grasp_called: (E,) bool, the grasp action ended the episode this step.
         contact_force: (E,) contact force magnitude, newtons.
+        grasp_success: (E,) bool GraspSR flags of this step's calls (the environment's
+            ``grasp_success``); required when ``config.success_on == "grasp"``.
         config: RewardConfig.
 
     Returns:
@@ -176,7 +212,8 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
     r_gg = gripper_to_grasp_reward(dgg, dgg_prev)
     sigma = schedule_sigma(step, cfg.t_max)
     r_o2g = (1.0 - sigma) * r_go + sigma * r_gg
-    succ = success_reward(ee_to_goal, grasp_called, cfg.success_reward, cfg.success_distance)
+    succ = success_reward(ee_to_goal, grasp_called, grasp_success, cfg.success_reward,
+                          cfg.success_distance, cfg.success_on)
     slack = slack_penalty(len(r_go), cfg.slack_penalty)
     force = force_penalty(contact_force, cfg.force_penalty, cfg.force_threshold,
                           cfg.force_penalty_max)

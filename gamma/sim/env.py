@@ -35,6 +35,9 @@ def observation_space(robot_name: str, config: PickConfig) -> spaces.Dict:
         "head_camera_pose": spaces.Box(-inf, inf, (4, 4), f32),
         "gripper_camera_pose": spaces.Box(-inf, inf, (4, 4), f32),
         "arm_joints": spaces.Box(lo, hi, (r.n_arm,), f32),
+        "base_pose": spaces.Box(-inf, inf, (3,), f32),
+        "goal_world": spaces.Box(-inf, inf, (3,), f32),
+        "step": spaces.Box(0, np.iinfo(np.int32).max, (1,), np.int32),
         "goal_base": spaces.Box(-inf, inf, (3,), f32),
         "goal_gripper": spaces.Box(-inf, inf, (3,), f32),
         "gripper_pose": spaces.Box(-inf, inf, (4, 4), f32),
@@ -49,7 +52,7 @@ class PickEnv(gym.Env):
         cluttered: draw cluttered (True) or non-cluttered training episodes.
         mode: ``"kinematic"`` (default) or ``"physics"``.
         width, height: depth image size, pixels (default 64x64).
-        max_steps: step limit (default 300).
+        max_steps: step limit (default: the robot's ``episode_steps``).
         config: a full PickConfig; overrides mode/width/height/max_steps when given.
         grasp_source: object-frame grasp annotations for GraspSR (default: mesh annotation).
         render_mode: None or ``"rgb_array"`` (third-person view beside the depth images).
@@ -58,7 +61,7 @@ class PickEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012 (gymnasium API)
 
     def __init__(self, robot: str = "fetch", cluttered: bool = False, mode: str = "kinematic",
-                 width: int = 64, height: int = 64, max_steps: int = 300,
+                 width: int = 64, height: int = 64, max_steps: int | None = None,
                  config: PickConfig | None = None, grasp_source=None,
                  render_mode: str | None = None):
         if render_mode not in (None, "rgb_array"):

@@ -361,7 +361,7 @@ class ScriptedPolicy:
             self.phase = "grasp"
         self.target_q, _, _ = self._solve(base, self.T_grasp, self.target_q, self.cfg.track_iters)
         a, done = self._arm_towards(self.target_q)
-        if done or sim.steps >= sim.config.max_steps - 2:
+        if done or sim.steps >= sim.max_steps - 2:
             a[:] = 0.0
             a[-1] = 1.0
         return a

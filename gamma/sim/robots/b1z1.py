@@ -163,4 +163,6 @@ def b1z1() -> RobotSpec:
         arm_kp=400.0,
         finger_kp=5000.0,
         reach=(0.8, 0.0, 0.75),
+        episode_steps=400,
+        support_heights=(0.4, 0.85),
     )

@@ -88,6 +88,9 @@ class RobotSpec:
         finger_kp: position-servo stiffness of finger joints in physics mode, N/m.
         reach: (3,) a comfortable end-effector target in the base frame, m, used by the
             scripted policy to pick a base pose (x forward, z up).
+        episode_steps: the pick task's step limit for this robot (PickConfig.max_steps).
+        support_heights: (min, max) heights of the receptacle tops that episodes for this
+            robot are drawn with, m (within the arm's reach over a receptacle).
     """
 
     name: str
@@ -117,6 +120,8 @@ class RobotSpec:
     arm_kp: float
     finger_kp: float
     reach: tuple[float, float, float] = field(default=(0.6, 0.0, 0.8))
+    episode_steps: int = 300
+    support_heights: tuple[float, float] = (0.4, 1.1)
 
     def __post_init__(self):
         if self.drive not in ("differential", "holonomic"):

@@ -143,4 +143,6 @@ def fetch() -> RobotSpec:
         arm_kp=3000.0,
         finger_kp=20000.0,
         reach=(0.75, 0.0, 0.85),
+        episode_steps=300,
+        support_heights=(0.4, 1.1),
     )

@@ -320,6 +320,42 @@ def _sample_start(rng, cfg: SceneConfig, room, goal, static, robot_radius: float
     return None
 
 
+def episode_draws(seed: int, robot_name: str, robot_radius: float, cluttered: bool,
+                  config: SceneConfig | None = None, max_draws: int = 10_000):
+    """The valid episodes one seed's generator draws, in order (an iterator).
+
+    ``generate_episode`` takes the first; a filter that rejects draws (such as the
+    solvability test of the v1 evaluation sets) takes the next, so that its result is still a
+    function of the seed. Arguments as ``generate_episode``; ``max_draws`` bounds the attempts
+    (valid or not) before RuntimeError.
+    """
+    if seed < 0:
+        raise ValueError(f"seed: must be non-negative, got {seed}")
+    if robot_radius <= 0:
+        raise ValueError(f"robot_radius: must be positive, got {robot_radius}")
+    cfg = config or SceneConfig()
+    rng = np.random.default_rng(np.random.PCG64(seed))
+    for _ in range(max_draws):
+        room = rng.uniform(cfg.room_min, cfg.room_max, size=2)
+        receptacles = _sample_receptacles(rng, cfg, room)
+        if len(receptacles) < cfg.n_receptacles[0]:
+            continue
+        obstacles = _sample_obstacles(rng, cfg, room, receptacles)
+        sampled = _sample_objects(rng, cfg, receptacles, cluttered)
+        if sampled is None:
+            continue
+        objects, target = sampled
+        static = tuple(_walls(cfg, room) + obstacles)
+        all_static = static + tuple(g for r in receptacles for g in r.geoms)
+        start = _sample_start(rng, cfg, room, objects[target].pos, all_static, robot_radius)
+        if start is None:
+            continue
+        yield Episode(int(seed), robot_name, bool(cluttered), room, static, tuple(receptacles),
+                      tuple(objects), target, start)
+    raise RuntimeError(f"seed {seed}: no further valid episode in {max_draws} draws; "
+                       "widen SceneConfig")
+
+
 def generate_episode(seed: int, robot_name: str, robot_radius: float, cluttered: bool,
                      config: SceneConfig | None = None) -> Episode:
     """Generate one episode, deterministic in its arguments.
@@ -335,27 +371,9 @@ def generate_episode(seed: int, robot_name: str, robot_radius: float, cluttered:
         The Episode. Rejected draws (no room for the robot, a receptacle too small) restart
         from the same generator, so the result is still a function of the seed.
     """
-    if seed < 0:
-        raise ValueError(f"seed: must be non-negative, got {seed}")
-    if robot_radius <= 0:
-        raise ValueError(f"robot_radius: must be positive, got {robot_radius}")
-    cfg = config or SceneConfig()
-    rng = np.random.default_rng(np.random.PCG64(seed))
-    for _ in range(100):
-        room = rng.uniform(cfg.room_min, cfg.room_max, size=2)
-        receptacles = _sample_receptacles(rng, cfg, room)
-        if len(receptacles) < cfg.n_receptacles[0]:
-            continue
-        obstacles = _sample_obstacles(rng, cfg, room, receptacles)
-        sampled = _sample_objects(rng, cfg, receptacles, cluttered)
-        if sampled is None:
-            continue
-        objects, target = sampled
-        static = tuple(_walls(cfg, room) + obstacles)
-        all_static = static + tuple(g for r in receptacles for g in r.geoms)
-        start = _sample_start(rng, cfg, room, objects[target].pos, all_static, robot_radius)
-        if start is None:
-            continue
-        return Episode(int(seed), robot_name, bool(cluttered), room, static, tuple(receptacles),
-                       tuple(objects), target, start)
-    raise RuntimeError(f"seed {seed}: no valid episode in 100 draws; widen SceneConfig")
+    try:
+        return next(episode_draws(seed, robot_name, robot_radius, cluttered, config,
+                                  max_draws=100))
+    except RuntimeError:
+        raise RuntimeError(f"seed {seed}: no valid episode in 100 draws; widen SceneConfig") \
+            from None

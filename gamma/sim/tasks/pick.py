@@ -30,14 +30,22 @@ Observations (dict of float32 arrays, world frame unless stated):
 ``head_depth``, ``gripper_depth`` (H, W) z-depth in metres (0 = no return);
 ``head_intrinsics``, ``gripper_intrinsics`` (3, 3); ``head_camera_pose``,
 ``gripper_camera_pose`` (4, 4) ``T_world_camera`` of the OpenCV optical frames (for
-gamma.geometry.camera.depth_to_world_points); ``arm_joints`` (n_arm,) rad; ``goal_base`` (3,)
+gamma.geometry.camera.depth_to_world_points); ``arm_joints`` (n_arm,) rad; ``base_pose`` (3,)
+the base's (x, y, yaw) in the world (odometry), m and rad; ``goal_world`` (3,) p_goal, m (the
+target's known location); ``step`` (1,) int32 steps taken so far; ``goal_base`` (3,)
 p_goal in the base frame (x forward, z up, origin on the floor under the base joint);
 ``goal_gripper`` (3,) p_goal in the grasp frame; ``gripper_pose`` (4, 4) ``T_world_grasp``.
 Privileged data (object names, target pose, annotated grasps, contacts) is only in ``info``.
 
-Reward: the sparse terms of the paper's Sec. V-B, ``-slack_penalty`` per step and
-``success_reward`` when the grasp call meets GraspSR; the observe-to-grasp shaping lives in
-the rewards package and is computed from ``info``.
+Success flags (``info`` of the step that ends an episode): ``gaze_success``,
+``grasp_success`` (against the target's feasible grasps, ``feasible_grasps``),
+``lift_success`` (physics mode), ``grasp_called``; every step also reports ``collided`` and
+the running ``collisions``, and a truncated episode ``truncated_by_limit``.
+
+Reward: the sparse terms of the paper's Sec. V-B, computed by gamma.rewards.task_reward from
+those flags (``PickConfig.reward``: r_success at a call that meets GraspSR by default, r_slack
+every step); the observe-to-grasp shaping needs the graspability pipeline's output and is
+computed beside it (gamma.rewards.observe_to_grasp_reward), never here.
 """
 
 from __future__ import annotations
@@ -50,12 +58,14 @@ import numpy as np
 
 from gamma.eval import metrics
 from gamma.geometry.rotations import matrix_to_quat
+from gamma.rewards import RewardConfig, task_reward
 from gamma.sim.depth import DepthConfig, make_cameras
 from gamma.sim.ik import dls_step
 from gamma.sim.model import PHYSICS_TIMESTEP, build_model
 from gamma.sim.robots.base import RobotSpec
 from gamma.sim.scenes.types import Episode
-from gamma.sim.tasks.grasps import GraspSource, mesh_annotation_source, world_grasps
+from gamma.sim.tasks.grasps import GraspSource, lowest_point, mesh_annotation_source, world_grasps
+from gamma.sim.tasks.solvable import support_clear
 
 MODES = ("kinematic", "physics")
 #: Penetration beyond which a contact counts as a collision, m (MuJoCo contacts start at the
@@ -69,8 +79,8 @@ class PickConfig:
 
     Attributes:
         mode: ``"kinematic"`` (fast default) or ``"physics"``.
-        max_steps: step limit per episode (issue default 300; the paper's code uses 300 for
-            B1Z1 and 150 for Fetch).
+        max_steps: step limit per episode; None takes the robot's ``episode_steps``
+            (RobotSpec), which is what the evaluation uses.
         control_dt: simulated time per step, s.
         depth: resolution and range of both depth cameras.
         gaze_max_distance: GazeSR distance threshold, m.
@@ -78,8 +88,8 @@ class PickConfig:
         grasp_max_distance: GraspSR distance threshold, m.
         grasp_max_angle_deg: GraspSR angle threshold, degrees.
         grasp_symmetric: GraspSR honours the parallel-jaw half-turn symmetry about approach.
-        success_reward: reward of a successful grasp call (paper: r_success = 10).
-        slack_penalty: reward subtracted every step (paper: r_slack = 1e-2).
+        reward: the sparse reward terms (gamma.rewards.RewardConfig; its shaping weights are
+            not used here).
         settle_s: physics mode: objects settle this long at reset, s.
         close_s: physics mode: time to close the fingers at the grasp call, s.
         lift_height: physics mode: how far the gripper rises, m.
@@ -90,7 +100,7 @@ class PickConfig:
     """
 
     mode: str = "kinematic"
-    max_steps: int = 300
+    max_steps: int | None = None
     control_dt: float = 0.1
     depth: DepthConfig = field(default_factory=DepthConfig)
     gaze_max_distance: float = metrics.GAZE_MAX_DISTANCE
@@ -98,8 +108,7 @@ class PickConfig:
     grasp_max_distance: float = metrics.GRASP_MAX_DISTANCE
     grasp_max_angle_deg: float = metrics.GRASP_MAX_ANGLE_DEG
     grasp_symmetric: bool = True
-    success_reward: float = 10.0
-    slack_penalty: float = 1e-2
+    reward: RewardConfig = field(default_factory=RewardConfig)
     settle_s: float = 0.3
     close_s: float = 0.5
     lift_height: float = metrics.LIFT_HEIGHT
@@ -111,7 +120,7 @@ class PickConfig:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
-        if self.max_steps <= 0:
+        if self.max_steps is not None and self.max_steps <= 0:
             raise ValueError(f"max_steps: must be positive, got {self.max_steps}")
         if self.control_dt <= 0:
             raise ValueError(f"control_dt: must be positive, got {self.control_dt}")
@@ -132,6 +141,7 @@ class PickSim:
 
     Attributes:
         action_dim: 3 + n_arm + 1.
+        max_steps: the step limit of an episode (``PickConfig.max_steps`` or the robot's).
         model, data, index: the current episode's MuJoCo model, data and ModelIndex.
         episode: the current Episode.
     """
@@ -142,6 +152,8 @@ class PickSim:
         self.config = config or PickConfig()
         self.grasp_source = grasp_source
         self.action_dim = 3 + robot.n_arm + 1
+        self.max_steps = (self.config.max_steps if self.config.max_steps is not None
+                          else robot.episode_steps)
         self._lo = np.asarray(robot.arm_lower)
         self._hi = np.asarray(robot.arm_upper)
         self.episode: Episode | None = None
@@ -175,6 +187,7 @@ class PickSim:
         self.path_length = 0.0
         self._grasps = None
         self._grasps_done = False
+        self._feasible = None
         self.done = False
         if self.config.mode == "physics":
             self._set_ctrl(np.zeros(3))
@@ -195,6 +208,20 @@ class PickSim:
             self._grasps = world_grasps(obj, self.grasp_source, self.target_pose())
             self._grasps_done = True
         return self._grasps
+
+    def feasible_grasps(self):
+        """The target's annotated grasps a gripper could execute where it stands: fingers
+        clear of its support surface, not approached from below
+        (gamma.sim.tasks.solvable.support_clear); world frame, at the pose the target had
+        when first asked (GraspSet, possibly empty, or None without annotations). GraspSR is
+        measured against these."""
+        if self._feasible is None:
+            grasps = self.target_grasps()
+            if grasps is None:
+                return None
+            bottom = lowest_point(self.episode.target_object.mesh, self.target_pose())
+            self._feasible = grasps[support_clear(grasps, bottom)]
+        return self._feasible
 
     # -- state accessors ----------------------------------------------------------------------
 
@@ -254,14 +281,18 @@ class PickSim:
             raise ValueError("action: contains NaN or infinite values")
         a = np.clip(a, -1.0, 1.0)
         self.steps += 1
-        reward = -self.config.slack_penalty
         if a[-1] > 0:
+            ee_to_goal = float(np.linalg.norm(self.gripper_pose()[:3, 3] - self.goal()))
             flags = self._measure_success()
-            reward += self.config.success_reward * float(flags["grasp_success"])
+            reward = float(task_reward(ee_to_goal=[ee_to_goal], grasp_called=[True],
+                                       grasp_success=[flags["grasp_success"]],
+                                       config=self.config.reward)[0])
             self.done = True
             info = self._info()
-            info.update(flags, grasp_called=True)
+            info.update(flags, grasp_called=True, truncated_by_limit=False)
             return self._obs(), reward, True, False, info
+        reward = float(task_reward(ee_to_goal=[np.inf], grasp_called=[False],
+                                   grasp_success=[False], config=self.config.reward)[0])
         before = self.base_pose()
         if self.config.mode == "kinematic":
             collided = self._kinematic_step(a)
@@ -269,12 +300,12 @@ class PickSim:
             collided = self._physics_step(a)
         self.collisions += int(collided)
         self.path_length += float(np.hypot(*(self.base_pose()[:2] - before[:2])))
-        truncated = self.steps >= self.config.max_steps
+        truncated = self.steps >= self.max_steps
         info = self._info()
         info["collided"] = bool(collided)
         if truncated:
             self.done = True
-            info.update(self._failed_flags(), grasp_called=False)
+            info.update(self._failed_flags(), grasp_called=False, truncated_by_limit=True)
         return self._obs(), reward, False, truncated, info
 
     def _base_proposal(self, a: np.ndarray) -> np.ndarray:
@@ -397,7 +428,7 @@ class PickSim:
         goal = self.goal()
         gaze = metrics.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
                                     cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
-        grasps = self.target_grasps()
+        grasps = self.feasible_grasps()
         T = self.gripper_pose()
         if grasps is None or len(grasps) == 0:
             grasp = False
@@ -465,6 +496,9 @@ class PickSim:
             "head_camera_pose": self.head.pose(d).astype(f32),
             "gripper_camera_pose": self.gripper.pose(d).astype(f32),
             "arm_joints": self.arm_joints().astype(f32),
+            "base_pose": self.base_pose().astype(f32),
+            "goal_world": goal.astype(f32),
+            "step": np.array([self.steps], dtype=np.int32),
             "goal_base": goal_base.astype(f32),
             "goal_gripper": goal_grip.astype(f32),
             "gripper_pose": T_grip.astype(f32),
