@@ -1,35 +1,72 @@
-"""Evaluation sets: reproducible bit for bit, seeds disjoint from training."""
+"""Evaluation sets: reproducible bit for bit, pinned by digest, seeds disjoint from training."""
+
+import copy
 
 import pytest
 
+from gamma.sim import episodes
 from gamma.sim.episodes import (
     EVAL_KINDS,
     EVAL_SEED_BASE,
-    EVAL_SET_DIGESTS,
-    EVAL_SET_PREFIX_DIGESTS,
     EVAL_SET_SIZE,
     PREFIX_SIZE,
     TRAIN_SEED_LIMIT,
+    V0_PREFIX_DIGESTS,
+    V0_SET_DIGESTS,
+    EpisodeDigestError,
     eval_episode,
     eval_set_digest,
     eval_set_name,
+    scene_config,
+    set_entry,
     training_episode,
 )
+from gamma.sim.robots import get_robot
+from gamma.sim.scenes.types import episode_digest
 
 
 @pytest.mark.parametrize("robot", ["fetch", "b1z1"])
 @pytest.mark.parametrize("kind", EVAL_KINDS)
-def test_eval_set_prefix_checksum(robot, kind):
-    """Regenerating the first PREFIX_SIZE episodes reproduces the pinned digest."""
-    assert eval_set_digest(robot, kind, PREFIX_SIZE) == EVAL_SET_PREFIX_DIGESTS[(robot, kind)]
+def test_v0_prefix_checksum(robot, kind):
+    """Regenerating the first PREFIX_SIZE v0 episodes reproduces the pinned digest."""
+    assert eval_set_digest(robot, kind, PREFIX_SIZE, "v0") == V0_PREFIX_DIGESTS[(robot, kind)]
 
 
 @pytest.mark.slow
-def test_full_eval_sets_checksum():
-    """All 4 x 1,000 evaluation episodes regenerate bit for bit (about 40 s)."""
-    for (robot, kind), digest in EVAL_SET_DIGESTS.items():
-        assert eval_set_digest(robot, kind) == digest, (robot, kind)
-    assert len(EVAL_SET_DIGESTS) == 4
+def test_full_v0_sets_checksum():
+    """All 4 x 1,000 v0 episodes regenerate bit for bit (about 40 s)."""
+    for (robot, kind), digest in V0_SET_DIGESTS.items():
+        assert eval_set_digest(robot, kind, version="v0") == digest, (robot, kind)
+
+
+@pytest.mark.parametrize("robot", ["fetch", "b1z1"])
+@pytest.mark.parametrize("kind", EVAL_KINDS)
+def test_v1_episodes_regenerate_to_their_pinned_digests(robot, kind):
+    entry = set_entry(robot, kind)
+    assert len(entry["draws"]) == len(entry["digests"]) >= 200
+    for i in range(3):
+        ep = eval_episode(robot, kind, i)  # raises EpisodeDigestError on a mismatch
+        assert ep.seed == EVAL_SEED_BASE[kind] + i and ep.cluttered == (kind == "cluttered")
+        assert episode_digest(ep).startswith(entry["digests"][i])
+        lo, hi = get_robot(robot).support_heights
+        assert all(lo <= r.height <= hi for r in ep.receptacles)
+
+
+def test_a_changed_episode_fails_loudly(monkeypatch):
+    data = copy.deepcopy(episodes._load_set_file("v1"))
+    entry = data["sets"]["b1z1/cluttered"]
+    entry["digests"][1] = "0" * episodes.DIGEST_CHARS
+    monkeypatch.setattr(episodes, "_load_set_file", lambda version: data)
+    eval_episode("b1z1", "cluttered", 0)  # untouched episodes still load
+    with pytest.raises(EpisodeDigestError, match=r"b1z1/cluttered@v1\[1\].*numpy"):
+        eval_episode("b1z1", "cluttered", 1)
+    # a set file that pins another draw of the seed gives another episode: caught the same way
+    entry["digests"][1] = set_entry("b1z1", "cluttered")["digests"][1]
+    entry["draws"][1] += 1
+    with pytest.raises(EpisodeDigestError):
+        eval_episode("b1z1", "cluttered", 1)
+    with pytest.raises(IndexError, match="holds"):
+        eval_episode("b1z1", "cluttered", len(entry["draws"]))
 
 
 def test_eval_seeds_are_disjoint_from_training():
@@ -39,15 +76,28 @@ def test_eval_seeds_are_disjoint_from_training():
     assert ranges[0][1] <= ranges[1][0]
     with pytest.raises(ValueError, match="seed"):
         training_episode("b1z1", EVAL_SEED_BASE["cluttered"], True)
-    ep = eval_episode("b1z1", "cluttered", 3)
-    assert ep.seed == EVAL_SEED_BASE["cluttered"] + 3 and ep.cluttered
     with pytest.raises(ValueError, match="i"):
         eval_episode("b1z1", "cluttered", EVAL_SET_SIZE)
     with pytest.raises(ValueError, match="kind"):
         eval_episode("b1z1", "messy", 0)
+    with pytest.raises(ValueError, match="version"):
+        eval_episode("b1z1", "cluttered", 0, version="v7")
 
 
-def test_eval_set_name_names_the_digest():
+def test_eval_set_name_names_version_slice_and_digest():
     name = eval_set_name("b1z1", "noncluttered", 3)
-    assert name.startswith("b1z1/noncluttered[0:3]@")
+    assert name.startswith("b1z1/noncluttered@v1[0:3]@")
     assert name.endswith(eval_set_digest("b1z1", "noncluttered", 3)[:8])
+    assert eval_set_name("b1z1", "noncluttered", 3, "v0").startswith("b1z1/noncluttered@v0[0:3]@")
+    # a different slice of the same set has another digest
+    assert eval_set_digest("b1z1", "noncluttered", 4, start=1) != eval_set_digest(
+        "b1z1", "noncluttered", 3)
+
+
+def test_scene_config_keeps_receptacles_within_reach():
+    assert scene_config("b1z1").receptacle_height == get_robot("b1z1").support_heights
+    assert scene_config("fetch").receptacle_height == (0.4, 1.1)
+    from gamma.sim.scenes.generator import SceneConfig
+
+    with pytest.raises(ValueError, match="support_heights"):
+        scene_config("b1z1", SceneConfig(receptacle_height=(0.9, 1.1)))

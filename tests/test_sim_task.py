@@ -14,8 +14,13 @@ from gamma.sim.tasks.pick import PickConfig, PickSim
 B1Z1 = get_robot("b1z1")
 
 
+#: Most tests call the grasp from where the robot starts, far from the target: they lift the
+#: distance rule of the grasp switch (tested on its own below).
+ANYWHERE = {"grasp_call_max_distance": None}
+
+
 def _sim(config=None, source=lambda obj: None, seed=2, robot=B1Z1, cluttered=False):
-    sim = PickSim(robot, config or PickConfig(), grasp_source=source)
+    sim = PickSim(robot, config or PickConfig(**ANYWHERE), grasp_source=source)
     obs, info = sim.reset(generate_episode(seed, robot.name, robot.base_radius, cluttered))
     return sim, obs, info
 
@@ -86,7 +91,7 @@ def test_base_never_passes_through_walls_and_collisions_count():
 
 
 def test_grasp_call_ends_episode_and_step_limit_truncates():
-    sim, _, _ = _sim(PickConfig(max_steps=5))
+    sim, _, _ = _sim(PickConfig(max_steps=5, **ANYWHERE))
     for _ in range(5):
         _, r, term, trunc, info = sim.step(_action(sim))
         assert not term and r == pytest.approx(-0.01)
@@ -124,7 +129,8 @@ def test_grasp_success_at_the_call_with_hand_made_grasps():
     T_flip = T @ np.diag([1.0, -1.0, -1.0, 1.0])
     sim4, _, _ = _sim(seed=3, source=_source_at(T_flip))
     assert sim4.step(_action(sim4, grip=1.0))[4]["grasp_success"]
-    sim5, _, _ = _sim(PickConfig(grasp_symmetric=False), seed=3, source=_source_at(T_flip))
+    sim5, _, _ = _sim(PickConfig(grasp_symmetric=False, **ANYWHERE), seed=3,
+                      source=_source_at(T_flip))
     assert not sim5.step(_action(sim5, grip=1.0))[4]["grasp_success"]
 
 
@@ -142,6 +148,23 @@ def test_grasp_success_ignores_grasps_whose_fingers_pass_through_the_support():
     T_up[2, 3] += 0.05
     sim3, _, _ = _sim(source=_source_at(T_up))
     assert len(sim3.feasible_grasps()) == 1
+
+
+def test_a_grasp_call_far_from_the_target_does_nothing():
+    # the robot starts 1-2.5 m from the target: the call is ignored, the step runs as a normal
+    # one (the base moves), and the episode goes on
+    sim, _, _ = _sim(PickConfig())
+    d = np.linalg.norm(sim.gripper_pose()[:3, 3] - sim.goal())
+    assert d > 0.15
+    before = sim.base_pose()
+    _, r, term, trunc, info = sim.step(_action(sim, base=(0.0, 0.0, 1.0), grip=1.0))
+    assert not term and not trunc and info["grasp_call_ignored"] and r == pytest.approx(-0.01)
+    assert sim.base_pose()[2] != before[2] and not sim.done
+    # with the gripper within 15 cm of p_goal the call ends the episode: place the target's
+    # grasp point there by moving the limit instead of the arm
+    sim2, _, _ = _sim(PickConfig(grasp_call_max_distance=d + 0.01))
+    _, _, term, _, info = sim2.step(_action(sim2, grip=1.0))
+    assert term and info["grasp_called"]
 
 
 def test_observations_are_consistent():
@@ -165,7 +188,7 @@ def test_observations_are_consistent():
 
 
 def test_physics_mode_runs_and_objects_rest():
-    sim, obs, _ = _sim(PickConfig(mode="physics", settle_s=0.2), cluttered=True)
+    sim, obs, _ = _sim(PickConfig(mode="physics", settle_s=0.2, **ANYWHERE), cluttered=True)
     z0 = sim.goal()[2]
     for _ in range(3):
         obs, _, _, _, info = sim.step(_action(sim, base=(0.3, 0.0, 0.2), arm=np.full(6, 0.5)))

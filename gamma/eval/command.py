@@ -60,8 +60,15 @@ def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object
 
 def run(args: argparse.Namespace) -> int:
     from gamma.eval.figures import plot_fig5, plot_fig6
-    from gamma.sim.episodes import eval_set_name
+    from gamma.sim.episodes import available_size, eval_set_name
 
+    for robot in args.robots:
+        for kind in args.sets:
+            size = available_size(robot, kind)
+            if not 1 <= args.episodes <= size:
+                print(f"gamma eval: -n must lie in [1, {size}] for {robot}/{kind}, got "
+                      f"{args.episodes}")
+                return 2
     args.out.mkdir(parents=True, exist_ok=True)
     # What every run of this command shares (also the run's recorded configuration).
     shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,

@@ -21,6 +21,7 @@ from typing import Literal
 import numpy as np
 
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+from gamma.sim.episodes import DEFAULT_VERSION
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
 #: Drop-out of the oracle detector in evaluations (see _make_detector).
@@ -205,6 +206,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "robot": config.robot,
         "clutter": CLUTTER_NAMES[config.kind],
         "set": config.kind,
+        "set_version": DEFAULT_VERSION,
         "episode": index,
         "seed": int(episode.seed),
         "detector": config.detector,

@@ -1,43 +1,66 @@
-"""Episode seeds: training draws and the fixed, checksummed evaluation sets.
+"""Episode seeds: training draws and the fixed, versioned evaluation sets.
 
 Training episodes use seeds in ``[0, TRAIN_SEED_LIMIT)``; the evaluation sets use seeds from
 ``EVAL_SEED_BASE``, which lie above that range, so no evaluation episode is ever a training
 episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"noncluttered"`` and
-``"cluttered"``; they are regenerated on demand (about 3 s for a non-cluttered set, 15 s for a
-cluttered one, on this project's machine) and their SHA-256 digests are pinned in
-EVAL_SET_DIGESTS (whole sets, checked by a ``slow`` test) and EVAL_SET_PREFIX_DIGESTS (first
-PREFIX_SIZE episodes), so every result can name the set it was measured on
-(``eval_set_name``).
+``"cluttered"``, in two versions:
+
+- ``"v1"`` (the default): every episode is *solvable* (gamma.sim.tasks.solvable: the target
+  has a support-clear annotated grasp that the robot reaches by IK, with its pre-grasp, from a
+  collision-free base pose), drawn with the robot's receptacle heights
+  (``RobotSpec.support_heights``). Episode i is the first solvable draw of seed
+  ``EVAL_SEED_BASE[kind] + i``. Which draw that is, and each episode's digest, are package
+  data (``sets/v1.json``, written by ``gamma sets build``): loading an episode regenerates
+  that draw without rerunning the test and checks its digest, so a numpy / scipy / trimesh
+  version that draws other numbers fails loudly (EpisodeDigestError) instead of silently
+  giving other episodes. Training episodes are drawn the same way (first solvable draw of
+  the seed).
+- ``"v0"``: the first draw of each seed with the default SceneConfig, solvable or not (kept
+  to reproduce earlier results; about a fifth of its targets have no feasible grasp). Its
+  digests are pinned in V0_SET_DIGESTS / V0_PREFIX_DIGESTS.
+
+Every result names its set: ``eval_set_name`` gives e.g. ``fetch/cluttered@v1[0:200]@1a2b3c4d``.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+from dataclasses import replace
+from functools import cache
+from importlib import resources
+from itertools import islice
+from pathlib import Path
 
 from gamma.sim.robots import get_robot
-from gamma.sim.scenes.generator import SceneConfig, generate_episode
+from gamma.sim.scenes.generator import SceneConfig, episode_draws, generate_episode
 from gamma.sim.scenes.types import Episode, episode_digest
 
 #: Training seeds lie in [0, TRAIN_SEED_LIMIT).
 TRAIN_SEED_LIMIT = 1_000_000_000
 #: First seed of each evaluation set kind.
 EVAL_SEED_BASE = {"noncluttered": 2_000_000_000, "cluttered": 2_100_000_000}
-#: Episodes per evaluation set (issue: 1,000 non-cluttered + 1,000 cluttered per robot).
+#: Episodes per evaluation set (1,000 non-cluttered + 1,000 cluttered per robot, as the paper).
 EVAL_SET_SIZE = 1000
-#: Episodes covered by the prefix digests the tests check.
+#: Episodes covered by the v0 prefix digests the tests check.
 PREFIX_SIZE = 40
 EVAL_KINDS = tuple(EVAL_SEED_BASE)
+SET_VERSIONS = ("v0", "v1")
+#: The version evaluations use unless told otherwise.
+DEFAULT_VERSION = "v1"
+#: Hex digits of each episode's SHA-256 kept in the set files.
+DIGEST_CHARS = 16
 
-#: (robot, kind) -> SHA-256 of the full evaluation set (see eval_set_digest), measured with
-#: numpy 2.4, scipy 1.17, trimesh 5.2 (a different numpy may draw other numbers).
-EVAL_SET_DIGESTS: dict[tuple[str, str], str] = {
+#: v0: (robot, kind) -> SHA-256 of the full set (see eval_set_digest), measured with numpy 2.4,
+#: scipy 1.17, trimesh 5.2.
+V0_SET_DIGESTS: dict[tuple[str, str], str] = {
     ("fetch", "noncluttered"): "12be30cfcb6f1ea94a6abc8114217ff02857bae57b32c56ecba968d607b750b8",
     ("fetch", "cluttered"): "29f878d4c83d80e12eb16bee04ce8e06022757d0e7f4d892ae2fdd703b2a270d",
     ("b1z1", "noncluttered"): "256e1af5bc7ca0ad6ec7c98470a3875bf0d19840eb011c7bcf0cceb6836d2b98",
     ("b1z1", "cluttered"): "a10f27af52b2c5bc89158904218b49736dead335033d1becaaf564946fe855a6",
 }
-#: (robot, kind) -> SHA-256 of its first PREFIX_SIZE episodes.
-EVAL_SET_PREFIX_DIGESTS: dict[tuple[str, str], str] = {
+#: v0: (robot, kind) -> SHA-256 of its first PREFIX_SIZE episodes.
+V0_PREFIX_DIGESTS: dict[tuple[str, str], str] = {
     ("fetch", "noncluttered"): "c96ae82db498a4e78ebb9abf054b59b322e83b77cd56864135d58b81cc3daa76",
     ("fetch", "cluttered"): "75493e27ef977b1de921c9cc9f6c93c4a62935d562256efbc920a77478737069",
     ("b1z1", "noncluttered"): "c310e1805fa04f818d9b04f58f991d71c655c09a1b79f99f099819425cf19bd3",
@@ -45,43 +68,304 @@ EVAL_SET_PREFIX_DIGESTS: dict[tuple[str, str], str] = {
 }
 
 
-def _check(robot: str, kind: str) -> None:
+class EpisodeDigestError(RuntimeError):
+    """A regenerated episode differs from the one its set file pins."""
+
+
+def _check(robot: str, kind: str, version: str) -> None:
     get_robot(robot)
     if kind not in EVAL_SEED_BASE:
         raise ValueError(f"kind: expected one of {EVAL_KINDS}, got {kind!r}")
+    if version not in SET_VERSIONS:
+        raise ValueError(f"version: expected one of {SET_VERSIONS}, got {version!r}")
 
 
-def training_episode(robot: str, seed: int, cluttered: bool,
-                     config: SceneConfig | None = None) -> Episode:
-    """A training episode; ``seed`` must lie in [0, TRAIN_SEED_LIMIT)."""
+def scene_config(robot: str, config: SceneConfig | None = None) -> SceneConfig:
+    """The v1 scene settings for a robot: ``config`` (default SceneConfig) with receptacle
+    heights within the robot's ``support_heights``."""
+    cfg = config or SceneConfig()
+    lo, hi = get_robot(robot).support_heights
+    a, b = max(cfg.receptacle_height[0], lo), min(cfg.receptacle_height[1], hi)
+    if a > b:
+        raise ValueError(f"config.receptacle_height {cfg.receptacle_height} does not overlap "
+                         f"robot {robot!r}'s support_heights {(lo, hi)}")
+    return replace(cfg, receptacle_height=(a, b))
+
+
+_SOLVABILITY_SIMS: dict = {}
+
+
+def _solvability_sim(robot: str):
+    from gamma.sim.tasks.pick import PickSim
+
+    if robot not in _SOLVABILITY_SIMS:
+        _SOLVABILITY_SIMS[robot] = PickSim(get_robot(robot))
+    return _SOLVABILITY_SIMS[robot]
+
+
+def first_solvable_draw(robot: str, seed: int, cluttered: bool,
+                        config: SceneConfig | None = None, max_draws: int = 200):
+    """The first solvable episode one seed's generator draws.
+
+    Args:
+        robot: robot name.
+        seed: generator seed.
+        cluttered: episode kind.
+        config: scene settings (default: ``scene_config(robot)``).
+        max_draws: valid draws tested before RuntimeError.
+
+    Returns:
+        (draw index, Episode, list of the rejected draws' reasons
+        (gamma.sim.tasks.solvable.REASONS)).
+    """
+    from gamma.sim.tasks.solvable import check_solvable
+
+    cfg = config or scene_config(robot)
+    sim = _solvability_sim(robot)
+    rejected = []
+    draws = episode_draws(seed, robot, get_robot(robot).base_radius, cluttered, cfg)
+    for k, ep in enumerate(islice(draws, max_draws)):
+        sim.reset(ep)
+        result = check_solvable(sim)
+        if result.solvable:
+            return k, ep, rejected
+        rejected.append(result.reason)
+    raise RuntimeError(f"seed {seed}: no solvable episode in {max_draws} draws for {robot}")
+
+
+def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig | None = None,
+                     version: str = DEFAULT_VERSION) -> Episode:
+    """A training episode; ``seed`` must lie in [0, TRAIN_SEED_LIMIT).
+
+    ``version="v1"`` (default) gives the seed's first solvable draw with the robot's scene
+    settings (``scene_config``; ``config`` replaces the default SceneConfig under it). Seeds
+    below ``training_pool_size`` (with the default config) read which draw that is from the
+    set file, as evaluation episodes do; other seeds run the solvability test (0.01-3 s).
+    ``"v0"`` gives the first draw of ``config``."""
     if not 0 <= seed < TRAIN_SEED_LIMIT:
         raise ValueError(f"seed: training seeds lie in [0, {TRAIN_SEED_LIMIT}), got {seed}")
-    return generate_episode(seed, robot, get_robot(robot).base_radius, cluttered, config)
+    if version == "v0":
+        return generate_episode(seed, robot, get_robot(robot).base_radius, cluttered, config)
+    if version != "v1":
+        raise ValueError(f"version: expected one of {SET_VERSIONS}, got {version!r}")
+    kind = "cluttered" if cluttered else "noncluttered"
+    if config is None and seed < training_pool_size(robot, kind, version):
+        return _pinned_episode(robot, kind, "train", seed, version)
+    return first_solvable_draw(robot, seed, cluttered, scene_config(robot, config))[1]
 
 
-def eval_episode(robot: str, kind: str, i: int) -> Episode:
-    """Episode ``i`` (0-based) of the evaluation set ``(robot, kind)`` (default SceneConfig)."""
-    _check(robot, kind)
+def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION) -> int:
+    """Training seeds [0, size) whose solvable draw the set file pins (0 without a pool)."""
+    _check(robot, kind, version)
+    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind, "train"))
+    return 0 if entry is None else len(entry["draws"])
+
+
+# -- set files ------------------------------------------------------------------------------
+
+
+#: Seed of episode i of each split: evaluation sets above the training range, training pools
+#: from 0.
+SPLITS = ("eval", "train")
+
+
+def _seed(kind: str, split: str, i: int) -> int:
+    return EVAL_SEED_BASE[kind] + i if split == "eval" else i
+
+
+def _set_key(robot: str, kind: str, split: str = "eval") -> str:
+    return f"{robot}/{kind}" if split == "eval" else f"{robot}/{kind}/train"
+
+
+def set_file(version: str) -> Path:
+    """Path of a version's set file (package data)."""
+    return Path(str(resources.files("gamma.sim") / "sets" / f"{version}.json"))
+
+
+@cache
+def _load_set_file(version: str) -> dict:
+    path = set_file(version)
+    if not path.exists():
+        return {"version": version, "sets": {}}
+    with open(path) as f:
+        data = json.load(f)
+    if data.get("version") != version:
+        raise ValueError(f"{path}: holds version {data.get('version')!r}, expected {version!r}")
+    return data
+
+
+def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
+    """The set file's entry of (robot, kind): ``draws`` (which draw of each seed is the
+    episode), ``digests`` (first DIGEST_CHARS hex digits of each episode's SHA-256),
+    ``rejected`` (rejected draws by reason) and ``built_with`` (package versions)."""
+    _check(robot, kind, version)
+    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind))
+    if entry is None:
+        raise FileNotFoundError(f"{set_file(version)}: no {version} set {robot}/{kind}; build it "
+                                f"with `gamma sets build --robots {robot} --sets {kind}`")
+    return entry
+
+
+def available_size(robot: str, kind: str, version: str = DEFAULT_VERSION) -> int:
+    """Episodes of a set that can be loaded (v1: those in its set file)."""
+    if version == "v0":
+        _check(robot, kind, version)
+        return EVAL_SET_SIZE
+    return len(set_entry(robot, kind, version)["draws"])
+
+
+def _versions_note() -> str:
+    import numpy
+    import scipy
+    import trimesh
+
+    return f"numpy {numpy.__version__}, scipy {scipy.__version__}, trimesh {trimesh.__version__}"
+
+
+def eval_episode(robot: str, kind: str, i: int, version: str = DEFAULT_VERSION) -> Episode:
+    """Episode ``i`` (0-based) of the evaluation set ``(robot, kind)`` of ``version``.
+
+    Raises:
+        EpisodeDigestError: the regenerated v1 episode is not the one the set file pins (a
+            dependency draws other numbers).
+        IndexError: ``i`` beyond the episodes the set file holds.
+    """
+    _check(robot, kind, version)
     if not 0 <= i < EVAL_SET_SIZE:
         raise ValueError(f"i: expected 0 <= i < {EVAL_SET_SIZE}, got {i}")
-    return generate_episode(EVAL_SEED_BASE[kind] + i, robot, get_robot(robot).base_radius,
-                            kind == "cluttered")
+    if version == "v0":
+        return generate_episode(EVAL_SEED_BASE[kind] + i, robot, get_robot(robot).base_radius,
+                                kind == "cluttered")
+    return _pinned_episode(robot, kind, "eval", i, version)
 
 
-def eval_set(robot: str, kind: str, n: int = EVAL_SET_SIZE):
-    """Iterate over the first ``n`` episodes of an evaluation set."""
-    for i in range(n):
-        yield eval_episode(robot, kind, i)
+def _pinned_episode(robot: str, kind: str, split: str, i: int, version: str) -> Episode:
+    """Episode i of a set file entry: the pinned draw of its seed, digest checked."""
+    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind, split))
+    if entry is None:
+        raise FileNotFoundError(f"{set_file(version)}: no {version} {split} set {robot}/{kind}")
+    if i >= len(entry["draws"]):
+        raise IndexError(f"i: the {version} set {robot}/{kind} holds {len(entry['draws'])} "
+                         f"episodes, asked for episode {i}")
+    k = entry["draws"][i]
+    draws = episode_draws(_seed(kind, split, i), robot, get_robot(robot).base_radius,
+                          kind == "cluttered", scene_config(robot))
+    ep = next(islice(draws, k, None))
+    got = episode_digest(ep)[:DIGEST_CHARS]
+    if got != entry["digests"][i]:
+        name = _set_key(robot, kind, split)
+        raise EpisodeDigestError(
+            f"episode {name}@{version}[{i}] regenerated with digest {got}, the set file "
+            f"pins {entry['digests'][i]}: this environment ({_versions_note()}) draws other "
+            f"numbers than the one that built the set ({entry.get('built_with', '?')}); "
+            "install those versions or rebuild the set under a new version name")
+    return ep
 
 
-def eval_set_digest(robot: str, kind: str, n: int = EVAL_SET_SIZE) -> str:
-    """SHA-256 over the digests of the first ``n`` episodes of an evaluation set."""
+def eval_set(robot: str, kind: str, n: int = EVAL_SET_SIZE, version: str = DEFAULT_VERSION,
+             start: int = 0):
+    """Iterate over episodes ``start .. n-1`` of an evaluation set."""
+    for i in range(start, n):
+        yield eval_episode(robot, kind, i, version)
+
+
+def eval_set_digest(robot: str, kind: str, n: int = EVAL_SET_SIZE,
+                    version: str = DEFAULT_VERSION, start: int = 0) -> str:
+    """SHA-256 over the digests of episodes ``start .. n-1`` of an evaluation set (v1: the
+    pinned digests of the set file, so naming a set does not regenerate it; v0: regenerated)."""
     h = hashlib.sha256()
-    for ep in eval_set(robot, kind, n):
-        h.update(episode_digest(ep).encode())
+    if version == "v0":
+        for ep in eval_set(robot, kind, n, version, start):
+            h.update(episode_digest(ep).encode())
+        return h.hexdigest()
+    digests = set_entry(robot, kind, version)["digests"]
+    if n > len(digests):
+        raise IndexError(f"n: the {version} set {robot}/{kind} holds {len(digests)} episodes")
+    for d in digests[start:n]:
+        h.update(d.encode())
     return h.hexdigest()
 
 
-def eval_set_name(robot: str, kind: str, n: int = EVAL_SET_SIZE) -> str:
-    """A name for reports, e.g. ``fetch/cluttered[0:1000]@1a2b3c4d``."""
-    return f"{robot}/{kind}[0:{n}]@{eval_set_digest(robot, kind, n)[:8]}"
+def eval_set_name(robot: str, kind: str, n: int = EVAL_SET_SIZE, version: str = DEFAULT_VERSION,
+                  start: int = 0) -> str:
+    """A name for reports, e.g. ``fetch/cluttered@v1[0:200]@1a2b3c4d``."""
+    digest = eval_set_digest(robot, kind, n, version, start)[:8]
+    return f"{robot}/{kind}@{version}[{start}:{n}]@{digest}"
+
+
+def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int = 1,
+              progress: bool = True, path: Path | None = None, split: str = "eval") -> dict:
+    """Build (or extend) a v1 set file entry to ``n`` episodes, writing the file after every
+    chunk (atomically), so an interrupted build resumes where it stopped. ``split="train"``
+    builds a training pool (seeds 0 .. n-1) instead of an evaluation set.
+
+    Returns:
+        The entry (see ``set_entry``).
+    """
+    import os
+
+    import numpy
+    import scipy
+    import trimesh
+    from tqdm import tqdm
+
+    _check(robot, kind, version)
+    if version != "v1":
+        raise ValueError("version: only v1 sets are built from the solvability test")
+    if split not in SPLITS:
+        raise ValueError(f"split: expected one of {SPLITS}, got {split!r}")
+    if not 1 <= n <= (EVAL_SET_SIZE if split == "eval" else TRAIN_SEED_LIMIT):
+        raise ValueError(f"n: expected 1 <= n <= {EVAL_SET_SIZE}, got {n}")
+    path = path or set_file(version)
+    data = json.loads(path.read_text()) if path.exists() else {"version": version, "sets": {}}
+    built_with = {"numpy": numpy.__version__, "scipy": scipy.__version__,
+                  "trimesh": trimesh.__version__}
+    entry = data["sets"].setdefault(_set_key(robot, kind, split), {
+        "seed_base": _seed(kind, split, 0), "built_with": built_with, "draws": [], "digests": [],
+        "rejected": {}})
+    if entry["built_with"] != built_with:
+        raise EpisodeDigestError(f"{path}: {robot}/{kind} was built with {entry['built_with']}, "
+                                 f"this environment has {built_with}; extend it there")
+    todo = list(range(len(entry["draws"]), n))
+    bar = tqdm(total=n, initial=n - len(todo),
+               desc=f"build {_set_key(robot, kind, split)}@{version}",
+               unit="ep", disable=not progress)
+
+    def save():
+        data["sets"] = dict(sorted(data["sets"].items()))
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
+        os.replace(tmp, path)
+        _load_set_file.cache_clear()
+
+    chunk = 20
+    jobs = [(robot, kind, _seed(kind, split, i)) for i in todo]
+    if workers <= 1:
+        results = map(_build_one, jobs)
+        pool = None
+    else:
+        import multiprocessing as mp
+
+        pool = mp.get_context("spawn").Pool(workers)
+        results = pool.imap(_build_one, jobs, chunksize=1)  # in order
+    try:
+        for count, (k, digest, rejected) in enumerate(results, start=1):
+            entry["draws"].append(k)
+            entry["digests"].append(digest)
+            for reason in rejected:
+                entry["rejected"][reason] = entry["rejected"].get(reason, 0) + 1
+            bar.update()
+            if count % chunk == 0:
+                save()
+    finally:
+        save()
+        bar.close()
+        if pool is not None:
+            pool.terminate()
+    return entry
+
+
+def _build_one(job):
+    robot, kind, seed = job
+    k, ep, rejected = first_solvable_draw(robot, seed, kind == "cluttered")
+    return k, episode_digest(ep)[:DIGEST_CHARS], rejected

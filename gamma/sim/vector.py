@@ -26,7 +26,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
-from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_episode
+from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_episode, training_pool_size
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.grasps import mesh_annotation_source
 from gamma.sim.tasks.pick import PickConfig, PickSim
@@ -37,13 +37,31 @@ INFO_KEYS = ("steps", "collisions", "path_length", "gaze_success", "grasp_succes
              "lift_success", "grasps_available", "grasp_called", "collided", "seed")
 
 
+class WorkerExtension:
+    """What a BatchedPickEnv runs inside its workers beside the simulators (an interface).
+
+    ``fields``: name -> (per-environment shape, dtype) of extra shared arrays. ``start(lo, hi,
+    sims, views, seed)`` is called once in each worker with its environments [lo, hi), their
+    PickSims and the shared arrays (all E rows), and returns an object with
+    ``after_reset(j, obs)`` (environment lo + j began an episode; ``obs`` its first
+    observation) and ``after_step(j, obs, info, done)`` (it stepped; ``obs`` is the step's
+    observation, the ended episode's last one when ``done``, before the automatic reset).
+    It must be picklable.
+    """
+
+    fields: dict = {}  # noqa: RUF012 (an interface's documented attribute)
+
+    def start(self, lo, hi, sims, views, seed):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
 @dataclass(frozen=True)
 class _Layout:
     fields: dict  # name -> (shape, dtype, offset)
     nbytes: int
 
 
-def _layout(num_envs: int, robot_name: str, config: PickConfig) -> _Layout:
+def _layout(num_envs: int, robot_name: str, config: PickConfig, extra=None) -> _Layout:
     r = get_robot(robot_name)
     h, w = config.depth.height, config.depth.width
     a = 3 + r.n_arm + 1
@@ -58,6 +76,7 @@ def _layout(num_envs: int, robot_name: str, config: PickConfig) -> _Layout:
         "_action": ((a,), np.float32), "_reward": ((), np.float64),
         "_terminated": ((), np.bool_), "_truncated": ((), np.bool_), "_reset": ((), np.bool_),
         **{f"_info_{k}": ((), np.float64) for k in INFO_KEYS},
+        **(extra or {}),
     }
     fields, off = {}, 0
     for name, (shape, dtype) in spec.items():
@@ -76,22 +95,29 @@ def _views(buf, layout: _Layout) -> dict:
 class _Worker:
     """The environments [lo, hi) and their writers into the shared arrays."""
 
-    def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views):
+    def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views,
+                 extension=None):
         self.lo, self.hi, self.v = lo, hi, views
         self.robot_name, self.cluttered = robot_name, cluttered
         robot = get_robot(robot_name)
         self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
         self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
                      for i in range(lo, hi)]
+        pool = training_pool_size(robot_name, "cluttered" if cluttered else "noncluttered")
+        self.seed_limit = pool or TRAIN_SEED_LIMIT
+        self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
+                                                                   seed)
 
     def _write_obs(self, i, obs):
         for k, val in obs.items():
             self.v[k][i] = val
 
     def _reset_one(self, j):
-        seed = int(self.rngs[j].integers(TRAIN_SEED_LIMIT))
+        seed = int(self.rngs[j].integers(self.seed_limit))
         obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
         self._write_obs(self.lo + j, obs)
+        if self.ext is not None:
+            self.ext.after_reset(j, obs)
 
     def reset(self):
         for j in range(self.hi - self.lo):
@@ -107,17 +133,19 @@ class _Worker:
             for k in INFO_KEYS:
                 val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
                 v[f"_info_{k}"][i] = np.nan if val is None else float(val)
+            if self.ext is not None:  # sees the ended episode's last observation first
+                self.ext.after_step(j, obs, info, bool(term or trunc))
             if term or trunc:
                 self._reset_one(j)
             else:
                 self._write_obs(i, obs)
 
 
-def _worker_main(conn, shm_name, layout, args):
+def _worker_main(conn, shm_name, layout, args, extension=None):
     shm = shared_memory.SharedMemory(name=shm_name)
     worker = None
     try:
-        worker = _Worker(*args, views=_views(shm.buf, layout))
+        worker = _Worker(*args, views=_views(shm.buf, layout), extension=extension)
         conn.send("ready")
         while True:
             cmd = conn.recv()
@@ -144,6 +172,9 @@ class BatchedPickEnv:
         num_workers: worker processes (default: os.cpu_count()); 0 = in-process.
         seed: base seed of the per-environment episode generators.
         grasp_source: object-frame grasp annotations (must be picklable with workers).
+        extension: an optional ``WorkerExtension`` run inside the workers beside the
+            simulators (e.g. the graspability pipeline of gamma.rl), with shared arrays of
+            its own (``extension.fields``, in ``self.extra``).
 
     Attributes:
         action_dim: A = 3 + n_arm + 1.
@@ -153,7 +184,7 @@ class BatchedPickEnv:
 
     def __init__(self, num_envs: int, robot: str = "fetch", cluttered: bool = False,
                  config: PickConfig | None = None, num_workers: int | None = None,
-                 seed: int = 0, grasp_source=mesh_annotation_source):
+                 seed: int = 0, grasp_source=mesh_annotation_source, extension=None):
         if num_envs <= 0:
             raise ValueError(f"num_envs: must be positive, got {num_envs}")
         config = config or PickConfig()
@@ -162,22 +193,26 @@ class BatchedPickEnv:
             raise ValueError(f"num_workers: must be >= 0, got {num_workers}")
         self.num_envs, self.robot, self.config = num_envs, robot, config
         self.action_dim = 3 + get_robot(robot).n_arm + 1
-        self._layout = _layout(num_envs, robot, config)
+        self._layout = _layout(num_envs, robot, config,
+                               None if extension is None else extension.fields)
         self._shm = shared_memory.SharedMemory(create=True, size=self._layout.nbytes)
         self._v = _views(self._shm.buf, self._layout)
-        self.obs = {k: a for k, a in self._v.items() if not k.startswith("_")}
+        extra = () if extension is None else tuple(extension.fields)
+        self.obs = {k: a for k, a in self._v.items() if not k.startswith("_") and k not in extra}
+        self.extra = {k: self._v[k] for k in extra}
         self._procs, self._conns, self._local = [], [], None
         bounds = np.linspace(0, num_envs, min(workers, num_envs) + 1).astype(int)
         if workers == 0:
             self._local = _Worker(0, num_envs, robot, cluttered, config, seed, grasp_source,
-                                  self._v)
+                                  self._v, extension)
         else:
             ctx = mp.get_context("forkserver")
             for lo, hi in itertools.pairwise(bounds):
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker_main, daemon=True, args=(
                     child, self._shm.name, self._layout,
-                    (int(lo), int(hi), robot, cluttered, config, seed, grasp_source)))
+                    (int(lo), int(hi), robot, cluttered, config, seed, grasp_source),
+                    extension))
                 p.start()
                 self._procs.append(p)
                 self._conns.append(parent)

@@ -14,7 +14,11 @@ Action, a (3 + n_arm + 1,) float array in [-1, 1] (values outside are clipped):
   current joint targets and clipped to the joint limits; an arm move that would collide is
   undone (and counted).
 - ``[-1]`` the gripper switch: > 0 calls the grasp, which ends the episode; the success
-  metrics are measured at that moment, before any motion of that step (as in the paper).
+  metrics are measured at that moment, before any motion of that step (as in the paper). A
+  call made with the grasp point ``grasp_call_max_distance`` (15 cm, the paper's D_ee) or
+  more from p_goal does nothing (the step runs as if the switch were off and
+  ``info["grasp_call_ignored"]`` is True), as Habitat's pick action: ending an episode
+  anywhere is not an action a policy can use to escape the step penalty.
 Episodes also end (truncate) after ``max_steps`` steps, with every success flag False.
 
 Modes:
@@ -97,6 +101,8 @@ class PickConfig:
         hold_s: physics mode: hold time after the rise, s.
         lift_min_gain: LiftSR: least object height gain through the hold, m.
         grasps_in_info: put the target's world-frame annotated grasps in ``info`` at reset.
+        grasp_call_max_distance: a grasp call farther than this from p_goal (grasp point to
+            target origin, m) is ignored; None lets every call end the episode.
     """
 
     mode: str = "kinematic"
@@ -116,6 +122,7 @@ class PickConfig:
     hold_s: float = metrics.LIFT_HOLD_S
     lift_min_gain: float = metrics.LIFT_MIN_GAIN
     grasps_in_info: bool = False
+    grasp_call_max_distance: float | None = 0.15
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -281,15 +288,18 @@ class PickSim:
             raise ValueError("action: contains NaN or infinite values")
         a = np.clip(a, -1.0, 1.0)
         self.steps += 1
-        if a[-1] > 0:
-            ee_to_goal = float(np.linalg.norm(self.gripper_pose()[:3, 3] - self.goal()))
+        ee_to_goal = float(np.linalg.norm(self.gripper_pose()[:3, 3] - self.goal()))
+        limit = self.config.grasp_call_max_distance
+        ignored = bool(a[-1] > 0 and limit is not None and ee_to_goal >= limit)
+        if a[-1] > 0 and not ignored:
             flags = self._measure_success()
             reward = float(task_reward(ee_to_goal=[ee_to_goal], grasp_called=[True],
                                        grasp_success=[flags["grasp_success"]],
                                        config=self.config.reward)[0])
             self.done = True
             info = self._info()
-            info.update(flags, grasp_called=True, truncated_by_limit=False)
+            info.update(flags, grasp_called=True, truncated_by_limit=False,
+                        grasp_call_ignored=False)
             return self._obs(), reward, True, False, info
         reward = float(task_reward(ee_to_goal=[np.inf], grasp_called=[False],
                                    grasp_success=[False], config=self.config.reward)[0])
@@ -303,6 +313,7 @@ class PickSim:
         truncated = self.steps >= self.max_steps
         info = self._info()
         info["collided"] = bool(collided)
+        info["grasp_call_ignored"] = ignored
         if truncated:
             self.done = True
             info.update(self._failed_flags(), grasp_called=False, truncated_by_limit=True)
