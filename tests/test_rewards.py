@@ -65,7 +65,7 @@ def test_task_reward_is_success_plus_slack():
 
 
 def test_total_by_hand():
-    cfg = RewardConfig(t_max=100, success_on="distance")
+    cfg = RewardConfig(t_max=100, success_on="distance", graspability_cap=None, gg_weight=1.0)
     terms = observe_to_grasp_reward(
         graspability=[3.0, 1.0], graspability_prev=[1.0, 1.0], dgg=[0.05, 0.2],
         dgg_prev=[0.1, 0.1], step=[0, 100], ee_to_goal=[0.5, 0.1],
@@ -84,8 +84,37 @@ def test_total_by_hand():
                                 grasp_success=[0, 0])
 
 
+def test_graspability_cap_and_gg_weight():
+    # cap 10: G 4 -> 12 enters as 0.4 -> 1.0; r_gg is scaled by gg_weight; at t = 0
+    # sigma = 1 / (1 + e^0.5)
+    cfg = RewardConfig(t_max=100, graspability_cap=10.0, gg_weight=5.0)
+    kw = dict(dgg=[0.1], dgg_prev=[0.3], step=[0], ee_to_goal=[1.0], grasp_called=[False],
+              contact_force=[0.0], grasp_success=[False], config=cfg)
+    t = observe_to_grasp_reward(graspability=[12.0], graspability_prev=[4.0], **kw)
+    s0 = 1 / (1 + math.exp(0.5))
+    np.testing.assert_allclose([t.r_go[0], t.r_gg[0]], [0.6, 1.0])
+    np.testing.assert_allclose(t.r_o2g, (1 - s0) * 0.6 + s0 * 1.0)
+    # a whole episode's r_go telescopes to at most 1 however large G grows
+    g = np.array([0.0, 3.0, 9.0, 30.0, 80.0])
+    total = sum(observe_to_grasp_reward(graspability=[g[i + 1]], graspability_prev=[g[i]],
+                                        **kw).r_go[0] for i in range(4))
+    assert total == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="graspability_cap"):
+        RewardConfig(graspability_cap=0.0)
+
+
+def test_goal_distance_reward():
+    from gamma.rewards import goal_distance_reward
+
+    np.testing.assert_allclose(goal_distance_reward([0.5, 1.0], [0.7, 0.9], weight=2.0),
+                               [0.4, -0.2])
+    with pytest.raises(ValueError, match="finite"):
+        goal_distance_reward([np.inf], [1.0])
+
+
 def test_paper_preset():
     assert RewardConfig.paper().graspability == "score_sum"
+    assert (RewardConfig.paper().graspability_cap, RewardConfig.paper().gg_weight) == (None, 1.0)
     assert RewardConfig().graspability == "mean_score_sum"
     cfg = RewardConfig()
     assert (cfg.success_reward, cfg.success_distance, cfg.slack_penalty, cfg.force_penalty) == (

@@ -124,9 +124,12 @@ class GraspStateEncoder:
         self._reach: list[GraspSet | None] = [None] * n_envs
         self._version = [-1] * n_envs
 
-    def reset(self, env: int, goal) -> None:
-        """New episode: draw the reachability orientations at ``goal`` (3,), world frame."""
+    def reset(self, env: int, goal, seed: int | None = None) -> None:
+        """New episode: draw the reachability orientations at ``goal`` (3,), world frame;
+        ``seed`` restarts the environment's sampler (else it continues)."""
         cfg = self.config
+        if seed is not None:
+            self._rngs[env] = np.random.default_rng(seed)
         self._reach[env] = reachability_grasps(goal, cfg.n_grasps, self._rngs[env],
                                                cfg.reach_score)
         self._rows[env] = None

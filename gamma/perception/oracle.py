@@ -135,3 +135,23 @@ class OracleDetector:
                                 depths=None if g.depths is None else np.full(n_out, 0.02))
             out = GraspSet.concatenate([out, outliers])
         return out.sorted_by_score()[: cfg.max_grasps]
+
+
+#: Drop-out of the oracle in the simulator's loop (evaluation and training). The default
+#: (95%) was measured against *all* annotations of objects in free space; in the loop the
+#: oracle reports only the feasible ones (fingers clear of the support, about 1-5% of a small
+#: object's annotations), on which 95% would leave nothing, so 70% of the visible feasible
+#: grasps are dropped per call (the fusion benchmark streams drop 30%).
+IN_LOOP_DROPOUT = 0.7
+#: A grasp contact counts as seen within this distance of an observed point in the loop,
+#: metres. The default (6 mm) suits dense clouds; a 64x64 gripper camera at 30-40 cm samples
+#: the object every ~6 mm and the annotated contacts sit a few mm off the surface (the
+#: opening exceeds the object's width), so the nearest observed point is 8-15 mm away.
+IN_LOOP_VISIBILITY_RADIUS = 0.015
+
+
+def in_loop_oracle(feasible: GraspSet, seed: int) -> OracleDetector:
+    """The oracle detector of one simulated episode: its target's feasible annotated grasps
+    (``PickSim.feasible_grasps()``, world frame) with the in-loop drop-out and visibility."""
+    return OracleDetector(feasible, seed=seed, dropout=IN_LOOP_DROPOUT,
+                          visibility_radius=IN_LOOP_VISIBILITY_RADIUS)

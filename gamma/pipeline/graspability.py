@@ -128,20 +128,25 @@ class GraspabilityPipeline:
         """(E, 3) p_goal of each environment's episode, world frame."""
         return self._goals.copy()
 
-    def reset(self, env_ids, goals) -> None:
+    def reset(self, env_ids, goals, seeds=None) -> None:
         """Start new episodes.
 
         Args:
             env_ids: (K,) environment indices.
             goals: (K, 3) world-frame target positions p_goal, metres.
+            seeds: (K,) optional seeds of the episodes' state sampling (then an episode's
+                rows do not depend on the episodes before it).
         """
         ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
         g = np.asarray(goals, dtype=np.float64).reshape(len(ids), 3)
         if not np.all(np.isfinite(g)):
             raise ValueError("goals: must be finite")
+        if seeds is not None and len(np.atleast_1d(seeds)) != len(ids):
+            raise ValueError(f"seeds: expected {len(ids)} seeds, got {len(np.atleast_1d(seeds))}")
         self.maps.reset(ids, g)
-        for e, goal in zip(ids, g):
-            self.encoder.reset(int(e), goal)
+        for k, (e, goal) in enumerate(zip(ids, g)):
+            seed = None if seeds is None else int(np.atleast_1d(seeds)[k])
+            self.encoder.reset(int(e), goal, seed)
         self._goals[ids] = g
         self._steps[ids] = 0
 

@@ -33,6 +33,15 @@ class RewardConfig:
     of fused scores."""
     o2g_weight: float = 1.0
     """Weight of r_o2g (Eq. (8)) in the total."""
+    graspability_cap: float | None = 10.0
+    """G enters r_go as min(G, cap) / cap, so that the whole episode's r_go sums to at most 1
+    (None: G as it is, the paper's). With the mean-score G a cap of 10 is ten well-seen
+    grasps; uncapped, r_go summed to 10-60 per episode against r_gg's ~1 (the distance the
+    gripper closes on the fused grasps, metres), and a policy learned to look, not to
+    approach."""
+    gg_weight: float = 5.0
+    """Factor of r_gg inside r_o2g (1 in the paper): closing 1 m on the fused grasps is worth
+    half a success bonus."""
     t_max: int = 300
     """t_max of the sigma schedule: the episode's step limit."""
     success_reward: float = 10.0
@@ -65,18 +74,24 @@ class RewardConfig:
             v = getattr(self, f.name)
             if isinstance(v, float) and v < 0:
                 raise ValueError(f"RewardConfig.{f.name}: must be non-negative, got {v}")
+        if self.graspability_cap is not None and not self.graspability_cap > 0:
+            raise ValueError("RewardConfig.graspability_cap: must be positive or None")
         if self.t_max < 1:
             raise ValueError(f"RewardConfig.t_max: must be >= 1, got {self.t_max}")
 
     @classmethod
     def paper(cls, **overrides) -> RewardConfig:
-        """Sec. V-B literally: G is the sum of fused scores, r_success on D_ee < 15 cm."""
-        return replace(cls(graspability="score_sum", success_on="distance"), **overrides)
+        """Sec. V-B literally: G is the sum of fused scores (uncapped), r_gg unscaled,
+        r_success on D_ee < 15 cm."""
+        return replace(cls(graspability="score_sum", success_on="distance",
+                           graspability_cap=None, gg_weight=1.0), **overrides)
 
 
 @dataclass(frozen=True)
 class RewardTerms:
-    """Unweighted terms and the weighted total, each (E,) float64 (penalties are <= 0)."""
+    """The terms and the weighted total, each (E,) float64 (penalties are <= 0). ``r_go``
+    and ``r_gg`` are as they enter r_o2g (after RewardConfig's cap and factor); ``r_o2g`` is
+    before ``o2g_weight``."""
 
     r_go: np.ndarray
     r_gg: np.ndarray
@@ -187,6 +202,16 @@ def force_penalty(contact_force, penalty: float = 1e-4, threshold: float = 20.0,
     return -p
 
 
+def goal_distance_reward(ee_to_goal, ee_to_goal_prev, weight: float = 5.0) -> np.ndarray:
+    """The reachability reward of the baselines without a grasp state (ReachMM, Habitat's
+    pick): ``weight * (D_ee(t-1) - D_ee(t))``, metres of approach to p_goal. Args: (E,) now
+    and one step before."""
+    d, d0 = _f64(ee_to_goal, "ee_to_goal"), _f64(ee_to_goal_prev, "ee_to_goal_prev")
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(d0))):
+        raise ValueError("ee_to_goal, ee_to_goal_prev: must be finite")
+    return weight * (d0 - d)
+
+
 def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, step,
                             ee_to_goal, grasp_called, contact_force, grasp_success=None,
                             config: RewardConfig | None = None) -> RewardTerms:
@@ -208,8 +233,12 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
         RewardTerms.
     """
     cfg = config if config is not None else RewardConfig()
-    r_go = grasp_observation_reward(graspability, graspability_prev)
-    r_gg = gripper_to_grasp_reward(dgg, dgg_prev)
+    g, g0 = _f64(graspability, "graspability"), _f64(graspability_prev, "graspability_prev")
+    if cfg.graspability_cap is not None:
+        g = np.minimum(g, cfg.graspability_cap) / cfg.graspability_cap
+        g0 = np.minimum(g0, cfg.graspability_cap) / cfg.graspability_cap
+    r_go = grasp_observation_reward(g, g0)
+    r_gg = cfg.gg_weight * gripper_to_grasp_reward(dgg, dgg_prev)
     sigma = schedule_sigma(step, cfg.t_max)
     r_o2g = (1.0 - sigma) * r_go + sigma * r_gg
     succ = success_reward(ee_to_goal, grasp_called, grasp_success, cfg.success_reward,

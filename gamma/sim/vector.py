@@ -75,6 +75,7 @@ def _layout(num_envs: int, robot_name: str, config: PickConfig, extra=None) -> _
         "goal_gripper": ((3,), np.float32), "gripper_pose": ((4, 4), np.float32),
         "_action": ((a,), np.float32), "_reward": ((), np.float64),
         "_terminated": ((), np.bool_), "_truncated": ((), np.bool_), "_reset": ((), np.bool_),
+        "_reseed": ((), np.int64),
         **{f"_info_{k}": ((), np.float64) for k in INFO_KEYS},
         **(extra or {}),
     }
@@ -121,7 +122,11 @@ class _Worker:
 
     def reset(self):
         for j in range(self.hi - self.lo):
-            if self.v["_reset"][self.lo + j]:
+            i = self.lo + j
+            if self.v["_reset"][i]:
+                if self.v["_reseed"][i] >= 0:
+                    seed = int(self.v["_reseed"][i])
+                    self.rngs[j] = np.random.default_rng(np.random.SeedSequence([seed, i]))
                 self._reset_one(j)
 
     def step(self):
@@ -231,11 +236,17 @@ class BatchedPickEnv:
         if errors:
             raise RuntimeError(f"worker error during {cmd}: {errors[0]}")
 
-    def reset(self, mask=None) -> dict:
-        """Start new episodes where ``mask`` (E,) bool is True (all when None); returns obs."""
+    def reset(self, mask=None, seed: int | None = None) -> dict:
+        """Start new episodes where ``mask`` (E,) bool is True (all when None); returns obs.
+
+        ``seed``: restart the masked environments' episode generators from ``(seed, i)``
+        (as at construction with that seed), so what follows does not depend on the past."""
         m = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         if m.shape != (self.num_envs,):
             raise ValueError(f"mask: expected shape ({self.num_envs},), got {m.shape}")
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed: must be non-negative, got {seed}")
+        self._v["_reseed"][:] = -1 if seed is None else seed
         self._v["_reset"][:] = m
         self._call("reset")
         return self.obs

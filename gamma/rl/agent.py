@@ -1,0 +1,127 @@
+"""A trained policy as an evaluation method: ``policy.pt`` -> ``act(obs, graspability)``.
+
+``LearnedPolicy`` rebuilds the network and observation scaler a training run saved
+(gamma.rl.train.save_policy) and acts deterministically (the Gaussian's mean, clipped to
+[-1, 1]) on one PickSim observation and the evaluation pipeline's map: it encodes the valid
+fused (or latest) grasps into its own K rows with the same encoder as in training
+(gamma.encoding.GraspStateEncoder, gripper frame), reachability rows when there are none,
+and builds the same state vector (gamma.rl.env.proprio_state). It reads nothing privileged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
+from gamma.grasps import GraspSet
+from gamma.rl.env import proprio_state, state_size
+from gamma.rl.policy import ActorCritic, PolicyConfig
+from gamma.sim.robots import get_robot
+
+
+def _dataclass_from(cls, d: dict):
+    names = {f.name for f in fields(cls)}
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items() if k in names})
+
+
+def load_policy(path: str | Path, device: str = "cpu"):
+    """(model, observation scaler or None, config dict) from a ``policy.pt``."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint: {path} does not exist")
+    blob = torch.load(path, map_location=device, weights_only=False)
+    cfg = blob["config"]
+    env = cfg["env"]
+    robot = get_robot(env["robot"])
+    K = env["pipeline"]["state"]["n_grasps"]
+    depth = env["pick"]["depth"]
+    spaces = {}
+    if env["grasp_state"] != "none":
+        spaces["grasps"] = gym.spaces.Box(-np.inf, np.inf, (K, 10), np.float32)
+    if env["use_depth"]:
+        spaces["depth"] = gym.spaces.Box(0.0, depth["max_depth"],
+                                         (2, depth["height"], depth["width"]), np.float32)
+    spaces["state"] = gym.spaces.Box(-np.inf, np.inf, (state_size(robot.name),), np.float32)
+    obs_space = gym.spaces.Dict(spaces)
+    act_space = gym.spaces.Box(-1.0, 1.0, (3 + robot.n_arm + 1,), np.float32)
+    policy_cfg = _dataclass_from(PolicyConfig, cfg["train"]["preset"]["policy"])
+    model = ActorCritic(obs_space, act_space, device, policy_cfg)
+    model.load_state_dict(blob["model"])
+    model.eval()
+    scaler = None
+    if blob.get("observation_scaler") is not None:
+        from skrl.resources.preprocessors.torch import RunningStandardScaler
+
+        scaler = RunningStandardScaler(size=obs_space, device=device)
+        scaler.load_state_dict(blob["observation_scaler"])
+        scaler.eval()
+    return model, scaler, cfg
+
+
+class LearnedPolicy:
+    """A trained policy acting in one evaluation episode.
+
+    Args:
+        checkpoint: path of a ``policy.pt``.
+        pipeline: the episode's GraspabilityPipeline (E = 1), reset; its map (fused or
+            latest, as the method was trained) is what the grasp rows are drawn from.
+        seed: seed of the row sampling.
+        device: torch device.
+    """
+
+    def __init__(self, checkpoint, pipeline=None, seed: int = 0, device: str = "cpu"):
+        from skrl.utils.spaces.torch import flatten_tensorized_space
+
+        self._flatten = flatten_tensorized_space
+        self.model, self.scaler, self.config = load_policy(checkpoint, device)
+        env = self.config["env"]
+        self.grasp_state = env["grasp_state"]
+        self.use_depth = env["use_depth"]
+        self.max_steps = env["pick"]["max_steps"] or get_robot(env["robot"]).episode_steps
+        self.pipeline = pipeline
+        state_cfg = _dataclass_from(GraspStateConfig, env["pipeline"]["state"])
+        self.encoder = GraspStateEncoder(state_cfg, 1, seed)
+        self.device = device
+        self._goal = None
+        self._version = -1
+
+    def _rows(self, obs) -> tuple[np.ndarray, bool]:
+        goal = np.asarray(obs["goal_world"], dtype=np.float64)
+        if self._goal is None or not np.array_equal(goal, self._goal):
+            self.encoder.reset(0, goal)
+            self._goal, self._version = goal, -1
+        if self.grasp_state in ("fused", "latest") and self.pipeline is not None:
+            version = int(self.pipeline.maps.frames[0])
+            valid = None if self.encoder.is_current(0, version) else self.pipeline.maps.grasps(0)
+        else:
+            version, valid = 0, (None if self.encoder.is_current(0, 0) else GraspSet.empty())
+        return self.encoder.encode(0, valid, version, gripper_pose=obs["gripper_pose"])
+
+    def observation(self, obs) -> dict[str, torch.Tensor]:
+        """The policy's (1, ...) observation tensors of a PickSim observation."""
+        rows, reach = self._rows(obs)
+        step = int(np.asarray(obs["step"]).reshape(-1)[0])
+        out = {"state": proprio_state(obs, step, self.max_steps, reach)[None]}
+        if self.grasp_state != "none":
+            out["grasps"] = rows[None]
+        if self.use_depth:
+            out["depth"] = np.stack([obs["head_depth"], obs["gripper_depth"]])[None]
+        return {k: torch.as_tensor(np.asarray(v, dtype=np.float32), device=self.device)
+                for k, v in out.items()}
+
+    def act(self, obs, graspability=None) -> np.ndarray:
+        """(A,) deterministic action in [-1, 1]."""
+        x = self._flatten(self.observation(obs))
+        if self.scaler is not None:
+            x = self.scaler(x)
+        with torch.no_grad():
+            mean, _ = self.model.compute({"observations": x}, role="policy")
+        return np.clip(mean[0].cpu().numpy(), -1.0, 1.0).astype(np.float64)
+
+
+__all__ = ["LearnedPolicy", "load_policy"]

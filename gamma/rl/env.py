@@ -1,0 +1,340 @@
+"""The learning environment: simulator + graspability pipeline + reward, batched, torch out.
+
+``GammaVecEnv`` runs E PickSims in worker processes (gamma.sim.vector.BatchedPickEnv) and,
+inside the same workers, each environment's graspability pipeline (gamma.pipeline: gripper
+depth -> RoI -> oracle detector every 10 steps -> fusion or latest-only -> the 128 grasp rows
+of Eq. (4), or the reachability rows of Eq. (5)); the parent turns the per-step summaries into
+the reward terms with gamma.rewards and returns torch tensors.
+
+Gymnasium ``VectorEnv`` conventions, autoreset mode ``SAME_STEP``: when environment i ends
+(grasp call or step limit) ``step`` returns the ended episode's reward and flags at index i
+and the *next* episode's first observation in ``obs``; the ended episode's last observation
+is ``info["final_obs"]`` (same keys, rows valid where ``info["_final_obs"]``).
+``terminated`` is the grasp call, ``truncated`` the step limit (``info["time_out"]``, for
+bootstrapping).
+
+Observation (one environment; ``single_observation_space``), float32:
+- ``"grasps"`` (K, 10): the graspability rows ``[position (3), 6D rotation (6), score]`` in
+  the gripper frame (metres), reachability rows when nothing is valid; absent for methods
+  without a grasp state (``LearningEnvConfig.grasp_state == "none"``);
+- ``"depth"`` (2, H, W): head and gripper z-depth, metres (0: no return); only when
+  ``use_depth``;
+- ``"state"`` (n_arm + 17,): arm joints (rad), p_goal in the base frame (3) and in the grasp
+  frame (3), the grasp frame's position (3) and 6D rotation (6) in the base frame, t / t_max,
+  and 1.0 when the grasp rows are reachability rows (no valid grasp).
+
+What a policy reads is what its robot observes (depth, joints, the target's known location,
+the perception pipeline's output); the oracle detector that stands in for a learned detector
+reads the target's annotations, as in every table of the evaluation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+
+from gamma.geometry.rot6d import matrix_to_rot6d
+from gamma.grasps import GraspSet
+from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
+from gamma.sim.robots import get_robot
+from gamma.sim.tasks.pick import PickConfig
+from gamma.sim.vector import BatchedPickEnv
+
+GRASP_STATES = ("fused", "latest", "reach", "none")
+_EMPTY = GraspSet.empty()
+REWARDS = ("observe_to_grasp", "goal_distance")
+
+
+@dataclass(frozen=True)
+class LearningEnvConfig:
+    """What one learning environment batch runs.
+
+    Attributes:
+        robot: ``"fetch"`` or ``"b1z1"``.
+        cluttered: training episode kind (gamma.sim.episodes training pools, v1).
+        num_envs: E.
+        num_workers: worker processes (0: in the calling process).
+        seed: base seed of the episode draws, the detector noise and the state sampling.
+        pick: task settings (kinematic by default; the robot's step limit).
+        pipeline: the graspability pipeline (its ``use_fusion`` follows ``grasp_state``).
+        grasp_state: ``"fused"`` (GAMMA), ``"latest"`` (the latest detector call only, the
+            paper's ablation), ``"reach"`` (reachability rows of Eq. (5) only, ReachMM) or
+            ``"none"`` (no grasp rows, the Habitat baseline).
+        use_depth: put the head and gripper depth images in the observation.
+        reward: ``"observe_to_grasp"`` (Eq. (6)-(8) on the pipeline's G and D_gg) or
+            ``"goal_distance"`` (approach to p_goal, for the baselines without grasp state);
+            both add r_success and r_slack (gamma.rewards.task_reward).
+        reward_config: weights of the terms.
+        goal_distance_weight: factor of the ``goal_distance`` reward, per metre.
+    """
+
+    robot: str = "fetch"
+    cluttered: bool = False
+    num_envs: int = 16
+    num_workers: int = 2
+    seed: int = 0
+    pick: PickConfig = field(default_factory=PickConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    grasp_state: Literal["fused", "latest", "reach", "none"] = "fused"
+    use_depth: bool = True
+    reward: Literal["observe_to_grasp", "goal_distance"] = "observe_to_grasp"
+    reward_config: RewardConfig = field(default_factory=RewardConfig)
+    goal_distance_weight: float = 5.0
+
+    def __post_init__(self):
+        get_robot(self.robot)
+        if self.grasp_state not in GRASP_STATES:
+            raise ValueError(f"grasp_state: expected one of {GRASP_STATES}, got "
+                             f"{self.grasp_state!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward: expected one of {REWARDS}, got {self.reward!r}")
+        if self.reward == "observe_to_grasp" and self.grasp_state in ("reach", "none"):
+            raise ValueError("reward: the observe-to-grasp reward needs fused or latest grasps")
+        if self.num_envs < 1 or self.num_workers < 0:
+            raise ValueError("num_envs: must be >= 1; num_workers: must be >= 0")
+        if self.pick.mode != "kinematic":
+            raise ValueError("pick.mode: learning runs in kinematic mode")
+
+    @property
+    def max_steps(self) -> int:
+        """The episode step limit."""
+        return self.pick.max_steps or get_robot(self.robot).episode_steps
+
+    @property
+    def pipeline_config(self) -> PipelineConfig:
+        """The pipeline with fusion on or off as ``grasp_state`` says."""
+        return replace(self.pipeline, use_fusion=self.grasp_state != "latest")
+
+
+def state_size(robot: str) -> int:
+    """Length of the ``"state"`` vector for a robot."""
+    return get_robot(robot).n_arm + 17
+
+
+def proprio_state(obs: dict, step: int, max_steps: int, reachability: bool) -> np.ndarray:
+    """The ``"state"`` vector (see the module docstring) of one PickSim observation."""
+    T_grip = np.asarray(obs["gripper_pose"], dtype=np.float64)
+    x, y, yaw = np.asarray(obs["base_pose"], dtype=np.float64)
+    c, s = np.cos(yaw), np.sin(yaw)
+    R_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    p = R_base.T @ (T_grip[:3, 3] - np.array([x, y, 0.0]))
+    r6 = matrix_to_rot6d(R_base.T @ T_grip[:3, :3])
+    return np.concatenate([obs["arm_joints"], obs["goal_base"], obs["goal_gripper"], p, r6,
+                           [step / max_steps, float(reachability)]]).astype(np.float32)
+
+
+def _ee_to_goal(obs: dict) -> float:
+    return float(np.linalg.norm(np.asarray(obs["goal_gripper"], dtype=np.float64)))
+
+
+class GraspabilityExtension:
+    """The per-environment pipeline and policy observation, run inside BatchedPickEnv's
+    workers (gamma.sim.vector.WorkerExtension)."""
+
+    def __init__(self, config: LearningEnvConfig):
+        self.config = config
+        c, K = config, config.pipeline.state.n_grasps
+        h, w = c.pick.depth.height, c.pick.depth.width
+        n = state_size(c.robot)
+        self.fields = {
+            "x_grasps": ((K, 10), np.float32), "x_state": ((n,), np.float32),
+            "x_final_grasps": ((K, 10), np.float32), "x_final_state": ((n,), np.float32),
+            "x_final_depth": ((2, h, w), np.float32),
+            # the step's transition: graspability, D_gg and D_ee after and before it
+            "x_g": ((), np.float64), "x_g_prev": ((), np.float64),
+            "x_dgg": ((), np.float64), "x_dgg_prev": ((), np.float64),
+            "x_ee": ((), np.float64), "x_ee_prev": ((), np.float64),
+            "x_n_valid": ((), np.float64),
+        }
+
+    def start(self, lo, hi, sims, views, seed):
+        return _ExtensionWorker(self.config, lo, hi, sims, views, seed)
+
+
+class _ExtensionWorker:
+    def __init__(self, config: LearningEnvConfig, lo, hi, sims, views, seed):
+        from gamma.encoding.graspability_state import GraspStateEncoder
+
+        self.c, self.lo, self.sims, self.v, self.seed = config, lo, sims, views, seed
+        self.max_steps = config.max_steps
+        n = hi - lo
+        self.pipes = [None] * n
+        if config.grasp_state in ("fused", "latest"):
+            self.pipes = [GraspabilityPipeline(_NoDetector(), 1, config.pipeline_config,
+                                               seed * 1_000_003 + lo + j) for j in range(n)]
+        self.reach = [GraspStateEncoder(config.pipeline.state, 1, seed * 1_000_003 + lo + j)
+                      for j in range(n)]
+        self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
+
+    def _process(self, j: int, obs: dict):
+        """Pipeline step on ``obs``: (rows (K, 10), reachability, G, D_gg, n_valid)."""
+        pipe = self.pipes[j]
+        if pipe is None:  # reachability rows only, or no grasp state at all
+            rows, reach = self.reach[j].encode(0, _EMPTY, 0, gripper_pose=obs["gripper_pose"])
+            return rows, bool(reach), 0.0, np.inf, 0
+        out = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
+                        obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+        g = (out.mean_score_sum if self.c.reward_config.graspability == "mean_score_sum"
+             else out.score_sum)[0]
+        return out.state[0], bool(out.reachability[0]), float(g), float(out.dgg[0]), \
+            int(out.n_valid[0])
+
+    def after_reset(self, j: int, obs: dict) -> None:
+        from gamma.perception.oracle import in_loop_oracle
+
+        e, sim = self.lo + j, self.sims[j]
+        goal = np.asarray(obs["goal_world"], dtype=np.float64)
+        # detector noise and row sampling seeded by the episode, not by what came before
+        seed = int(np.random.SeedSequence([self.seed, e, sim.episode.seed]).generate_state(1)[0])
+        if self.pipes[j] is not None:
+            feasible = sim.feasible_grasps()
+            self.pipes[j].detectors[0] = (in_loop_oracle(feasible, seed) if feasible is not None
+                                          else _NoDetector())
+            self.pipes[j].reset([0], [goal], [seed])
+        else:
+            self.reach[j].reset(0, goal, seed)
+        rows, reach, g, dgg, _ = self._process(j, obs)
+        self.v["x_grasps"][e] = rows
+        self.v["x_state"][e] = proprio_state(obs, 0, self.max_steps, reach)
+        self.prev[j] = (g, dgg, _ee_to_goal(obs))
+
+    def after_step(self, j: int, obs: dict, info: dict, done: bool) -> None:
+        e, v = self.lo + j, self.v
+        rows, reach, g, dgg, n_valid = self._process(j, obs)
+        state = proprio_state(obs, int(info["steps"]), self.max_steps, reach)
+        ee = _ee_to_goal(obs)
+        v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = self.prev[j]
+        v["x_g"][e], v["x_dgg"][e], v["x_ee"][e], v["x_n_valid"][e] = g, dgg, ee, n_valid
+        self.prev[j] = (g, dgg, ee)
+        if done:
+            v["x_final_grasps"][e] = rows
+            v["x_final_state"][e] = state
+            v["x_final_depth"][e, 0] = obs["head_depth"]
+            v["x_final_depth"][e, 1] = obs["gripper_depth"]
+        else:
+            v["x_grasps"][e] = rows
+            v["x_state"][e] = state
+
+
+class _NoDetector:
+    """A detector that finds nothing (before an episode's oracle is set, or without
+    annotations)."""
+
+    def detect(self, points, camera_pose, *, scene_points=None):
+        return _EMPTY
+
+
+class GammaVecEnv(gym.vector.VectorEnv):
+    """E learning environments; see the module docstring for observations and autoreset.
+
+    Args:
+        config: LearningEnvConfig.
+        device: torch device of the returned tensors.
+
+    Attributes:
+        num_envs, single_observation_space (Dict), single_action_space (Box in [-1, 1]),
+        observation_space, action_space (batched), max_steps.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012 (gymnasium API)
+
+    def __init__(self, config: LearningEnvConfig | None = None, device: str = "cpu"):
+        self.config = c = config or LearningEnvConfig()
+        self.device = torch.device(device)
+        self.num_envs = c.num_envs
+        self.max_steps = c.max_steps
+        robot = get_robot(c.robot)
+        K, h, w = c.pipeline.state.n_grasps, c.pick.depth.height, c.pick.depth.width
+        obs_spaces = {}
+        if c.grasp_state != "none":
+            obs_spaces["grasps"] = spaces.Box(-np.inf, np.inf, (K, 10), np.float32)
+        if c.use_depth:
+            obs_spaces["depth"] = spaces.Box(0.0, c.pick.depth.max_depth, (2, h, w), np.float32)
+        obs_spaces["state"] = spaces.Box(-np.inf, np.inf, (state_size(c.robot),), np.float32)
+        self.single_observation_space = spaces.Dict(obs_spaces)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (3 + robot.n_arm + 1,), np.float32)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
+                                                              c.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, c.num_envs)
+        self.env = BatchedPickEnv(c.num_envs, c.robot, c.cluttered, c.pick, c.num_workers,
+                                  c.seed, extension=GraspabilityExtension(c))
+        self.x = self.env.extra
+
+    def _obs(self, final: bool = False) -> dict[str, torch.Tensor]:
+        x, o = self.x, self.env.obs
+        out = {}
+        if "grasps" in self.single_observation_space.spaces:
+            out["grasps"] = x["x_final_grasps" if final else "x_grasps"]
+        if "depth" in self.single_observation_space.spaces:
+            out["depth"] = (x["x_final_depth"] if final
+                            else np.stack([o["head_depth"], o["gripper_depth"]], axis=1))
+        out["state"] = x["x_final_state" if final else "x_state"]
+        return {k: torch.as_tensor(np.array(a), device=self.device) for k, a in out.items()}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start new episodes in every environment; ``seed`` reseeds their episode draws
+        (environment i draws from (seed, i)). Returns (obs, info)."""
+        self.env.reset(seed=seed)
+        return self._obs(), {}
+
+    def step(self, actions):
+        """Step all environments with (E, A) actions in [-1, 1] (tensor or array).
+
+        Returns:
+            obs: dict of (E, ...) tensors (next episodes' first observations where done).
+            reward: (E,) float32 tensor, the weighted total.
+            terminated: (E,) bool tensor (grasp call).
+            truncated: (E,) bool tensor (step limit).
+            info: ``terms`` (dict of (E,) float64 arrays: every reward term),
+                ``final_obs`` / ``_final_obs``, ``time_out`` (E,) bool, and the episode
+                statistics of gamma.sim.vector.INFO_KEYS as (E,) arrays (flags of ended
+                episodes: ``grasp_success``, ``gaze_success``, ``grasp_called``), ``n_valid``.
+        """
+        a = actions.detach().cpu().numpy() if torch.is_tensor(actions) else np.asarray(actions)
+        _, _, term, trunc, info = self.env.step(a)
+        terms = self.reward_terms(info, term)
+        done = term | trunc
+        out_info = dict(info)
+        out_info["terms"] = terms
+        out_info["time_out"] = trunc.copy()
+        out_info["n_valid"] = self.x["x_n_valid"].copy()
+        out_info["_final_obs"] = done
+        out_info["final_obs"] = self._obs(final=True)
+        return (self._obs(), torch.as_tensor(terms["total"], dtype=torch.float32,
+                                             device=self.device),
+                torch.as_tensor(term, device=self.device),
+                torch.as_tensor(trunc, device=self.device), out_info)
+
+    def reward_terms(self, info: dict, terminated: np.ndarray) -> dict[str, np.ndarray]:
+        """Every reward term of the step (E,) and the weighted ``total``."""
+        c, x = self.config, self.x
+        called = terminated.astype(bool)
+        success = info["grasp_success"] > 0.5
+        if c.reward == "observe_to_grasp":
+            t = observe_to_grasp_reward(
+                graspability=x["x_g"], graspability_prev=x["x_g_prev"], dgg=x["x_dgg"],
+                dgg_prev=x["x_dgg_prev"], step=info["steps"], ee_to_goal=x["x_ee_prev"],
+                grasp_called=called, contact_force=np.zeros(self.num_envs),
+                grasp_success=success, config=replace(c.reward_config, t_max=self.max_steps))
+            terms = {k: np.asarray(val, dtype=np.float64) for k, val in t.as_dict().items()}
+            terms["r_o2g_weighted"] = c.reward_config.o2g_weight * terms["r_o2g"]
+            return terms
+        # the grasp call happens before the step's motion: D_ee of the call is x_ee_prev
+        sparse = task_reward(ee_to_goal=x["x_ee_prev"], grasp_called=called,
+                             grasp_success=success, config=c.reward_config)
+        approach = goal_distance_reward(x["x_ee"], x["x_ee_prev"], c.goal_distance_weight)
+        approach = np.where(called, 0.0, approach)
+        slack = np.full(self.num_envs, -c.reward_config.slack_penalty)
+        return {"goal_distance": approach, "success": sparse - slack, "slack": slack,
+                "total": approach + sparse}
+
+    def close(self, **kwargs) -> None:
+        """Stop the workers."""
+        self.env.close()

@@ -1,0 +1,106 @@
+"""Methods (what a policy observes and is rewarded for) and training presets (PPO values,
+network sizes, batch shapes) as typed, documented configurations.
+
+Methods, as the rows of the paper's Table I:
+
+- ``gamma``: fused grasps (S_grasp of Eq. (4)), the observe-to-grasp reward;
+- ``gamma-nofusion``: the latest detector call's grasps only, the same reward computed on
+  them (the paper's "GAMMA without fusion");
+- ``reachmm``: reachability rows only (S_reach of Eq. (5)), a distance-to-goal reward;
+- ``hb``: no grasp state (depth and state), a Habitat-style pick reward (distance to goal,
+  success, slack).
+
+Training presets:
+
+- ``paper``: the paper's public PPO values (clip 0.2, 2 epochs, 2 minibatches, value loss 0.5,
+  entropy 1e-3, lr 3e-4, grad norm 0.2, 128-step rollouts, gamma 0.99, lambda 0.95) and its
+  network shapes (PointNet 10-64-128-256 over 128 rows, the depth CNN, 256x2 trunk);
+- ``cpu``: the same PPO values with a smaller network and batch for this project's 2-core
+  machine: 32 grasp rows through a PointNet 10-32-64-128, no depth CNN, a 128x2 trunk, 16
+  environments on 2 workers, torch on one thread (see the README's training section for what
+  was measured).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from gamma.rl.policy import PolicyConfig
+
+
+@dataclass(frozen=True)
+class MethodPreset:
+    """What a learned method observes and is rewarded for (gamma.rl.env.LearningEnvConfig)."""
+
+    grasp_state: Literal["fused", "latest", "reach", "none"]
+    reward: Literal["observe_to_grasp", "goal_distance"]
+    description: str
+    needs_depth: bool = False
+    """The method's only perception is depth (the Habitat baseline): depth images are in its
+    observation whatever the training preset says."""
+
+
+METHODS: dict[str, MethodPreset] = {
+    "gamma": MethodPreset("fused", "observe_to_grasp",
+                          "GAMMA: PPO on fused grasps, observe-to-grasp reward"),
+    "gamma-nofusion": MethodPreset("latest", "observe_to_grasp",
+                                   "GAMMA without fusion: the latest detector call's grasps"),
+    "reachmm": MethodPreset("reach", "goal_distance",
+                            "ReachMM-like: reachability rows only, distance-to-goal reward"),
+    "hb": MethodPreset("none", "goal_distance",
+                       "Habitat-style baseline: depth + state, distance-to-goal reward",
+                       needs_depth=True),
+}
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO values (skrl's PPO; names as its configuration)."""
+
+    rollouts: int = 128
+    learning_epochs: int = 2
+    mini_batches: int = 2
+    discount_factor: float = 0.99
+    gae_lambda: float = 0.95
+    learning_rate: float = 3e-4
+    ratio_clip: float = 0.2
+    value_clip: float = 0.2
+    value_loss_scale: float = 0.5
+    entropy_loss_scale: float = 1e-3
+    grad_norm_clip: float = 0.2
+    time_limit_bootstrap: bool = True
+    """Bootstrap the value of the final observation at the step limit (a time-out is not an
+    end of the task)."""
+    normalize_observations: bool = True
+    """Running mean / std of the observations (skrl's RunningStandardScaler)."""
+    normalize_values: bool = True
+    """Running mean / std of the returns the value head learns (reward normalisation)."""
+
+
+@dataclass(frozen=True)
+class TrainPreset:
+    """Everything of a training run but the method, robot and length."""
+
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    num_envs: int = 16
+    num_workers: int = 2
+    n_grasps: int = 128
+    """K, grasp rows in the observation."""
+    use_depth: bool = True
+    torch_threads: int = 1
+    """torch threads; 1 beside env workers on a 2-core machine (2 threads ran 2-30x slower
+    there, oversubscribed)."""
+    checkpoint_every: int = 10
+    """Updates between checkpoints."""
+
+
+PRESETS: dict[str, TrainPreset] = {
+    "paper": TrainPreset(),
+    "cpu": TrainPreset(policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
+                       num_envs=16, num_workers=2, n_grasps=32, use_depth=False),
+}
+
+
+__all__ = ["METHODS", "PRESETS", "MethodPreset", "PPOConfig", "TrainPreset"]

@@ -1,0 +1,370 @@
+"""PPO training of the learned methods with skrl, resumable from its checkpoints.
+
+``train(TrainConfig(...))`` builds the learning environment (gamma.rl.env.GammaVecEnv), the
+actor-critic (gamma.rl.policy.ActorCritic) and skrl's PPO agent, and steps them in a plain
+loop: act, step, record the transition (the final observation of ended episodes for the
+bootstrap), update every ``rollouts`` steps. Written in the output folder:
+
+- ``config.json``: the whole configuration (method, preset, robot, seeds, versions);
+- ``checkpoint.pt``: everything to resume (network, optimizer, observation and value
+  scalers, step counters, torch RNG), written atomically every ``checkpoint_every`` updates;
+- ``policy.pt``: what evaluation needs (network, observation scaler, configuration);
+- ``train_log.jsonl``: one line per update (env steps, wall time, steps/s, episodes ended,
+  GraspSR / GazeSR of the ended episodes, return, episode length, every reward term's mean,
+  losses, approximate KL);
+- ``tb/``: TensorBoard scalars (skrl's and the same per-update values).
+
+Resuming is exact: at every checkpoint the environments restart their episodes from a seed
+derived from the update count (episodes in flight are cut there, counted as time-outs and
+bootstrapped), so a run resumed from a checkpoint repeats what the uninterrupted run did
+after it (with in-process environments, ``num_workers=0``; with workers, up to the order in
+which numba and MuJoCo finish floating-point sums, which does not change here). A kill
+loses at most ``checkpoint_every`` updates.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gamma.pipeline import PipelineConfig
+from gamma.rl.env import GammaVecEnv, LearningEnvConfig
+from gamma.rl.policy import ActorCritic
+from gamma.rl.presets import METHODS, PRESETS, TrainPreset
+from gamma.sim.tasks.pick import PickConfig
+
+CHECKPOINT = "checkpoint.pt"
+POLICY = "policy.pt"
+LOG = "train_log.jsonl"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        method: a name in gamma.rl.presets.METHODS.
+        robot: ``"fetch"`` or ``"b1z1"``.
+        cluttered: train on cluttered (True) or non-cluttered training episodes.
+        steps: environment steps (all environments together).
+        preset: a name in gamma.rl.presets.PRESETS, or a TrainPreset.
+        num_envs: overrides the preset's E when set.
+        num_workers: overrides the preset's worker count when set (0: in-process).
+        seed: seed of the networks, the action noise and the episode draws.
+        out: output folder.
+        device: torch device (``"cuda"`` where a GPU exists).
+    """
+
+    method: str = "gamma"
+    robot: str = "fetch"
+    cluttered: bool = False
+    steps: int = 1_000_000
+    preset: str | TrainPreset = "cpu"
+    num_envs: int | None = None
+    num_workers: int | None = None
+    seed: int = 0
+    out: str = "runs/gamma"
+    device: str = "cpu"
+    checkpoint_every: int | None = None
+    """Overrides the preset's updates between checkpoints when set."""
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method: expected one of {sorted(METHODS)}, got {self.method!r}")
+        if isinstance(self.preset, str) and self.preset not in PRESETS:
+            raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {self.preset!r}")
+        if self.steps < 1:
+            raise ValueError(f"steps: must be >= 1, got {self.steps}")
+
+    @property
+    def train_preset(self) -> TrainPreset:
+        p = PRESETS[self.preset] if isinstance(self.preset, str) else self.preset
+        if self.num_envs is not None:
+            p = replace(p, num_envs=self.num_envs)
+        if self.num_workers is not None:
+            p = replace(p, num_workers=self.num_workers)
+        if self.checkpoint_every is not None:
+            p = replace(p, checkpoint_every=self.checkpoint_every)
+        return p
+
+    def env_config(self) -> LearningEnvConfig:
+        p, m = self.train_preset, METHODS[self.method]
+        base = PipelineConfig()
+        pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps))
+        return LearningEnvConfig(
+            robot=self.robot, cluttered=self.cluttered, num_envs=p.num_envs,
+            num_workers=p.num_workers, seed=self.seed, pick=PickConfig(), pipeline=pipeline,
+            grasp_state=m.grasp_state, use_depth=p.use_depth or m.needs_depth, reward=m.reward)
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _plain(x):
+    """JSON-able copy of a config (tuples to lists, dataclasses to dicts)."""
+    def default(o):
+        return asdict(o) if hasattr(o, "__dataclass_fields__") else str(o)
+
+    return json.loads(json.dumps(x, default=default))
+
+
+def make_agent(env: GammaVecEnv, preset: TrainPreset, device: str, total_steps: int,
+               out: Path | None):
+    """skrl's PPO agent with the ActorCritic for ``env`` (model shared by both roles)."""
+    from skrl.agents.torch import ExperimentCfg
+    from skrl.agents.torch.ppo import PPO, PPO_CFG
+    from skrl.memories.torch import RandomMemory
+    from skrl.resources.preprocessors.torch import RunningStandardScaler
+
+    ppo = preset.ppo
+    model = ActorCritic(env.single_observation_space, env.single_action_space, device,
+                        preset.policy)
+    cfg = PPO_CFG(
+        rollouts=ppo.rollouts, learning_epochs=ppo.learning_epochs,
+        mini_batches=ppo.mini_batches, discount_factor=ppo.discount_factor,
+        gae_lambda=ppo.gae_lambda, learning_rate=ppo.learning_rate, ratio_clip=ppo.ratio_clip,
+        value_clip=ppo.value_clip, value_loss_scale=ppo.value_loss_scale,
+        entropy_loss_scale=ppo.entropy_loss_scale, grad_norm_clip=ppo.grad_norm_clip,
+        time_limit_bootstrap=ppo.time_limit_bootstrap,
+        observation_preprocessor=RunningStandardScaler if ppo.normalize_observations else None,
+        observation_preprocessor_kwargs={"size": env.single_observation_space,
+                                         "device": device},
+        value_preprocessor=RunningStandardScaler if ppo.normalize_values else None,
+        value_preprocessor_kwargs={"size": 1, "device": device},
+        experiment=ExperimentCfg(directory=str(out) if out else "",
+                                 experiment_name="tb",
+                                 write_interval=ppo.rollouts if out else 0,
+                                 checkpoint_interval=0))
+    memory = RandomMemory(memory_size=ppo.rollouts, num_envs=env.num_envs, device=device)
+    agent = PPO(models={"policy": model, "value": model}, memory=memory,
+                observation_space=env.single_observation_space,
+                action_space=env.single_action_space, device=device, cfg=cfg)
+    agent.init(trainer_cfg=None)
+    agent.enable_training_mode(True)
+    # keep the last value of every tracked scalar: skrl clears its buffers when it writes
+    agent.latest = {}
+    track = agent.track_data
+
+    def track_data(tag, value):
+        agent.latest[tag] = value
+        track(tag, value)
+
+    agent.track_data = track_data
+    return agent, model
+
+
+def _flat(obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    from skrl.utils.spaces.torch import flatten_tensorized_space
+
+    return flatten_tensorized_space(obs)
+
+
+class _EpisodeStats:
+    """Running sums of the ended episodes and the reward terms within one update."""
+
+    def __init__(self, num_envs: int):
+        self.ret = np.zeros(num_envs)
+        self.length = np.zeros(num_envs)
+        self.clear()
+
+    def clear(self):
+        self.ended, self.success, self.gaze, self.called = [], [], [], []
+        self.returns, self.lengths, self.terms = [], [], {}
+
+    def add(self, reward: np.ndarray, done: np.ndarray, info: dict):
+        self.ret += reward
+        self.length += 1
+        for k, v in info["terms"].items():
+            self.terms.setdefault(k, []).append(float(np.mean(v)))
+        for i in np.flatnonzero(done):
+            self.success.append(bool(info["grasp_success"][i] > 0.5))
+            self.gaze.append(bool(info["gaze_success"][i] > 0.5))
+            self.called.append(bool(info["grasp_called"][i] > 0.5))
+            self.returns.append(float(self.ret[i]))
+            self.lengths.append(float(self.length[i]))
+        self.ret[done] = 0.0
+        self.length[done] = 0
+
+    def cut(self):
+        """Episodes in flight end (the environments restart at a checkpoint)."""
+        self.ret[:] = 0.0
+        self.length[:] = 0
+
+    def row(self) -> dict:
+        def mean(x):
+            return float(np.mean(x)) if len(x) else None
+
+        return {"episodes": len(self.success), "grasp_sr": mean(self.success),
+                "gaze_sr": mean(self.gaze), "called": mean(self.called),
+                "return": mean(self.returns), "episode_length": mean(self.lengths),
+                **{f"term/{k}": float(np.mean(v)) for k, v in self.terms.items()}}
+
+
+def _approx_kl(agent, model, n: int = 512) -> float:
+    """Approximate KL between the policy that collected the last rollout and the updated one,
+    on up to ``n`` of its samples (skrl logs none without a KL-adaptive schedule)."""
+    mem = agent.memory
+    obs = mem.get_tensor_by_name("observations").reshape(-1, mem.get_tensor_by_name(
+        "observations").shape[-1])
+    act = mem.get_tensor_by_name("actions").reshape(obs.shape[0], -1)
+    old = mem.get_tensor_by_name("log_prob").reshape(-1, 1)
+    idx = torch.randperm(obs.shape[0], generator=torch.Generator().manual_seed(0))[:n]
+    with torch.no_grad():
+        inputs = {"observations": agent._observation_preprocessor(obs[idx]),
+                  "taken_actions": act[idx]}
+        _, out = model.act(inputs, role="policy")
+        ratio = out["log_prob"] - old[idx]
+        return float(((torch.exp(ratio) - 1) - ratio).mean())
+
+
+def _state(agent) -> dict:
+    return {name: m.state_dict() for name, m in agent.checkpoint_modules.items()
+            if m is not None and name != "value"}
+
+
+def _load_state(agent, state: dict) -> None:
+    for name, sd in state.items():
+        agent.checkpoint_modules[name].load_state_dict(sd)
+
+
+def train(config: TrainConfig, resume: bool = False, progress: bool = True,
+          max_updates: int | None = None) -> dict:
+    """Run (or resume) a training run; returns the last log row.
+
+    Args:
+        config: TrainConfig.
+        resume: continue from ``out/checkpoint.pt`` (its configuration must match).
+        progress: show a progress bar (steps, steps/s, GraspSR of recent episodes).
+        max_updates: stop after this many updates in total (for tests), checkpoint included.
+    """
+    from tqdm import tqdm
+
+    preset = config.train_preset
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(preset.torch_threads)
+    cfg_dict = _plain({"train": asdict(config) | {"preset": _plain(preset)},
+                       "env": asdict(config.env_config()),
+                       "versions": {"torch": torch.__version__}})
+    ckpt_path = out / CHECKPOINT
+    if resume:
+        if not ckpt_path.exists():
+            raise FileNotFoundError(f"resume: no {ckpt_path}")
+        ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=False)
+        if ckpt["config"]["train"] | {"steps": 0} != cfg_dict["train"] | {"steps": 0}:
+            raise ValueError(f"resume: {ckpt_path} was written by another configuration")
+    else:
+        if ckpt_path.exists():
+            raise FileExistsError(f"out: {out} holds a run already; pass resume=True (--resume)"
+                                  " or choose another folder")
+        ckpt = None
+        (out / "config.json").write_text(json.dumps(cfg_dict, indent=2) + "\n")
+        (out / LOG).write_text("")
+    torch.manual_seed(config.seed)
+    env = GammaVecEnv(config.env_config(), config.device)
+    agent, model = make_agent(env, preset, config.device, config.steps, out)
+    rollouts, E = preset.ppo.rollouts, env.num_envs
+    updates = env_steps = 0
+    wall = 0.0
+    if ckpt is not None:
+        _load_state(agent, ckpt["modules"])
+        updates, env_steps, wall = ckpt["updates"], ckpt["env_steps"], ckpt["wall_seconds"]
+        torch.set_rng_state(ckpt["torch_rng"])
+    # skrl counts rollout steps itself; every run starts at an update boundary
+    agent._rollout = 0
+    total_updates = math.ceil(config.steps / (rollouts * E))
+    if max_updates is not None:
+        total_updates = min(total_updates, max_updates)
+    stats = _EpisodeStats(E)
+    obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
+    bar = tqdm(total=total_updates * rollouts * E, initial=env_steps, unit="step",
+               disable=not progress, desc=f"train {config.method} {config.robot}")
+    log = open(out / LOG, "a")
+    row: dict = {}
+    try:
+        while updates < total_updates:
+            t0 = time.perf_counter()
+            t_env = 0.0
+            for k in range(rollouts):
+                t = updates * rollouts + k
+                T = total_updates * rollouts
+                flat = _flat(obs)
+                with torch.no_grad():
+                    actions, _ = agent.act(flat, None, timestep=t, timesteps=T)
+                te = time.perf_counter()
+                next_obs, reward, term, trunc, info = env.step(actions)
+                t_env += time.perf_counter() - te
+                done = (term | trunc).numpy()
+                final = info["final_obs"]
+                boot = {k: torch.where(torch.as_tensor(done).reshape(-1, *[1] * (v.dim() - 1)),
+                                       final[k], v) for k, v in next_obs.items()}
+                with torch.no_grad():
+                    agent.record_transition(
+                        observations=flat, states=None, actions=actions,
+                        rewards=reward.reshape(-1, 1), next_observations=_flat(boot),
+                        next_states=None, terminated=term.reshape(-1, 1),
+                        truncated=trunc.reshape(-1, 1), infos=info, timestep=t, timesteps=T)
+                stats.add(reward.numpy().astype(np.float64), done, info)
+                tu = time.perf_counter()
+                agent.post_interaction(timestep=t, timesteps=T)  # PPO update after a rollout
+                obs = next_obs
+            t_update = time.perf_counter() - tu
+            kl = _approx_kl(agent, model)
+            updates += 1
+            env_steps += rollouts * E
+            elapsed = time.perf_counter() - t0
+            wall += elapsed
+            row = {"update": updates, "env_steps": env_steps, "wall_seconds": round(wall, 2),
+                   "steps_per_second": rollouts * E / elapsed,
+                   "env_seconds": t_env, "update_seconds": t_update, "approx_kl": kl,
+                   **stats.row()}
+            for k in ("Loss / Policy loss", "Loss / Value loss", "Loss / Entropy loss",
+                      "Policy / Standard deviation"):
+                if k in agent.latest:
+                    row[k.split(" / ")[1].lower().replace(" ", "_")] = float(agent.latest[k])
+            if getattr(agent, "writer", None) is not None:
+                for k, v in row.items():
+                    if isinstance(v, (int, float)) and v is not None:
+                        agent.writer.add_scalar(tag=f"gamma/{k}", value=float(v),
+                                                timestep=env_steps)
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            stats.clear()
+            bar.update(rollouts * E)
+            bar.set_postfix(sps=f"{row['steps_per_second']:.0f}",
+                            grasp_sr=row["grasp_sr"] if row["grasp_sr"] is not None else "-")
+            if updates % preset.checkpoint_every == 0 or updates == total_updates:
+                _atomic_save({"modules": _state(agent), "updates": updates,
+                              "env_steps": env_steps, "wall_seconds": wall,
+                              "torch_rng": torch.get_rng_state(), "config": cfg_dict}, ckpt_path)
+                save_policy(agent, model, cfg_dict, out / POLICY)
+                # restart every environment from a seed of the update count: a resumed run
+                # continues from here exactly as this one does
+                obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
+                stats.cut()
+    finally:
+        log.close()
+        bar.close()
+        env.close()
+    return row
+
+
+def save_policy(agent, model, cfg_dict: dict, path: Path) -> None:
+    """What evaluation loads: network weights, the observation scaler and the configuration."""
+    scaler = agent.checkpoint_modules.get("observation_preprocessor")
+    _atomic_save({"model": model.state_dict(),
+                  "observation_scaler": None if scaler is None else scaler.state_dict(),
+                  "config": cfg_dict}, path)
+
+
+__all__ = ["TrainConfig", "make_agent", "save_policy", "train"]
