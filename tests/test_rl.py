@@ -86,7 +86,7 @@ def test_truncation_gives_final_observation_and_time_out():
         env.reset(seed=2)
         a = torch.zeros(2, env.single_action_space.shape[0])
         a[:, 2] = 0.5  # turn in place
-        for k in range(3):
+        for _ in range(3):
             obs, _, term, trunc, info = env.step(a)
         assert trunc.all() and not term.any() and info["time_out"].all()
         assert info["_final_obs"].all()

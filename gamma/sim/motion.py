@@ -197,6 +197,68 @@ def reachable_from(kin: ArmKinematics, free: FreeTest, T: np.ndarray, bases, see
     return None
 
 
+def integrate_base(pose, action, robot, dt: float) -> np.ndarray:
+    """The base pose after one control step of the pick task's kinematic base model.
+
+    Args:
+        pose: (3,) base (x, y, yaw), world frame, m and rad.
+        action: (>= 3,) action whose first three entries are the base command (forward,
+            lateral, yaw rate) as fractions of the robot's max_lin_vel / max_ang_vel, clipped
+            to [-1, 1]; a differential drive ignores the lateral one.
+        robot: the RobotSpec (drive, speed limits).
+        dt: control step, s.
+
+    Returns:
+        (3,) the new pose; the heading is not wrapped. The displacement is taken along the
+        midpoint heading (exact for constant-curvature arcs to O(dt^3)), as
+        gamma.sim.tasks.pick.PickSim integrates it.
+    """
+    a = np.clip(np.asarray(action, dtype=np.float64)[:3], -1.0, 1.0)
+    v_fwd = a[0] * robot.max_lin_vel
+    v_lat = 0.0 if robot.drive == "differential" else a[1] * robot.max_lin_vel
+    w = a[2] * robot.max_ang_vel
+    x, y, yaw = (float(v) for v in pose)
+    mid = yaw + 0.5 * w * dt
+    c, s = math.cos(mid), math.sin(mid)
+    return np.array([x + (v_fwd * c - v_lat * s) * dt, y + (v_fwd * s + v_lat * c) * dt,
+                     yaw + w * dt])
+
+
+def drive_action(pose, goal, robot, dt: float, pos_tol: float, yaw_tol: float,
+                 turn_first: float = 0.15) -> np.ndarray | None:
+    """The base command (3,) that drives from ``pose`` towards ``goal`` (both (x, y, yaw)),
+    or None once within ``pos_tol`` m and ``yaw_tol`` rad of it.
+
+    Holonomic drive: translate straight at full speed (proportional within one step) while
+    turning to the goal heading. Differential drive: turn towards the goal point until within
+    ``turn_first`` rad of it, drive with the heading corrected on the way, then turn to the
+    goal heading. Fractions of the robot's speed limits, as the action's base part.
+    """
+    x, y, yaw = (float(v) for v in pose)
+    gx, gy, gyaw = (float(v) for v in goal)
+    dx, dy = gx - x, gy - y
+    dist = math.hypot(dx, dy)
+    yaw_err = wrap_angle(gyaw - yaw)
+    if dist < pos_tol and abs(yaw_err) < yaw_tol:
+        return None
+    lin, ang = robot.max_lin_vel * dt, robot.max_ang_vel * dt
+    a = np.zeros(3)
+    if robot.drive == "holonomic":
+        c, s = math.cos(yaw), math.sin(yaw)
+        k = 1.0 / max(dist, lin)  # full speed far away, proportional within one step
+        a[0], a[1] = (c * dx + s * dy) * k, (-s * dx + c * dy) * k
+        a[2] = np.clip(yaw_err / ang, -1, 1)
+        return a
+    if dist >= pos_tol:
+        err = wrap_angle(math.atan2(dy, dx) - yaw)
+        if abs(err) <= turn_first:
+            a[0] = np.clip(dist / lin, 0, 1)
+        a[2] = np.clip(err / ang, -1, 1)
+    else:
+        a[2] = np.clip(yaw_err / ang, -1, 1)
+    return a
+
+
 def scene_free(sim, data: mujoco.MjData) -> bool:
     """Privileged: is the robot in ``data`` (a scratch state of ``sim.model``, kinematics
     computed) clear of every wall, receptacle, obstacle and non-target object of the
@@ -211,5 +273,5 @@ def scene_free(sim, data: mujoco.MjData) -> bool:
 
 
 __all__ = ["ArmKinematics", "FreeTest", "MotionConfig", "base_poses", "base_yaws",
-           "grasp_matrix", "line_free", "pregrasp_pose", "reachable_from", "scene_free",
-           "wrap_angle"]
+           "drive_action", "grasp_matrix", "integrate_base", "line_free", "pregrasp_pose",
+           "reachable_from", "scene_free", "wrap_angle"]
