@@ -65,7 +65,8 @@ def test_task_reward_is_success_plus_slack():
 
 
 def test_total_by_hand():
-    cfg = RewardConfig(t_max=100, success_on="distance", graspability_cap=None, gg_weight=1.0)
+    cfg = RewardConfig(t_max=100, success_on="distance", graspability_cap=None, gg_weight=1.0,
+                       approach_weight=0.0)
     terms = observe_to_grasp_reward(
         graspability=[3.0, 1.0], graspability_prev=[1.0, 1.0], dgg=[0.05, 0.2],
         dgg_prev=[0.1, 0.1], step=[0, 100], ee_to_goal=[0.5, 0.1],
@@ -75,13 +76,13 @@ def test_total_by_hand():
     o2g = [(1 - s0) * 2.0 + s0 * 0.05, (1 - s1) * 0.0 + s1 * -0.1]
     np.testing.assert_allclose(terms.r_o2g, o2g)
     np.testing.assert_allclose(terms.total, [o2g[0] - 0.01, o2g[1] + 10.0 - 0.01 - 1e-3])
-    assert set(terms.as_dict()) == {"r_go", "r_gg", "sigma", "r_o2g", "success", "slack",
-                                    "force", "total"}
+    assert set(terms.as_dict()) == {"r_go", "r_gg", "sigma", "r_o2g", "approach", "success",
+                                    "slack", "force", "total"}
     with pytest.raises(ValueError, match="shape"):
         observe_to_grasp_reward(graspability=[1.0], graspability_prev=[1.0], dgg=[0.1, 0.1],
                                 dgg_prev=[0.1, 0.1], step=[0, 0], ee_to_goal=[1, 1],
                                 grasp_called=[0, 0], contact_force=[0, 0],
-                                grasp_success=[0, 0])
+                                grasp_success=[0, 0], ee_to_goal_prev=[1, 1])
 
 
 def test_graspability_cap_and_gg_weight():
@@ -89,7 +90,7 @@ def test_graspability_cap_and_gg_weight():
     # sigma = 1 / (1 + e^0.5)
     cfg = RewardConfig(t_max=100, graspability_cap=10.0, gg_weight=5.0)
     kw = dict(dgg=[0.1], dgg_prev=[0.3], step=[0], ee_to_goal=[1.0], grasp_called=[False],
-              contact_force=[0.0], grasp_success=[False], config=cfg)
+              contact_force=[0.0], grasp_success=[False], ee_to_goal_prev=[1.2], config=cfg)
     t = observe_to_grasp_reward(graspability=[12.0], graspability_prev=[4.0], **kw)
     s0 = 1 / (1 + math.exp(0.5))
     np.testing.assert_allclose([t.r_go[0], t.r_gg[0]], [0.6, 1.0])
@@ -101,6 +102,24 @@ def test_graspability_cap_and_gg_weight():
     assert total == pytest.approx(1.0)
     with pytest.raises(ValueError, match="graspability_cap"):
         RewardConfig(graspability_cap=0.0)
+
+
+def test_approach_term_only_while_nothing_is_fused():
+    cfg = RewardConfig(approach_weight=2.0)
+    t = observe_to_grasp_reward(
+        graspability=[0.0, 5.0, 0.0], graspability_prev=[0.0, 5.0, 0.0],
+        dgg=[np.inf, 0.2, np.inf], dgg_prev=[np.inf, 0.3, np.inf], step=[5, 5, 5],
+        ee_to_goal=[0.8, 0.8, 0.8], ee_to_goal_prev=[1.0, 1.0, 1.0],
+        grasp_called=[False, False, True], contact_force=[0, 0, 0],
+        grasp_success=[False, False, False], config=cfg)
+    # 0.2 m closer with nothing fused pays 0.4; with fused grasps r_gg takes over; a call
+    # (no motion) pays no approach
+    np.testing.assert_allclose(t.approach, [0.4, 0.0, 0.0])
+    with pytest.raises(ValueError, match="ee_to_goal_prev"):
+        observe_to_grasp_reward(graspability=[0.0], graspability_prev=[0.0], dgg=[np.inf],
+                                dgg_prev=[np.inf], step=[0], ee_to_goal=[1.0],
+                                grasp_called=[False], contact_force=[0.0],
+                                grasp_success=[False], config=cfg)
 
 
 def test_goal_distance_reward():

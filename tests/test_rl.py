@@ -71,8 +71,8 @@ def test_reward_total_is_the_sum_of_its_weighted_terms_and_far_calls_do_nothing(
             assert not term.any() and not trunc.any()
             t = info["terms"]
             cfg = env.config.reward_config
-            np.testing.assert_allclose(t["total"], cfg.o2g_weight * t["r_o2g"] + t["success"]
-                                       + t["slack"] + t["force"])
+            np.testing.assert_allclose(t["total"], cfg.o2g_weight * t["r_o2g"] + t["approach"]
+                                       + t["success"] + t["slack"] + t["force"])
             np.testing.assert_allclose(r.numpy(), t["total"], rtol=1e-6)
             np.testing.assert_allclose(t["r_o2g"], (1 - t["sigma"]) * t["r_go"]
                                        + t["sigma"] * t["r_gg"])

@@ -42,6 +42,13 @@ class RewardConfig:
     gg_weight: float = 5.0
     """Factor of r_gg inside r_o2g (1 in the paper): closing 1 m on the fused grasps is worth
     half a success bonus."""
+    approach_weight: float = 1.0
+    """r_approach = approach_weight * (D_ee(t-1) - D_ee(t)), paid only on steps that begin with
+    no valid fused grasp (D_gg(t-1) = inf), where r_gg is 0: it leads the gripper, and its
+    camera, towards p_goal until there is something to approach instead. Not in the paper (0
+    in ``paper()``): from 1-2.5 m away the gripper camera sees the target's RoI with the 30
+    points the detector needs only once it is within about half a metre, and without this
+    term nothing but the slack penalty rewards getting there."""
     t_max: int = 300
     """t_max of the sigma schedule: the episode's step limit."""
     success_reward: float = 10.0
@@ -84,7 +91,8 @@ class RewardConfig:
         """Sec. V-B literally: G is the sum of fused scores (uncapped), r_gg unscaled,
         r_success on D_ee < 15 cm."""
         return replace(cls(graspability="score_sum", success_on="distance",
-                           graspability_cap=None, gg_weight=1.0), **overrides)
+                           graspability_cap=None, gg_weight=1.0, approach_weight=0.0),
+                       **overrides)
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,7 @@ class RewardTerms:
     r_gg: np.ndarray
     sigma: np.ndarray
     r_o2g: np.ndarray
+    approach: np.ndarray
     success: np.ndarray
     slack: np.ndarray
     force: np.ndarray
@@ -214,6 +223,7 @@ def goal_distance_reward(ee_to_goal, ee_to_goal_prev, weight: float = 5.0) -> np
 
 def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, step,
                             ee_to_goal, grasp_called, contact_force, grasp_success=None,
+                            ee_to_goal_prev=None,
                             config: RewardConfig | None = None) -> RewardTerms:
     """All terms of Sec. V-B for E environments.
 
@@ -227,6 +237,7 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
         contact_force: (E,) contact force magnitude, newtons.
         grasp_success: (E,) bool GraspSR flags of this step's calls (the environment's
             ``grasp_success``); required when ``config.success_on == "grasp"``.
+        ee_to_goal_prev: (E,) D_ee one step before; required when ``approach_weight > 0``.
         config: RewardConfig.
 
     Returns:
@@ -243,12 +254,21 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
     r_o2g = (1.0 - sigma) * r_go + sigma * r_gg
     succ = success_reward(ee_to_goal, grasp_called, grasp_success, cfg.success_reward,
                           cfg.success_distance, cfg.success_on)
+    if cfg.approach_weight > 0:
+        if ee_to_goal_prev is None:
+            raise ValueError("ee_to_goal_prev: required when approach_weight > 0")
+        no_grasp = ~np.isfinite(_f64(dgg_prev, "dgg_prev"))
+        approach = np.where(no_grasp & ~np.atleast_1d(np.asarray(grasp_called, dtype=bool)),
+                            goal_distance_reward(ee_to_goal, ee_to_goal_prev,
+                                                 cfg.approach_weight), 0.0)
+    else:
+        approach = np.zeros_like(r_go)
     slack = slack_penalty(len(r_go), cfg.slack_penalty)
     force = force_penalty(contact_force, cfg.force_penalty, cfg.force_threshold,
                           cfg.force_penalty_max)
     shapes = {a.shape for a in (r_go, r_gg, sigma, succ, force)}
     if len(shapes) != 1:
         raise ValueError(f"inputs: all must have the same shape (E,), got {sorted(shapes)}")
-    total = cfg.o2g_weight * r_o2g + succ + slack + force
-    return RewardTerms(r_go=r_go, r_gg=r_gg, sigma=sigma, r_o2g=r_o2g, success=succ,
-                       slack=slack, force=force, total=total)
+    total = cfg.o2g_weight * r_o2g + approach + succ + slack + force
+    return RewardTerms(r_go=r_go, r_gg=r_gg, sigma=sigma, r_o2g=r_o2g, approach=approach,
+                       success=succ, slack=slack, force=force, total=total)

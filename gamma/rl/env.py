@@ -320,7 +320,8 @@ class GammaVecEnv(gym.vector.VectorEnv):
         if c.reward == "observe_to_grasp":
             t = observe_to_grasp_reward(
                 graspability=x["x_g"], graspability_prev=x["x_g_prev"], dgg=x["x_dgg"],
-                dgg_prev=x["x_dgg_prev"], step=info["steps"], ee_to_goal=x["x_ee_prev"],
+                dgg_prev=x["x_dgg_prev"], step=info["steps"], ee_to_goal=x["x_ee"],
+                ee_to_goal_prev=x["x_ee_prev"],
                 grasp_called=called, contact_force=np.zeros(self.num_envs),
                 grasp_success=success, config=replace(c.reward_config, t_max=self.max_steps))
             terms = {k: np.asarray(val, dtype=np.float64) for k, val in t.as_dict().items()}
