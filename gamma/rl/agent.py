@@ -23,6 +23,26 @@ from gamma.rl.env import proprio_state, state_size
 from gamma.rl.policy import ActorCritic, PolicyConfig
 from gamma.sim.robots import get_robot
 
+#: Where the shipped checkpoints live (package data): ``<method>-<robot>/policy.pt``.
+CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
+
+
+def default_checkpoint(method: str, robot: str) -> Path:
+    """The shipped ``policy.pt`` of a learned method on a robot.
+
+    Raises:
+        FileNotFoundError: none ships for that pair (train one with ``gamma train`` and pass
+            its ``policy.pt`` as the checkpoint).
+    """
+    path = CHECKPOINT_DIR / f"{method}-{robot}" / "policy.pt"
+    if not path.exists():
+        shipped = sorted(p.name for p in CHECKPOINT_DIR.glob("*") if (p / "policy.pt").exists())
+        raise FileNotFoundError(
+            f"checkpoint: no shipped checkpoint for {method} on {robot} (shipped: "
+            f"{', '.join(shipped) or 'none'}); train one with `gamma train --method {method} "
+            f"--robot {robot}` and pass its policy.pt with --checkpoint")
+    return path
+
 
 def _dataclass_from(cls, d: dict):
     names = {f.name for f in fields(cls)}
@@ -124,4 +144,4 @@ class LearnedPolicy:
         return np.clip(mean[0].cpu().numpy(), -1.0, 1.0).astype(np.float64)
 
 
-__all__ = ["LearnedPolicy", "load_policy"]
+__all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "default_checkpoint", "load_policy"]

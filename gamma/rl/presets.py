@@ -15,10 +15,11 @@ Training presets:
 - ``paper``: the paper's public PPO values (clip 0.2, 2 epochs, 2 minibatches, value loss 0.5,
   entropy 1e-3, lr 3e-4, grad norm 0.2, 128-step rollouts, gamma 0.99, lambda 0.95) and its
   network shapes (PointNet 10-64-128-256 over 128 rows, the depth CNN, 256x2 trunk);
-- ``cpu``: the same PPO values with a smaller network and batch for this project's 2-core
-  machine: 32 grasp rows through a PointNet 10-32-64-128, no depth CNN, a 128x2 trunk, 16
-  environments on 2 workers, torch on one thread (see the README's training section for what
-  was measured).
+- ``cpu``: for this project's 2-core machine: 32 grasp rows through a PointNet 10-32-64-128,
+  no depth CNN, a 128x2 trunk, 32 environments on 2 workers with 64-step rollouts (the same
+  2,048 samples per update as 16 x 128, from twice as many episodes), 4 epochs of 4
+  minibatches (8 gradient steps per update instead of 4), torch on one thread; the paper's
+  other PPO values. See the README's training section for what was measured with it.
 """
 
 from __future__ import annotations
@@ -98,8 +99,9 @@ class TrainPreset:
 
 PRESETS: dict[str, TrainPreset] = {
     "paper": TrainPreset(),
-    "cpu": TrainPreset(policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
-                       num_envs=16, num_workers=2, n_grasps=32, use_depth=False),
+    "cpu": TrainPreset(ppo=PPOConfig(rollouts=64, learning_epochs=4, mini_batches=4),
+                       policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
+                       num_envs=32, num_workers=2, n_grasps=32, use_depth=False),
 }
 
 

@@ -270,6 +270,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         ckpt = None
         (out / "config.json").write_text(json.dumps(cfg_dict, indent=2) + "\n")
         (out / LOG).write_text("")
+    prepare(progress, workers=max(1, preset.num_workers))
     torch.manual_seed(config.seed)
     env = GammaVecEnv(config.env_config(), config.device)
     agent, model = make_agent(env, preset, config.device, config.steps, out)
@@ -357,6 +358,24 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         bar.close()
         env.close()
     return row
+
+
+def prepare(progress: bool = True, workers: int = 1) -> None:
+    """What would otherwise stall the first rollouts: the grasp annotations of the object pool
+    (computed once, with a progress bar, into the on-disk cache) and the fusion kernels
+    (compiled here into numba's on-disk cache, which the env workers then load)."""
+    from gamma.fusion import BatchedGraspFusion, FusionConfig
+    from gamma.geometry.rotations import random_quaternions
+    from gamma.sim.tasks.grasps import annotate_pool
+
+    annotate_pool(workers=workers, progress=progress, missing_only=True)
+    rng = np.random.default_rng(0)
+    maps = BatchedGraspFusion(FusionConfig(), np.zeros((1, 3)))
+    for _ in range(3):
+        maps.update_arrays(np.zeros(8, dtype=np.int64), random_quaternions(8, rng),
+                           rng.normal(0, 0.01, (8, 3)), np.full(8, 0.5))
+    maps.summary()
+    maps.distance_to_grasps(random_quaternions(1, rng), np.zeros((1, 3)))
 
 
 def save_policy(agent, model, cfg_dict: dict, path: Path) -> None:

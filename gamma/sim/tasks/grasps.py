@@ -122,27 +122,59 @@ def analytic_grasps(obj: SceneObject, n_yaw: int = 12, max_width: float = 0.075,
     return GraspSet.from_matrices(np.array(rots), np.array(pos), np.array(scores))
 
 
-def annotate_pool(pool: int | None = None, workers: int = 1) -> dict:
+def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = False,
+                  missing_only: bool = False) -> dict:
     """Fill the annotation cache for every library instance scenes can draw.
 
     Args:
         pool: instances per kind (default SceneConfig().object_pool).
         workers: processes.
+        progress: show a progress bar.
+        missing_only: annotate only instances without an on-disk cache entry (the others
+            are reported as ``"cached"``).
 
     Returns:
         dict (kind, index) -> number of grasps (or the error text when annotation failed).
     """
+    from tqdm import tqdm
+
     from gamma.sim.scenes.generator import SceneConfig
     from gamma.sim.scenes.objects import OBJECT_KINDS
 
     n = SceneConfig().object_pool if pool is None else pool
     jobs = [(k, i) for k in OBJECT_KINDS for i in range(n)]
-    if workers <= 1:
-        return dict(zip(jobs, map(_annotate_instance, jobs)))
-    import multiprocessing as mp
+    result = {}
+    if missing_only:
+        result = {job: "cached" for job in jobs if _is_cached(job)}
+        jobs = [job for job in jobs if job not in result]
+    bar = tqdm(total=len(jobs), desc="annotating the object pool", unit="object",
+               disable=not progress or not jobs)
+    if workers <= 1 or len(jobs) <= 1:
+        for job in jobs:
+            result[job] = _annotate_instance(job)
+            bar.update()
+    else:
+        import multiprocessing as mp
 
-    with mp.get_context("forkserver").Pool(workers) as p:
-        return dict(zip(jobs, p.map(_annotate_instance, jobs, chunksize=1)))
+        with mp.get_context("forkserver").Pool(workers) as p:
+            for job, value in zip(jobs, p.imap(_annotate_instance, jobs, chunksize=1)):
+                result[job] = value
+                bar.update()
+    bar.close()
+    return result
+
+
+def _is_cached(job) -> bool:
+    from gamma.grasps import GripperModel
+    from gamma.perception.annotation import AnnotationConfig, default_cache_dir, mesh_key
+    from gamma.sim.scenes.objects import library_object
+
+    kind, index = job
+    parts, mass = library_object(kind, index)
+    obj = SceneObject(f"{kind}{index}", kind, parts, np.zeros(3), np.array([1.0, 0, 0, 0]),
+                      mass, instance=index)
+    key = mesh_key(obj.mesh, GripperModel(), 0, AnnotationConfig())
+    return (default_cache_dir() / f"{key}.npz").exists()
 
 
 def _annotate_instance(job):

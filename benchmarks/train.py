@@ -1,0 +1,100 @@
+"""Throughput of the training loop against the raw batched simulator, in one run.
+
+    python benchmarks/train.py [--preset cpu] [--envs 16] [--workers 2] [--updates 6]
+
+prints, measured one after the other on the same machine (with ``uptime`` before and after):
+1. the raw BatchedPickEnv (random actions, no pipeline): env steps/s;
+2. the learning environment (simulator + graspability pipeline + oracle in the workers,
+   rewards, torch tensors; random actions): env steps/s;
+3. the whole PPO training loop (2. + policy forward passes + skrl PPO updates): env steps/s
+   over ``--updates`` updates after one warm-up update, and the share of env stepping and
+   updates in its wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import tempfile
+import time
+from dataclasses import replace
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--method", default="gamma")
+    parser.add_argument("--envs", type=int, default=None)
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--updates", type=int, default=6)
+    parser.add_argument("--robot", default="fetch")
+    args = parser.parse_args()
+
+    import numpy as np
+    import torch
+
+    from gamma.rl.env import GammaVecEnv
+    from gamma.rl.train import TrainConfig, train
+    from gamma.sim.vector import BatchedPickEnv
+
+    torch.set_num_threads(1)
+    cfg = TrainConfig(method=args.method, robot=args.robot, preset=args.preset,
+                      num_envs=args.envs, num_workers=args.workers, steps=10**9)
+    env_cfg = cfg.env_config()
+    E, W = env_cfg.num_envs, env_cfg.num_workers
+    steps = cfg.train_preset.ppo.rollouts
+    print(f"before: {_uptime()}")
+    print(f"E = {E}, {W} workers, {steps}-step rollouts, preset {args.preset}")
+    rng = np.random.default_rng(0)
+
+    with BatchedPickEnv(E, args.robot, num_workers=W) as raw:
+        raw.reset(seed=0)
+        a = rng.uniform(-1, 1, (E, raw.action_dim)).astype(np.float32)
+        a[:, -1] = -1.0
+        for _ in range(20):
+            raw.step(a)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            raw.step(a)
+        raw_rate = steps * E / (time.perf_counter() - t0)
+    print(f"1. raw BatchedPickEnv:            {raw_rate:7.0f} env steps/s")
+
+    env = GammaVecEnv(env_cfg)
+    try:
+        env.reset(seed=0)
+        a = torch.as_tensor(rng.uniform(-1, 1, (E, env.single_action_space.shape[0])),
+                            dtype=torch.float32)
+        a[:, -1] = -1.0
+        for _ in range(20):
+            env.step(a)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            env.step(a)
+        learn_rate = steps * E / (time.perf_counter() - t0)
+    finally:
+        env.close()
+    print(f"2. learning env (+ pipeline):     {learn_rate:7.0f} env steps/s")
+
+    with tempfile.TemporaryDirectory() as out:
+        run = replace(cfg, out=out, checkpoint_every=1000)
+        train(run, progress=False, max_updates=args.updates + 1)
+        rows = [json.loads(line) for line in open(os.path.join(out, "train_log.jsonl"))][1:]
+    wall = sum(steps * E / r["steps_per_second"] for r in rows)
+    sps = len(rows) * steps * E / wall
+    env_share = sum(r["env_seconds"] for r in rows) / wall
+    upd_share = sum(r["update_seconds"] for r in rows) / wall
+    print(f"3. PPO training loop:             {sps:7.0f} env steps/s "
+          f"(env stepping {100 * env_share:.0f}%, updates {100 * upd_share:.0f}% of its time)")
+    print(f"after: {_uptime()}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""Learning curves of a training run from its ``train_log.jsonl`` (gamma.rl.train).
+
+``plot_training(log, png)`` draws, against environment steps: the GraspSR and GazeSR of the
+training episodes that ended in each update (and a moving average), the mean episode return,
+the episode length, and the mean per-step value of every reward term. Training episodes are
+not the evaluation sets: the evaluation of a checkpoint is ``gamma eval``'s.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def read_log(path: str | Path) -> list[dict]:
+    """The rows of a ``train_log.jsonl``."""
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def _smooth(x: np.ndarray, w: int) -> np.ndarray:
+    ok = np.isfinite(x)
+    if not ok.any():
+        return x
+    xs = np.where(ok, x, 0.0)
+    k = np.ones(w)
+    num = np.convolve(xs, k, mode="same")
+    den = np.convolve(ok.astype(float), k, mode="same")
+    return np.where(den > 0, num / np.maximum(den, 1), np.nan)
+
+
+def plot_training(log: str | Path | list[dict], png: str | Path, title: str = "",
+                  window: int = 20) -> Path:
+    """Draw the learning curves of a run into ``png``; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_log(log) if not isinstance(log, list) else log
+    if not rows:
+        raise ValueError("log: no rows")
+    steps = np.array([r["env_steps"] for r in rows], dtype=float) / 1e6
+
+    def col(key):
+        return np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.6))
+    ax = axes[0]
+    for key, label, color in (("grasp_sr", "GraspSR", "C0"), ("gaze_sr", "GazeSR", "C1")):
+        y = 100 * col(key)
+        ax.plot(steps, y, color=color, alpha=0.25, lw=0.8)
+        ax.plot(steps, _smooth(y, window), color=color, label=f"{label} ({window}-update mean)")
+    ax.set(xlabel="env steps (M)", ylabel="% of ended training episodes",
+           title="success while training")
+    ax.legend(fontsize=8)
+    axes[1].plot(steps, col("return"), alpha=0.3, color="C2")
+    axes[1].plot(steps, _smooth(col("return"), window), color="C2")
+    axes[1].set(xlabel="env steps (M)", title="episode return")
+    axes[2].plot(steps, col("episode_length"), alpha=0.3, color="C3")
+    axes[2].plot(steps, _smooth(col("episode_length"), window), color="C3")
+    axes[2].set(xlabel="env steps (M)", title="episode length (steps)")
+    terms = [k for k in rows[-1] if k.startswith("term/") and k not in ("term/total",
+                                                                         "term/sigma")]
+    for k in terms:
+        axes[3].plot(steps, _smooth(col(k), window), label=k[5:])
+    axes[3].set(xlabel="env steps (M)", title="reward terms (mean per step)")
+    axes[3].legend(fontsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    png = Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
+__all__ = ["plot_training", "read_log"]
