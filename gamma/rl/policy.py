@@ -5,8 +5,8 @@
 - ``DepthEncoder`` (S_visual): a CNN over the (2, H, W) head and gripper depth images.
 - ``StateEncoder`` (S_state): an MLP over the proprioceptive and goal vector.
 - ``ActorCritic``: the concatenated features through a shared trunk into a Gaussian policy over
-  the (3 + n_arm + 1,) action in [-1, 1] (base velocity, arm joint residuals, gripper switch)
-  and a value head. It is one skrl model with the roles ``"policy"`` and ``"value"``; the
+  the (3 + n_arm + 1,) action in [-1, 1] (base velocity, arm joint residuals, gripper switch;
+  the mean through tanh, samples clipped to the box) and a value head. It is one skrl model with the roles ``"policy"`` and ``"value"``; the
   value call reuses the features of the policy call on the same inputs.
 
 Every encoder is usable on its own: ``GraspEncoder(cfg)(rows)`` with rows (B, K, 10).
@@ -154,7 +154,10 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
         if role == "policy":
             h = self.features(unflatten_tensorized_space(self.observation_space, x))
             self._cache = (x, h)
-            return self.mean(h), {"log_std": self.log_std.expand(h.shape[0], -1)}
+            # tanh keeps the mean inside the action box: with clipped samples and an unbounded
+            # mean, the mean drifted outside [-1, 1], where the density of the clipped
+            # actions falls off, and a training run diverged (policy loss 2.6e7, KL 900)
+            return torch.tanh(self.mean(h)), {"log_std": self.log_std.expand(h.shape[0], -1)}
         if self._cache is not None and self._cache[0] is x:
             h = self._cache[1]
         else:

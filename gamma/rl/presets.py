@@ -18,8 +18,8 @@ Training presets:
 - ``cpu``: for this project's 2-core machine: 32 grasp rows through a PointNet 10-32-64-128,
   no depth CNN, a 128x2 trunk, 32 environments on 2 workers with 64-step rollouts (the same
   2,048 samples per update as 16 x 128, from twice as many episodes), 4 epochs of 4
-  minibatches (8 gradient steps per update instead of 4), torch on one thread; the paper's
-  other PPO values. See the README's training section for what was measured with it.
+  minibatches (8 gradient steps per update instead of 4) stopped early beyond an approximate
+  KL of 0.05, torch on one thread; the paper's other PPO values. See the README's training section for what was measured with it.
 """
 
 from __future__ import annotations
@@ -70,6 +70,9 @@ class PPOConfig:
     value_loss_scale: float = 0.5
     entropy_loss_scale: float = 1e-3
     grad_norm_clip: float = 0.2
+    kl_threshold: float = 0.0
+    """Stop an update's epoch early once the approximate KL to the rollout's policy exceeds
+    this (0: never, as the paper)."""
     time_limit_bootstrap: bool = True
     """Bootstrap the value of the final observation at the step limit (a time-out is not an
     end of the task)."""
@@ -99,7 +102,8 @@ class TrainPreset:
 
 PRESETS: dict[str, TrainPreset] = {
     "paper": TrainPreset(),
-    "cpu": TrainPreset(ppo=PPOConfig(rollouts=64, learning_epochs=4, mini_batches=4),
+    "cpu": TrainPreset(ppo=PPOConfig(rollouts=64, learning_epochs=4, mini_batches=4,
+                                     kl_threshold=0.05),
                        policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
                        num_envs=32, num_workers=2, n_grasps=32, use_depth=False),
 }

@@ -135,6 +135,7 @@ def make_agent(env: GammaVecEnv, preset: TrainPreset, device: str, total_steps: 
         gae_lambda=ppo.gae_lambda, learning_rate=ppo.learning_rate, ratio_clip=ppo.ratio_clip,
         value_clip=ppo.value_clip, value_loss_scale=ppo.value_loss_scale,
         entropy_loss_scale=ppo.entropy_loss_scale, grad_norm_clip=ppo.grad_norm_clip,
+        kl_threshold=ppo.kl_threshold,
         time_limit_bootstrap=ppo.time_limit_bootstrap,
         observation_preprocessor=RunningStandardScaler if ppo.normalize_observations else None,
         observation_preprocessor_kwargs={"size": env.single_observation_space,
@@ -340,6 +341,9 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                                                 timestep=env_steps)
             log.write(json.dumps(row) + "\n")
             log.flush()
+            if not all(math.isfinite(row.get(k, 0.0)) for k in ("policy_loss", "value_loss")):
+                raise RuntimeError(f"training diverged at update {updates} (non-finite loss); "
+                                   f"the last checkpoint, {ckpt_path}, is from before it")
             stats.clear()
             bar.update(rollouts * E)
             bar.set_postfix(sps=f"{row['steps_per_second']:.0f}",
