@@ -49,12 +49,16 @@ def plot_training(log: str | Path | list[dict], png: str | Path, title: str = ""
 
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.6))
     ax = axes[0]
-    for key, label, color in (("grasp_sr", "GraspSR", "C0"), ("gaze_sr", "GazeSR", "C1")):
-        y = 100 * col(key)
-        ax.plot(steps, y, color=color, alpha=0.25, lw=0.8)
-        ax.plot(steps, _smooth(y, window), color=color, label=f"{label} ({window}-update mean)")
+    n = np.nan_to_num(col("episodes"))
+    k = np.ones(window)
+    for key, label, color in (("grasp_sr", "GraspSR", "C0"), ("gaze_sr", "GazeSR", "C1"),
+                              ("called", "grasp called", "C7")):
+        hits = np.convolve(np.nan_to_num(col(key)) * n, k, mode="same")
+        total = np.convolve(n, k, mode="same")
+        rate = np.where(total > 0, 100 * hits / np.maximum(total, 1), np.nan)
+        ax.plot(steps, rate, color=color, label=label)
     ax.set(xlabel="env steps (M)", ylabel="% of ended training episodes",
-           title="success while training")
+           title=f"training episodes (pooled over {window} updates)")
     ax.legend(fontsize=8)
     axes[1].plot(steps, col("return"), alpha=0.3, color="C2")
     axes[1].plot(steps, _smooth(col("return"), window), color="C2")
