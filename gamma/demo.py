@@ -1,10 +1,13 @@
 """``gamma demo``: the README's first command.
 
 1. The fusion demo on the embedded synthetic multi-view stream (``gamma fusion-demo``).
-2. A small end-to-end evaluation in the simulator (``gamma eval``): the sense-plan-act
-   baselines on fused, per-frame and no grasps, and the privileged scripted reference, on the
-   first episodes of both robots' fixed non-cluttered and cluttered sets, with the oracle
-   detector; it prints the table and writes the figures.
+2. The shipped GAMMA policy (trained with ``gamma train``, gamma.rl): its training curves,
+   drawn from the shipped training log.
+3. A small end-to-end evaluation in the simulator (``gamma eval``): the shipped policy
+   (sampling its actions as in training: its mean never calls the grasp) beside
+   the sense-plan-act baselines on fused and per-frame grasps and the privileged scripted
+   ceiling, on the first episodes of Fetch's v1 non-cluttered and cluttered sets, with the
+   oracle detector; it prints the table and writes the figures.
 """
 
 from __future__ import annotations
@@ -15,11 +18,13 @@ from pathlib import Path
 from gamma.eval import command as eval_command
 from gamma.fusion import demo as fusion_demo
 
+DEMO_METHODS = ["gamma", "spa-fused", "spa-frame", "scripted"]
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--episodes", type=int, default=24,
-                        help="episodes per robot and set in the evaluation")
+                        help="episodes per set in the evaluation")
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
     parser.add_argument("--skip-eval", action="store_true", help="only the fusion demo")
 
@@ -29,9 +34,25 @@ def run(args: argparse.Namespace) -> int:
     fusion_demo.run(argparse.Namespace(out=args.out, seed=0, frames=30, seeds=20))
     if args.skip_eval:
         return 0
-    print("\n== 2. end-to-end evaluation in the simulator ==")
+    from gamma.rl.agent import default_checkpoint
+    from gamma.rl.curves import plot_training, read_log
+
+    print("\n== 2. the shipped GAMMA policy (Fetch): training ==")
+    ckpt = default_checkpoint("gamma", "fetch")
+    log = ckpt.parent / "train_log.jsonl"
+    rows = read_log(log)
+    png = plot_training(rows, args.out / "training_curves.png",
+                        title=f"gamma, fetch non-cluttered training episodes ({ckpt.parent})")
+    last = rows[-20:]
+    n = sum(r["episodes"] for r in last)
+    sr = sum((r["grasp_sr"] or 0) * r["episodes"] for r in last) / max(n, 1)
+    print(f"{ckpt}: {rows[-1]['env_steps']:,} env steps in "
+          f"{rows[-1]['wall_seconds'] / 60:.0f} min; GraspSR of the last {n} training "
+          f"episodes {100 * sr:.1f}%; curves: {png}")
+    print("\n== 3. end-to-end evaluation in the simulator ==")
     parser = argparse.ArgumentParser()
     eval_command.add_arguments(parser)
     eval_args = parser.parse_args(["--out", str(args.out / "eval"), "-n", str(args.episodes),
-                                   "--workers", str(args.workers)])
+                                   "--workers", str(args.workers), "--robots", "fetch",
+                                   "--stochastic", "--methods", *DEMO_METHODS])
     return eval_command.run(eval_args)

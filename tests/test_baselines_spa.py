@@ -1,13 +1,18 @@
-"""The sense-plan-act baseline: its geometry, its gaze while observing, and whole episodes."""
+"""The sense-plan-act baseline: its geometry, its observed collision world, its gaze while
+observing, and whole episodes driven from observations only."""
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
 from gamma.baselines import SensePlanActPolicy, SPAConfig
+from gamma.baselines.occupancy import ObservedWorld, OccupancyConfig, RobotShape
 from gamma.baselines.sense_plan_act import reach_grasp
 from gamma.grasps import GraspSet
+from gamma.sim.motion import ArmKinematics
+from gamma.sim.robot_model import build_robot_model, robot_qpos
 from gamma.sim.robots import get_robot
 
 
@@ -34,11 +39,156 @@ def test_config_rejects_bad_values(field, value):
         SPAConfig(**{field: value})
 
 
+# -- the observed world ------------------------------------------------------------------------
+
+#: A camera at (0, 0, 0.5) looking along world +x (OpenCV axes: x right = -y, y down = -z).
+_CAM = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.5],
+                 [0.0, 0.0, 0.0, 1.0]])
+_K = np.array([[80.0, 0.0, 64.0], [0.0, 80.0, 64.0], [0.0, 0.0, 1.0]])
+
+
+def _face_depth(x: float, half_y: float, z_lo: float, z_hi: float) -> np.ndarray:
+    """(128, 128) z-depth of the camera _CAM seeing only the square face x = ``x``,
+    |y| <= half_y, z_lo <= z <= z_hi of a box (the rest reads no return)."""
+    u = (np.arange(128) + 0.5 - _K[0, 2]) / _K[0, 0]
+    v = (np.arange(128) + 0.5 - _K[1, 2]) / _K[1, 1]
+    uu, vv = np.meshgrid(u, v)
+    y, z = -uu * x, 0.5 - vv * x
+    return np.where((np.abs(y) <= half_y) & (z >= z_lo) & (z <= z_hi), x, 0.0)
+
+
+@pytest.fixture(scope="module")
+def b1z1_world():
+    robot = get_robot("b1z1")
+    model, index = build_robot_model(robot)
+    kin = ArmKinematics(model, index, robot, qpos=robot_qpos(model, index, robot))
+    return robot, kin, RobotShape(model, index.robot_geom)
+
+
+def test_observed_box_blocks_what_intersects_it(b1z1_world):
+    """A box 2.0-2.3 m ahead whose front face the camera sees: the B1Z1 (in the face's height
+    band it spans x -0.55..0.45 m and y +-0.22 m about its base) placed through the face
+    collides, placed short of it or beside it does not. The box's inside was never seen: a
+    robot that reaches only into it is free (unobserved space counts as free)."""
+    robot, kin, shape = b1z1_world
+    home = np.asarray(robot.arm_home, float)
+    world = ObservedWorld(shape)
+    added = world.add_depth(_face_depth(2.0, 0.3, 0.3, 0.7), _K, _CAM)
+    assert added > 100 and np.allclose(world.points[:, 0], 2.0, atol=1e-9)
+
+    def free(x):
+        return world.free(kin.scratch(np.array([x, 0.0, 0.0]), home))
+
+    assert not free(2.0)          # x 1.45-2.45: through the face
+    assert free(0.9)              # x 0.35-1.35: short of the face
+    assert free(2.65)             # x 2.10-3.10: in the unseen inside of the box only
+    # beside the face (|y| <= 0.3): y 0.38-0.82 is clear of it, y 0.08-0.52 is not
+    assert free_at(world, kin, [2.0, 0.6, 0.0], home)
+    assert not free_at(world, kin, [2.0, 0.3, 0.0], home)
+
+
+def free_at(world, kin, base, q) -> bool:
+    return world.free(kin.scratch(np.asarray(base, float), q))
+
+
+def test_observed_world_rules(b1z1_world):
+    """The exempt region (the target) is never an obstacle; a surface seen again from
+    nearer shrinks its balls; a camera that sees through a stored point removes it; the
+    robot's own points and the floor are dropped."""
+    robot, kin, shape = b1z1_world
+    home = np.asarray(robot.arm_home, float)
+    world = ObservedWorld(shape)
+    world.add_depth(_face_depth(2.0, 0.3, 0.3, 0.7), _K, _CAM)
+    base = [2.0, 0.0, 0.0]
+    assert not free_at(world, kin, base, home)
+    world.set_exempt([2.0, 0.0, 0.5], 0.6)  # the whole face lies within 0.6 m of it
+    assert free_at(world, kin, base, home)
+    world.set_exempt([9.0, 9.0, 9.0], 0.1)
+    r_far = world.radii.max()
+    assert r_far == pytest.approx(0.75 * 2.0 / 80.0)  # footprint_scale x depth / focal
+    # the same face seen from 1 m: its points are seen again, with half the footprint
+    near_cam = _CAM.copy()
+    near_cam[0, 3] = 1.0
+    world.add_depth(_face_depth(1.0, 0.4, 0.2, 0.8), _K, near_cam)  # all old points in view
+    old = np.isclose(world.points[:, 0], 2.0)
+    assert world.radii[old].max() == pytest.approx(0.75 * 1.0 / 80.0)
+    # a wall 3 m away seen straight through the face (the box has gone): points removed
+    n = len(world.points)
+    world.add_depth(np.full((128, 128), 3.0), _K, _CAM)
+    assert not np.isclose(world.points[:, 0], 2.0).any() and len(world.points) > n // 4
+    # the floor and the robot itself
+    fresh = ObservedWorld(shape, OccupancyConfig())
+    look_down = np.array([[0.0, -1.0, 0.0, 2.0], [-1.0, 0.0, 0.0, 0.0],
+                          [0.0, 0.0, -1.0, 2.0], [0.0, 0.0, 0.0, 1.0]])
+    assert fresh.add_depth(np.full((16, 16), 2.0), _K / 8 * [[1], [1], [8]], look_down) == 0
+    data = kin.scratch(np.array([2.0, 0.0, 0.0]), home)  # the B1's trunk top at 0.58 m
+    top = np.zeros((16, 16))
+    top[7:9, 7:9] = 2.0 - 0.58  # the four pixels above the trunk's middle
+    assert fresh.add_depth(top, _K / 8 * [[1], [1], [8]], look_down, data) == 0
+    assert fresh.add_depth(top, _K / 8 * [[1], [1], [8]], look_down) > 0  # not the robot
+
+
+# -- whole episodes ----------------------------------------------------------------------------
+
+
 class _Nothing:
     """A detector that never finds a grasp."""
 
     def detect(self, points, camera_pose, *, scene_points=None):
         return GraspSet.empty()
+
+
+def test_spa_acts_from_observations_only():
+    """The policy is built from the robot spec and the pipeline alone (no simulator in
+    reach) and driven from here: it approaches, observes, plans and executes a grasp
+    (B1Z1, evaluation episode 4, oracle detector as in the evaluation)."""
+    from gamma.eval.runner import ORACLE_DROPOUT, ORACLE_VISIBILITY_RADIUS
+    from gamma.perception.oracle import OracleDetector
+    from gamma.pipeline import GraspabilityPipeline
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.tasks.pick import PickSim
+
+    robot = get_robot("b1z1")
+    sim = PickSim(robot)
+    obs, _ = sim.reset(eval_episode("b1z1", "noncluttered", 4))
+    detector = OracleDetector(sim.feasible_grasps(), seed=0, dropout=ORACLE_DROPOUT,
+                              visibility_radius=ORACLE_VISIBILITY_RADIUS)
+    pipe = GraspabilityPipeline(detector, 1)
+    pipe.reset([0], [obs["goal_world"]])
+    policy = SensePlanActPolicy(robot, pipe)
+    assert not _refers_to(policy, (sim, sim.model, sim.data))
+    phases, start = [], sim.base_pose()
+    done = False
+    while not done:
+        g = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
+                      obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+        a = policy.act(obs, g)
+        phases.append(policy.phase)
+        obs, _, term, trunc, info = sim.step(a)
+        done = term or trunc
+    assert {"approach", "observe", "execute"} <= set(phases)
+    assert policy.plan_ok and policy.T_grasp is not None and len(policy.world.points) > 1000
+    assert np.linalg.norm(sim.base_pose()[:2] - start[:2]) > 0.3  # it drove
+    assert info["grasp_called"] and policy.outcome == "called" and info["grasp_success"]
+
+
+def _refers_to(obj, targets, seen=None, depth=0) -> bool:
+    """Does ``obj`` reach any of ``targets`` through attributes, lists, dicts (depth 4)?"""
+    seen = set() if seen is None else seen
+    if any(obj is t for t in targets):
+        return True
+    if id(obj) in seen or depth > 4 or isinstance(obj, (np.ndarray, str, bytes, int, float)):
+        return False
+    seen.add(id(obj))
+    if isinstance(obj, dict):
+        children = list(obj.values())
+    elif isinstance(obj, (list, tuple, set)):
+        children = list(obj)
+    elif hasattr(obj, "__dict__") and not isinstance(obj, (mujoco.MjModel, mujoco.MjData)):
+        children = list(vars(obj).values())
+    else:
+        children = []
+    return any(_refers_to(c, targets, seen, depth + 1) for c in children)
 
 
 def _episode(robot, index, grasps="fused", detector=None, kind="noncluttered"):
@@ -55,7 +205,7 @@ def _episode(robot, index, grasps="fused", detector=None, kind="noncluttered"):
                       obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
         phase = policy.phase
         obs, _, term, trunc, info = sim.step(policy.act(obs, g))
-        trace.append((obs["gripper_camera_pose"].copy(), sim.goal().copy(), phase))
+        trace.append((obs["gripper_camera_pose"].copy(), obs["goal_world"].copy(), phase))
         done = term or trunc
     return policy, info, trace
 
@@ -100,9 +250,13 @@ def test_fused_grasps_pick_the_target(fused_episode):
 
 
 def test_nothing_detected_sweeps_again_then_gives_up():
+    """With no grasp it sweeps again, then gives up before the step limit: it holds the
+    grasp switch on (the simulator ignores a call this far from p_goal, so the episode then
+    runs to the limit; before, the call ended it at once)."""
     policy, info, trace = _episode("b1z1", 1, detector=_Nothing())
-    assert policy.phase == "failed" and not policy.plan_ok
-    assert info["grasp_called"] and not info["grasp_success"]
+    assert policy.phase == "failed" and not policy.plan_ok and policy.outcome == "no-plan"
+    assert not info["grasp_success"]
+    phases = [phase for _, _, phase in trace]
     # looked again (longer than one sweep may take), and gave up before the step limit
-    assert sum(phase == "observe" for _, _, phase in trace) > SPAConfig().max_observe_steps
-    assert len(trace) < get_robot("b1z1").episode_steps
+    assert phases.count("observe") > SPAConfig().max_observe_steps
+    assert phases.index("failed") < get_robot("b1z1").episode_steps - 1

@@ -38,7 +38,7 @@ def test_eval_writes_table_records_and_figures(tmp_path, capsys):
                      "--sets", "cluttered", "-n", "1", "--workers", "1", "--no-progress",
                      "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
-    assert "| spa-fused |" in text and "| scripted |" in text and "b1z1/cluttered[0:1]@" in text
+    assert "| spa-fused |" in text and "| scripted |" in text and "b1z1/cluttered@v1[0:1]@" in text
     assert len((out / "records.jsonl").read_text().splitlines()) == 2
     for name in ("fig6_graspability.png", "fig5_fused_grasps.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"

@@ -6,6 +6,7 @@ import pytest
 
 from gamma.eval.runner import METHODS, EvalConfig, evaluate, run_episode
 from gamma.eval.tables import format_table
+from gamma.sim.robots import get_robot
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +20,7 @@ def records():
 def test_records_are_consistent(records):
     for r in records:
         assert r["steps"] == len(r["trace_n_valid"]) == len(r["trace_dgg"])
-        assert 1 <= r["steps"] <= 300
+        assert 1 <= r["steps"] <= get_robot("b1z1").episode_steps
         assert r["clutter"] == "non-cluttered" and r["robot"] == "b1z1"
         # D_gg is defined exactly when some grasp is valid
         for n, d in zip(r["trace_n_valid"], r["trace_dgg"]):

@@ -161,3 +161,20 @@ class _NoGrasps:
         from gamma.grasps import GraspSet
 
         return GraspSet.empty()
+
+
+def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys):
+    from gamma import cli
+
+    out = tmp_path / "eval"
+    assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "--sets",
+                     "noncluttered", "-n", "1", "--workers", "1", "--no-progress", "--out",
+                     str(out)]) == 0
+    text = (out / "table.md").read_text()
+    assert "| gamma |" in text and "fetch/noncluttered@v1[0:1]@" in text
+    # a checkpoint that does not exist, or one for a method not in the run: one-line error
+    assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "-n", "1",
+                     "--checkpoint", str(tmp_path / "none.pt"), "--out", str(out)]) == 2
+    assert cli.main(["eval", "--methods", "gamma", "--robots", "b1z1", "-n", "1",
+                     "--out", str(out)]) == 2  # no B1Z1 checkpoint ships
+    assert "no shipped checkpoint" in capsys.readouterr().out

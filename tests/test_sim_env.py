@@ -47,7 +47,9 @@ def test_kwargs_and_eval_episodes():
 
 def _rollout(num_workers, steps=6):
     env = BatchedPickEnv(3, "b1z1", cluttered=False, num_workers=num_workers, seed=5,
-                         grasp_source=_no_grasps, config=PickConfig(max_steps=4))
+                         grasp_source=_no_grasps,
+                         # the grasp call of env 0 is made far from its target: lift the rule
+                         config=PickConfig(max_steps=4, grasp_call_max_distance=None))
     try:
         obs = {k: v.copy() for k, v in env.reset().items()}
         rng = np.random.default_rng(0)

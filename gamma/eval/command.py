@@ -33,6 +33,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    parser.add_argument("--stochastic", action="store_true",
+                        help="learned methods sample their actions as in training (default: "
+                             "the policy's mean)")
+    parser.add_argument("--checkpoint", nargs="+", default=[], metavar="[METHOD=]PATH",
+                        help="policy.pt of the learned methods (gamma, gamma-nofusion, reachmm, "
+                             "hb); a bare PATH applies to every learned method of the run; "
+                             "default: the checkpoint shipped for the method and robot")
+
+
+def checkpoints(args, learned) -> dict:
+    """Method -> policy.pt path from ``--checkpoint`` (``METHOD=PATH`` or a bare PATH)."""
+    out = {}
+    for item in args.checkpoint:
+        method, sep, path = item.partition("=")
+        if not sep:
+            method, path = None, item
+        if method is not None and method not in learned:
+            raise ValueError(f"--checkpoint: {method!r} is not a learned method of this run")
+        if not Path(path).exists():
+            raise ValueError(f"--checkpoint: {path} does not exist")
+        for m in ([method] if method else learned):
+            out[m] = path
+    return out
 
 
 def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object, np.ndarray]:
@@ -60,8 +83,22 @@ def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object
 
 def run(args: argparse.Namespace) -> int:
     from gamma.eval.figures import plot_fig5, plot_fig6
+    from gamma.rl.presets import METHODS as LEARNED
     from gamma.sim.episodes import available_size, eval_set_name
 
+    learned = [m for m in args.methods if m in LEARNED]
+    try:
+        ckpts = checkpoints(args, learned)
+        if learned:
+            from gamma.rl.agent import default_checkpoint
+
+            for m in learned:
+                for robot in args.robots:
+                    if m not in ckpts:
+                        default_checkpoint(m, robot)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"gamma eval: {err}")
+        return 2
     for robot in args.robots:
         for kind in args.sets:
             size = available_size(robot, kind)
@@ -72,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     # What every run of this command shares (also the run's recorded configuration).
     shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,
-                        depth_size=tuple(args.depth_size))
+                        depth_size=tuple(args.depth_size),
+                        stochastic=args.stochastic)
     records, sets = [], {}
     t0 = time.perf_counter()
     for robot in args.robots:
@@ -80,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
             sets[f"{robot}/{kind}"] = eval_set_name(robot, kind, args.episodes)
             for method in args.methods:
                 cfg = replace(shared, method=method, robot=robot, kind=kind,
-                              n_episodes=args.episodes, workers=args.workers)
+                              n_episodes=args.episodes, workers=args.workers,
+                              checkpoint=ckpts.get(method))
                 recs = evaluate(cfg, progress=not args.no_progress)
                 print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
                 records.extend(recs)
@@ -90,7 +129,12 @@ def run(args: argparse.Namespace) -> int:
     if {"spa-fused", "spa-frame"} <= set(args.methods):  # the value of fusion, paired
         table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
                   + paired_comparison(records, "spa-fused", "spa-frame"))
-    header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}, "
+    if "gamma" in args.methods:  # the learned policy against every other row, paired
+        for other in (m for m in args.methods if m != "gamma"):
+            table += (f"\n\nGraspSR of gamma vs {other} on the same episodes:\n\n"
+                      + paired_comparison(records, "gamma", other))
+    sampled = "; learned policies sample their actions" if args.stochastic else ""
+    header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}{sampled}, "
               f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
               f"{len(records)} episodes in {elapsed / 60:.1f} min.")
     (args.out / "table.md").write_text(header + "\n\n" + table + "\n")

@@ -1,43 +1,77 @@
 """The methods of the evaluation table (rows), registered in gamma.eval.runner.METHODS.
 
-- ``scripted``: the privileged scripted policy (reads the target's annotated grasps): an upper
-  reference that checks the environment and the metrics, not a baseline.
+A method's factory is ``make(robot, pipeline, config, sim=None) -> policy``: the RobotSpec, the
+episode's graspability pipeline and the EvalConfig. Only a factory marked ``privileged`` (an
+attribute set by ``privileged`` below) is given the simulator; every other policy sees only
+its observations, its pipeline and its own robot.
+
+- ``scripted`` (**privileged**): the scripted planner with the simulator's whole state (the
+  target's feasible annotated grasps, the full scene for collision tests): the benchmark's
+  ceiling and a check of the environment and the metrics, not a baseline.
 - ``spa-fused``: sense-plan-act on the valid fused grasps (GAMMA's fusion, no learning).
 - ``spa-frame``: the same on the latest detector call's grasps (the paper's "without fusion").
 - ``spa-reach``: the same with no grasps, approaching p_goal along the camera's view
   (reachability only).
+- ``gamma``, ``gamma-nofusion``, ``reachmm``, ``hb``: the learned policies (gamma.rl), from
+  ``EvalConfig.checkpoint`` or the checkpoint shipped for the method and robot, acting
+  deterministically on their observations and the pipeline's map.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from gamma.baselines import SensePlanActPolicy, SPAConfig
+from gamma.baselines import ScriptedPolicy, SensePlanActPolicy, SPAConfig
 from gamma.eval.runner import METHODS, Method, register_method
-from gamma.sim.scripted import ScriptedPolicy
 
 
-class _Scripted:
-    def __init__(self, sim):
-        self.policy = ScriptedPolicy(sim)
+def privileged(make):
+    """Mark a method factory as privileged: gamma.eval.runner.start_episode passes it the
+    simulator (``sim=``); unmarked factories get ``sim=None``."""
+    make.privileged = True
+    return make
 
-    def act(self, obs, graspability):
-        return self.policy.act()
+
+@privileged
+def _scripted(robot, pipeline, config, sim=None):
+    if sim is None:
+        raise ValueError("sim: the privileged scripted method needs the simulator")
+    return ScriptedPolicy(sim)
 
 
 def _spa(grasps: str):
-    def make(sim, pipeline, config):
-        return SensePlanActPolicy(sim, pipeline, replace(SPAConfig(), grasps=grasps))
+    def make(robot, pipeline, config, sim=None):
+        return SensePlanActPolicy(robot, pipeline, replace(SPAConfig(), grasps=grasps))
 
     return make
 
 
+def _learned(name: str):
+    def make(robot, pipeline, config, sim=None):
+        from gamma.rl.agent import LearnedPolicy, default_checkpoint
+
+        ckpt = config.checkpoint or default_checkpoint(name, robot.name)
+        return LearnedPolicy(ckpt, pipeline, seed=config.seed,
+                             deterministic=not config.stochastic)
+
+    return make
+
+
+def _learned_methods() -> dict:
+    from gamma.rl.presets import METHODS as PRESETS
+
+    return {name: Method(_learned(name), preset.grasp_state != "latest",
+                         f"learned (PPO): {preset.description}")
+            for name, preset in PRESETS.items()}
+
+
 _BUILTIN = {
-    "scripted": Method(lambda sim, pipeline, config: _Scripted(sim), True,
-                       "privileged scripted policy (annotated grasps): upper reference"),
+    "scripted": Method(_scripted, True,
+                       "privileged scripted planner (annotated grasps, full scene): ceiling"),
     "spa-fused": Method(_spa("fused"), True, "sense-plan-act on the valid fused grasps"),
     "spa-frame": Method(_spa("frame"), False, "sense-plan-act on the latest frame's grasps"),
     "spa-reach": Method(_spa("none"), True, "sense-plan-act with no grasps (reachability)"),
+    **_learned_methods(),
 }
 for _name, _method in _BUILTIN.items():
     if _name not in METHODS:

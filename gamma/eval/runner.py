@@ -84,6 +84,12 @@ class EvalConfig:
     built-in detector's precision falls on sparse clouds (about 5 mm between points from the
     64x64 gripper camera; see the README): a larger gripper image tests it denser."""
 
+    checkpoint: str | None = None
+    """A learned method's ``policy.pt`` (gamma.rl); None: the one shipped for the method and
+    robot (gamma.rl.agent.default_checkpoint)."""
+    stochastic: bool = False
+    """Learned methods sample their actions as in training instead of acting with the mean."""
+
     def __post_init__(self):
         w, h = self.depth_size
         if w < 1 or h < 1:
@@ -93,22 +99,21 @@ class EvalConfig:
 
 def _make_detector(config: EvalConfig, sim, seed: int):
     if config.detector == "oracle":
+        from gamma.grasps import GraspSet
         from gamma.perception.oracle import OracleDetector
-        from gamma.sim.scripted import ScriptedConfig
-        from gamma.sim.tasks.grasps import clear_of_support, lowest_point
 
         # The mesh annotations know no support surface: like a real detector's collision
-        # check against the scene, the oracle only reports grasps whose fingers clear the
-        # surface the target stands on (about 1-5% of a small object's annotations). The
-        # oracle's default drop-out (95%) was measured against *all* annotations of objects in
-        # free space; on the feasible ones it would leave nothing, so the evaluation drops
-        # 70% of the visible feasible grasps per call (the fusion benchmark streams drop 30%).
-        grasps = sim.target_grasps()
-        bottom = lowest_point(sim.episode.target_object.mesh, sim.target_pose())
-        fingers = ScriptedConfig()
-        keep = clear_of_support(grasps, bottom, 0.003, fingers.finger_reach,
-                                fingers.finger_half_span, fingers.finger_half_height)
-        return OracleDetector(grasps[keep], seed=seed, dropout=ORACLE_DROPOUT,
+        # check against the scene, the oracle only reports the feasible grasps, those whose
+        # fingers clear the surface the target stands on and that do not approach from below
+        # (PickSim.feasible_grasps, gamma.sim.tasks.solvable.support_clear; about 1-5% of a
+        # small object's annotations), which are also the grasps GraspSR is measured against.
+        # The oracle's default drop-out (95%) was measured against *all* annotations of
+        # objects in free space; on the feasible ones it would leave nothing, so the
+        # evaluation drops 70% of the visible feasible grasps per call (the fusion benchmark
+        # streams drop 30%).
+        grasps = sim.feasible_grasps()
+        return OracleDetector(GraspSet.empty() if grasps is None else grasps, seed=seed,
+                              dropout=ORACLE_DROPOUT,
                               visibility_radius=ORACLE_VISIBILITY_RADIUS)
     from gamma.perception.detector import AntipodalDetector
 
@@ -144,7 +149,6 @@ def planned_grasp_error(policy, sim) -> float | None:
     from gamma.eval import metrics
     from gamma.geometry.rotations import matrix_to_quat
 
-    policy = getattr(policy, "policy", policy)  # the scripted wrapper
     T = getattr(policy, "T_grasp", None)
     grasps = sim.target_grasps()
     if not getattr(policy, "plan_ok", False) or T is None or grasps is None or not len(grasps):
@@ -180,7 +184,9 @@ def start_episode(config: EvalConfig, index: int, detector=None):
     pipe_cfg = replace(config.pipeline, use_fusion=method.use_fusion)
     pipeline = GraspabilityPipeline(detector, 1, pipe_cfg, seed)
     pipeline.reset([0], [sim.goal()])
-    return sim, episode, pipeline, method.make(sim, pipeline, config), obs
+    # only a privileged method (gamma.eval.methods.privileged) is given the simulator
+    given = sim if getattr(method.make, "privileged", False) else None
+    return sim, episode, pipeline, method.make(sim.robot, pipeline, config, sim=given), obs
 
 
 def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:

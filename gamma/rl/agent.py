@@ -90,11 +90,14 @@ class LearnedPolicy:
         checkpoint: path of a ``policy.pt``.
         pipeline: the episode's GraspabilityPipeline (E = 1), reset; its map (fused or
             latest, as the method was trained) is what the grasp rows are drawn from.
-        seed: seed of the row sampling.
+        seed: seed of the row sampling (and of the action noise when stochastic).
         device: torch device.
+        deterministic: act with the Gaussian's mean (default), else sample from it as in
+            training.
     """
 
-    def __init__(self, checkpoint, pipeline=None, seed: int = 0, device: str = "cpu"):
+    def __init__(self, checkpoint, pipeline=None, seed: int = 0, device: str = "cpu",
+                 deterministic: bool = True):
         from skrl.utils.spaces.torch import flatten_tensorized_space
 
         self._flatten = flatten_tensorized_space
@@ -107,6 +110,8 @@ class LearnedPolicy:
         state_cfg = _dataclass_from(GraspStateConfig, env["pipeline"]["state"])
         self.encoder = GraspStateEncoder(state_cfg, 1, seed)
         self.device = device
+        self.deterministic = deterministic
+        self._noise = torch.Generator().manual_seed(seed)
         self._goal = None
         self._version = -1
 
@@ -135,13 +140,17 @@ class LearnedPolicy:
                 for k, v in out.items()}
 
     def act(self, obs, graspability=None) -> np.ndarray:
-        """(A,) deterministic action in [-1, 1]."""
+        """(A,) action in [-1, 1]: the mean, or a sample when not deterministic."""
         x = self._flatten(self.observation(obs))
         if self.scaler is not None:
             x = self.scaler(x)
         with torch.no_grad():
-            mean, _ = self.model.compute({"observations": x}, role="policy")
-        return np.clip(mean[0].cpu().numpy(), -1.0, 1.0).astype(np.float64)
+            mean, out = self.model.compute({"observations": x}, role="policy")
+            a = mean[0]
+            if not self.deterministic:
+                std = out["log_std"][0].clamp(-5.0, 1.0).exp()
+                a = a + std * torch.randn(a.shape, generator=self._noise)
+        return np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
 
 
 __all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "default_checkpoint", "load_policy"]

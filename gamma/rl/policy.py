@@ -6,8 +6,9 @@
 - ``StateEncoder`` (S_state): an MLP over the proprioceptive and goal vector.
 - ``ActorCritic``: the concatenated features through a shared trunk into a Gaussian policy over
   the (3 + n_arm + 1,) action in [-1, 1] (base velocity, arm joint residuals, gripper switch;
-  the mean through tanh, samples clipped to the box) and a value head. It is one skrl model with the roles ``"policy"`` and ``"value"``; the
-  value call reuses the features of the policy call on the same inputs.
+  the mean through tanh, samples clipped to the box) and a value head. It is one skrl model
+  with the roles ``"policy"`` and ``"value"``; the value call reuses the features of the
+  policy call on the same inputs.
 
 Every encoder is usable on its own: ``GraspEncoder(cfg)(rows)`` with rows (B, K, 10).
 """

@@ -19,7 +19,9 @@ Training presets:
   no depth CNN, a 128x2 trunk, 32 environments on 2 workers with 64-step rollouts (the same
   2,048 samples per update as 16 x 128, from twice as many episodes), 4 epochs of 4
   minibatches (8 gradient steps per update instead of 4) stopped early beyond an approximate
-  KL of 0.05, torch on one thread; the paper's other PPO values. See the README's training section for what was measured with it.
+  KL of 0.05, torch on one thread; the paper's other PPO values. These are choices for this
+  machine, not tuned by learning curves; the README's policy-learning section gives what a
+  run with them measured.
 """
 
 from __future__ import annotations

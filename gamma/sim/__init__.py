@@ -22,8 +22,11 @@ Map of the package (data flows top to bottom):
 - ``env``: the Gymnasium environment; ``registration``: ids ``gamma/Pick-Fetch-v0`` and
   ``gamma/Pick-B1Z1-v0`` (registered on import of ``gamma.sim``).
 - ``vector``: ``BatchedPickEnv``, E environments over worker processes with (E, ...) arrays.
-- ``scripted``: the privileged scripted policy (drive to a base pose from which an annotated
-  grasp is reachable, then IK) and its evaluation loop.
+- ``motion``: motion primitives shared by the planners and the solvability test (arm IK on a
+  scratch state, grasp and pre-grasp solves, base pose candidates, the drive controller and
+  the kinematic base model, collision tests of joint-space moves); ``robot_model``: the robot
+  alone on an empty floor, the model an observation-only planner may hold of itself. The
+  planners themselves (the privileged scripted one included) are in gamma.baselines.
 - ``render`` and ``render_episode``: third-person view beside the two depth images; the
   ``gamma render-episode`` command.
 """

@@ -2,8 +2,9 @@
 
 Each frame is the third-person view beside the head and gripper depth images
 (gamma.sim.render). The episode is one of the fixed evaluation sets; the policy is the
-privileged scripted one (``--policy scripted``) or uniform random actions with the grasp
-switch held off (``--policy random``).
+privileged scripted planner (``--policy scripted``, gamma.baselines.scripted: it reads the
+simulator's whole state) or uniform random actions with the grasp switch held off
+(``--policy random``).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="grasp source of the scripted policy and GraspSR: the mesh "
                              "annotation, or the analytic top-down / side stand-in")
     parser.add_argument("--mode", default="kinematic", choices=["kinematic", "physics"])
-    parser.add_argument("--max-steps", type=int, default=300)
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="step limit (default: the robot's episode_steps)")
     parser.add_argument("--frames", type=int, default=6,
                         help="frames in a .png strip (evenly spaced over the episode)")
     parser.add_argument("--out", type=Path, default=Path("episode.png"),
@@ -34,10 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from PIL import Image
 
+    from gamma.baselines.scripted import ScriptedPolicy
     from gamma.sim.episodes import eval_episode
     from gamma.sim.render import episode_frame
     from gamma.sim.robots import get_robot
-    from gamma.sim.scripted import ScriptedPolicy
     from gamma.sim.tasks.grasps import analytic_grasps, mesh_annotation_source
     from gamma.sim.tasks.pick import PickConfig, PickSim
 
