@@ -116,6 +116,17 @@ def test_observed_world_rules(b1z1_world):
     n = len(world.points)
     world.add_depth(np.full((128, 128), 3.0), _K, _CAM)
     assert not np.isclose(world.points[:, 0], 2.0).any() and len(world.points) > n // 4
+    # where the robot stands is free: carving there removes the points inside it and shrinks
+    # the balls that reach into it, and leaves the rest
+    carved = ObservedWorld(shape)
+    carved.add_depth(_face_depth(2.0, 0.3, 0.3, 0.7), _K, _CAM)
+    n = len(carved.points)
+    here = kin.scratch(np.array([2.0, -0.3, 0.0]), home)  # half the face runs through it
+    assert not carved.free(here)
+    assert carved.carve(here) > 0
+    assert carved.free(kin.scratch(np.array([2.0, -0.3, 0.0]), home))
+    assert n // 4 < len(carved.points) < n
+    assert not free_at(carved, kin, [2.0, 0.3, 0.0], home)  # the other half is still there
     # the floor and the robot itself
     fresh = ObservedWorld(shape, OccupancyConfig())
     look_down = np.array([[0.0, -1.0, 0.0, 2.0], [-1.0, 0.0, 0.0, 0.0],

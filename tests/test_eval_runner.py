@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from gamma.eval.runner import METHODS, EvalConfig, evaluate, run_episode
+from gamma.baselines.scripted import FAILURE_CAUSES
+from gamma.eval.runner import METHODS, EvalConfig, episode_failure_cause, evaluate, run_episode
 from gamma.eval.tables import format_table
 from gamma.sim.robots import get_robot
 
@@ -27,7 +28,19 @@ def test_records_are_consistent(records):
             assert (d is None) == (n == 0)
             assert d is None or (math.isfinite(d) and d >= 0)
         assert set(r["pipeline_seconds_per_step"]) == {"backproject", "detect", "fuse", "encode"}
+        # a cause exactly for a failed episode, and one of the documented causes
+        assert (r["failure_cause"] is None) == r["grasp_success"]
+        assert r["failure_cause"] in (None, *FAILURE_CAUSES)
     assert "spa-fused" in format_table(records)
+
+
+def test_failure_cause_of_a_policy_without_outcome():
+    class Learned:  # a policy that reports no outcome of its own
+        pass
+
+    assert episode_failure_cause(Learned(), {"grasp_success": True}, called=True) is None
+    assert episode_failure_cause(Learned(), {"grasp_success": False}, True) == "grasp-missed"
+    assert episode_failure_cause(Learned(), {"grasp_success": False}, False) == "time"
 
 
 def test_evaluate_rejects_unknown_methods():

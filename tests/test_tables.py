@@ -5,6 +5,7 @@ import pytest
 from scipy import stats
 
 from gamma.eval.tables import (
+    format_failures,
     format_table,
     read_records,
     success_rates,
@@ -78,3 +79,17 @@ def test_paired_comparison_counts_discordant_episodes():
     lines = paired_comparison(records, "A", "B").splitlines()
     assert lines[2] == "| fetch cluttered | 5 | 2 | 1 | 1.00 |"
     assert len(lines) == 3
+
+
+def test_failures_table_counts_each_failed_episode_once():
+    def rec(method, ok, cause, lift=None):
+        return {"method": method, "robot": "fetch", "clutter": "cluttered", "grasp_success": ok,
+                "lift_success": lift, "failure_cause": cause}
+
+    records = [rec("a", True, None), rec("a", False, "time"), rec("a", False, "time"),
+               rec("a", False, "no-plan"), rec("a", True, "lift-failed", lift=False),
+               rec("b", True, None)]
+    lines = format_failures(records).splitlines()
+    assert lines[0] == "| method | fetch cluttered |"
+    assert lines[2] == "| a | 4 / 5: time 2, no-plan 1, lift-failed 1 |"
+    assert lines[3] == "| b | 0 / 1 |"

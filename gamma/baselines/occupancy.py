@@ -18,6 +18,9 @@ frame, and tests robot configurations against it:
   image sees a stored point's surface again from closer, the point takes the new, smaller
   radius; when it sees through a stored point (its pixel reads a surface more than
   ``see_through`` m behind it), the point is removed (something moved, e.g. a pushed object);
+- where the robot stands, space is free (``carve``): points inside its geoms are removed and
+  balls reaching into them shrink to end at its surface (the robot stood there; a ball's
+  inflation, not an obstacle, put them there);
 - **space no camera has seen is free**: the map holds only what was observed, so a planner on
   it is optimistic about what lies outside its cameras' views (it may plan into an unseen
   obstacle; the simulator then refuses the move and the planner can plan again with what it
@@ -166,6 +169,8 @@ class RobotShape:
             return out
         pos, rot = self.poses(data)
         reach = self.rbound + margin.max()
+        sub = self._within_bounds(pos, reach, points)
+        points, margin = points[sub], margin[sub]
         for k in range(len(self.geoms)):
             d = points - pos[k]
             idx = np.flatnonzero(np.einsum("ij,ij->i", d, d) < reach[k] ** 2)
@@ -173,8 +178,37 @@ class RobotShape:
                 local = d[idx] @ rot[k]
                 box = np.all(np.abs(local) < self.half[k] + margin[idx, None], axis=1)
                 idx, local = idx[box], local[box]
-                out[idx] |= self.signed_distance(k, local) < margin[idx]
+                out[sub[idx]] |= self.signed_distance(k, local) < margin[idx]
         return out
+
+    def distance(self, data: mujoco.MjData, points: np.ndarray, reach: float) -> np.ndarray:
+        """(N,) signed distance of world points (N, 3) to the nearest robot geom in ``data``,
+        m (negative inside); ``inf`` for points farther than ``reach`` from every geom's box."""
+        points = np.asarray(points, dtype=np.float64)
+        out = np.full(len(points), np.inf)
+        if not len(points):
+            return out
+        pos, rot = self.poses(data)
+        sub = self._within_bounds(pos, self.rbound + reach, points)
+        points = points[sub]
+        for k in range(len(self.geoms)):
+            d = points - pos[k]
+            idx = np.flatnonzero(np.einsum("ij,ij->i", d, d) < (self.rbound[k] + reach) ** 2)
+            if len(idx):
+                local = d[idx] @ rot[k]
+                box = np.all(np.abs(local) < self.half[k] + reach, axis=1)
+                idx, local = idx[box], local[box]
+                out[sub[idx]] = np.minimum(out[sub[idx]], self.signed_distance(k, local))
+        return out
+
+    @staticmethod
+    def _within_bounds(pos: np.ndarray, reach: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Indices of the points (N, 3) inside the axis-aligned box around every geom's
+        sphere (centres ``pos`` (G, 3), radii ``reach`` (G,)): one pass that leaves the
+        per-geom tests only the points near the robot."""
+        lo = (pos - reach[:, None]).min(axis=0)
+        hi = (pos + reach[:, None]).max(axis=0)
+        return np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))
 
     def reaches(self, k: int, local: np.ndarray, radii: np.ndarray) -> bool:
         """Does any ball (centres ``local`` (N, 3) in geom ``k``'s frame, radii (N,)) reach
@@ -315,6 +349,26 @@ class ObservedWorld:
             self.points, self.radii = self.points[keep], self.radii[keep]
             self._keys = self._keys[keep]
             self._tree = None
+
+    def carve(self, robot_data: mujoco.MjData) -> int:
+        """The robot stands where ``robot_data`` puts it, so that space is free: stored
+        points inside its geoms are removed, and balls reaching into them shrink to end at
+        their surface. Returns how many points changed."""
+        if not len(self.points):
+            return 0
+        dist = self.shape.distance(robot_data, self.points, self.config.max_radius)
+        touch = np.flatnonzero(dist < self.radii)
+        if not len(touch):
+            return 0
+        inside = dist[touch] <= 0
+        self.radii[touch[~inside]] = dist[touch[~inside]]
+        if inside.any():
+            keep = np.ones(len(self.points), dtype=bool)
+            keep[touch[inside]] = False
+            self.points, self.radii, self._keys = (self.points[keep], self.radii[keep],
+                                                   self._keys[keep])
+        self._tree = None
+        return len(touch)
 
     def _merge(self, pts: np.ndarray, radii: np.ndarray) -> int:
         """Merge points into the map by cell of ``voxel`` m: a new cell keeps its first point,

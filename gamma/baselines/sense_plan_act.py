@@ -10,12 +10,12 @@ What it reads, and nothing else:
 
 Its collision world is what its cameras have seen (gamma.baselines.occupancy.ObservedWorld):
 every step both depth images are back-projected into a point map, the floor and the robot's own
-points dropped; a configuration collides when a seen point's ball reaches into one of the
-robot's geoms at it, except points within the pipeline's RoI radius of p_goal (the target,
-which the grasp touches; the RoI of Eq. (1)). **Space no camera has seen counts as free.** The
-arm's joint targets are its own commands integrated (the simulator refuses a colliding arm move
-in kinematic mode: a commanded move after which the measured joints stayed exactly where they
-were resets the targets to them).
+points dropped, and the space the robot occupies is cleared; a configuration collides when a
+seen point's ball reaches into one of the robot's geoms at it, except points within the
+pipeline's RoI radius of p_goal (the target, which the grasp touches; the RoI of Eq. (1)).
+**Space no camera has seen counts as free.** The arm's joint targets are its own commands
+integrated (the simulator refuses a colliding arm move in kinematic mode: a commanded move
+after which the measured joints stayed exactly where they were resets the targets to them).
 
 1. Approach: drive to a base pose facing the target (at the robot's comfortable reach, on the
    robot's side first, its viewpoints and straight drive clear of what is seen so far) while
@@ -241,6 +241,7 @@ class SensePlanActPolicy:
         for cam in ("head", "gripper"):
             world.add_depth(obs[f"{cam}_depth"], obs[f"{cam}_intrinsics"],
                             obs[f"{cam}_camera_pose"], state)
+        world.carve(state)  # where the robot stands is free
 
     def _emit(self, a: np.ndarray) -> np.ndarray:
         """Record the arm command of action ``a`` into the policy's own joint targets."""

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
-from gamma.eval.tables import format_table, paired_comparison, write_records
+from gamma.eval.tables import format_failures, format_table, paired_comparison, write_records
 
 DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
 
@@ -123,9 +123,11 @@ def run(args: argparse.Namespace) -> int:
                 recs = evaluate(cfg, progress=not args.no_progress)
                 print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
                 records.extend(recs)
+                write_records(args.out / "records.jsonl", records)  # kept as each block ends
     elapsed = time.perf_counter() - t0
-    write_records(args.out / "records.jsonl", records)
     table = format_table(records, methods=args.methods)
+    table += ("\n\nFailed episodes by cause (gamma.baselines.scripted.FAILURE_CAUSES):\n\n"
+              + format_failures(records, methods=args.methods))
     if {"spa-fused", "spa-frame"} <= set(args.methods):  # the value of fusion, paired
         table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
                   + paired_comparison(records, "spa-fused", "spa-frame"))

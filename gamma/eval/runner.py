@@ -159,6 +159,19 @@ def planned_grasp_error(policy, sim) -> float | None:
     return float(np.degrees(angle[0][near].min())) if near.any() else None
 
 
+def episode_failure_cause(policy, info: dict, called: bool) -> str | None:
+    """Why an episode failed (gamma.baselines.scripted.FAILURE_CAUSES), None on success.
+
+    A planner's own ``outcome`` says where its plan broke ("no-plan", "path-blocked",
+    "arm-blocked", ...); a policy without one (a learned policy) failed by "grasp-missed" when
+    it called the grasp and by "time" when it ran out of steps.
+    """
+    from gamma.baselines.scripted import failure_cause
+
+    outcome = getattr(policy, "outcome", None) or ("called" if called else "time")
+    return failure_cause(outcome, info)
+
+
 def start_episode(config: EvalConfig, index: int, detector=None):
     """Reset the simulator to episode ``index`` of the configured set and build the method's
     pipeline (E = 1) and policy for it.
@@ -227,6 +240,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "path_length": float(info["path_length"]),
         "final_n_valid": n_valid[-1] if n_valid else 0,
         "planned_grasp_error_deg": planned_grasp_error(policy, sim),
+        "failure_cause": episode_failure_cause(policy, info, terminated),
         "seconds": time.perf_counter() - t0,
         "pipeline_seconds_per_step": pipeline.time_per_step(),
     }

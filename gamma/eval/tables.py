@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,6 +104,30 @@ def format_table(records: Iterable[dict], methods: list[str] | None = None) -> s
     per_setting = ", ".join(f"{r} {c}: {k}" for (r, c), k in n.items())
     lines.append("")
     lines.append(f"Success rates in %, [95% Wilson interval]; episode records: {per_setting}.")
+    return "\n".join(lines)
+
+
+def format_failures(records: Iterable[dict], methods: list[str] | None = None) -> str:
+    """Markdown table: per method and setting (robot, clutter), the failed episodes by
+    ``failure_cause``, most frequent first, e.g. ``12 / 200: grasp-missed 7, time 5``."""
+    records = list(records)
+    methods = methods or list(dict.fromkeys(r["method"] for r in records))
+    settings = list(dict.fromkeys((r["robot"], r["clutter"]) for r in records))
+    lines = ["| method | " + " | ".join(f"{r} {c}" for r, c in settings) + " |",
+             "|" + "---|" * (len(settings) + 1)]
+    for method in methods:
+        cells = []
+        for robot, clutter in settings:
+            rows = [r for r in records if (r["method"], r["robot"], r["clutter"])
+                    == (method, robot, clutter)]
+            if not rows:
+                cells.append("-")
+                continue
+            causes = Counter(r.get("failure_cause") or "unrecorded" for r in rows
+                             if not r["grasp_success"] or r.get("lift_success") is False)
+            text = ", ".join(f"{k} {v}" for k, v in causes.most_common())
+            cells.append(f"{sum(causes.values())} / {len(rows)}" + (f": {text}" if text else ""))
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
