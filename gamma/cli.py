@@ -16,7 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "fusion-demo": ("gamma.fusion.demo", "fuse a synthetic multi-view grasp stream, draw it"),
     "eval": ("gamma.eval.command", "evaluate methods on the fixed episode sets, Table I"),
     "grasps-demo": ("gamma.perception.demo", "detect grasps on a rendered shape, draw them"),
-    "render-episode": ("gamma.sim.render_episode", "run one pick episode, write an image strip"),
+    "render-episode": ("gamma.eval.render_episode", "run one pick episode, write an image strip"),
     "train": ("gamma.rl.command", "train a learned method (gamma, gamma-nofusion, reachmm, hb)"),
     "sets": ("gamma.sim.sets_command", "build, verify or describe the versioned evaluation sets"),
 }

@@ -204,7 +204,6 @@ def _refers_to(obj, targets, seen=None, depth=0) -> bool:
 
 def _episode(robot, index, grasps="fused", detector=None, kind="noncluttered"):
     """Run one episode; returns (policy, info, per-step (camera pose, goal, phase) list)."""
-    import gamma.eval.methods  # noqa: F401
     from gamma.eval.runner import EvalConfig, start_episode
 
     config = EvalConfig(method=f"spa-{grasps}", robot=robot, kind=kind)

@@ -12,8 +12,6 @@ from gamma.sim.robots import get_robot
 
 @pytest.fixture(scope="module")
 def records():
-    import gamma.eval.methods  # noqa: F401
-
     return [run_episode(EvalConfig(method=m, robot="b1z1", kind="noncluttered"), 0)
             for m in ("spa-fused", "spa-reach")]
 
@@ -75,7 +73,6 @@ def test_planned_grasp_error_against_known_grasps():
 
 
 def test_depth_size_sets_both_cameras():
-    import gamma.eval.methods  # noqa: F401
     from gamma.eval.runner import start_episode
 
     with pytest.raises(ValueError, match="depth_size"):

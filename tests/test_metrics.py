@@ -1,4 +1,4 @@
-"""Success metrics against analytic cases (gamma.eval.metrics)."""
+"""Success metrics against analytic cases (gamma.sim.tasks.success)."""
 
 import math
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from gamma.eval import metrics
 from gamma.geometry.conventions import from_scipy
 from gamma.grasps import GraspSet
+from gamma.sim.tasks import success as metrics
 
 
 def _rot(axis, deg):

@@ -1,11 +1,19 @@
 """Mesh annotation: determinism, cache, ground truth and coverage of graspable sides."""
 
+import warnings
+
 import numpy as np
 import pytest
 
-from gamma.grasps import GripperModel
+from gamma.grasps import GraspSet, GripperModel
 from gamma.perception import shapes
-from gamma.perception.annotation import AnnotationConfig, annotate, default_cache_dir, mesh_key
+from gamma.perception.annotation import (
+    AnnotationConfig,
+    annotate,
+    default_cache_dir,
+    load_cached,
+    mesh_key,
+)
 from gamma.perception.quality import MeshTruth
 
 FAST = AnnotationConfig(n_samples=1500, n_seeds=120, n_approaches=8)
@@ -42,6 +50,46 @@ def test_cache_roundtrip(box, tmp_path, monkeypatch):
     h = annotate(box, seed=0, cache_dir=tmp_path, config=FAST)
     np.testing.assert_array_equal(h.quaternions, g.quaternions)
     np.testing.assert_array_equal(h.widths, g.widths)
+
+
+def _damage(kind, path):
+    data = path.read_bytes()
+    if kind == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif kind == "bit-flipped":
+        i = len(data) // 3
+        path.write_bytes(data[:i] + bytes([data[i] ^ 0x10]) + data[i + 1:])
+    elif kind == "replaced":  # a valid file of other grasps
+        GraspSet.load(path)[:3].save(path)
+    elif kind == "empty":  # a valid file with no grasps and no checksum
+        GraspSet.empty().save(path)
+        path.with_name(path.name + ".sha256").unlink()
+
+
+@pytest.mark.parametrize("kind", ["truncated", "bit-flipped", "replaced", "empty"])
+def test_damaged_cache_entry_is_reported_and_recomputed(box, tmp_path, kind):
+    g = annotate(box, seed=0, cache_dir=tmp_path, config=FAST)
+    (path,) = tmp_path.glob("*.npz")
+    _damage(kind, path)
+    with pytest.warns(UserWarning, match=str(path)):
+        h = annotate(box, seed=0, cache_dir=tmp_path, config=FAST)
+    np.testing.assert_array_equal(h.quaternions, g.quaternions)
+    # replaced in place: the next call reads it without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        np.testing.assert_array_equal(load_cached(path).positions, g.positions)
+
+
+def test_cache_entry_without_checksum_is_adopted(box, tmp_path, monkeypatch):
+    import gamma.perception.annotation as annotation
+
+    g = annotate(box, seed=0, cache_dir=tmp_path, config=FAST)
+    (path,) = tmp_path.glob("*.npz")
+    side = path.with_name(path.name + ".sha256")
+    side.unlink()
+    monkeypatch.setattr(annotation, "_annotate", lambda *a: pytest.fail("recomputed"))
+    assert len(annotate(box, seed=0, cache_dir=tmp_path, config=FAST)) == len(g)
+    assert side.exists()
 
 
 def test_cache_key_follows_content():
@@ -83,3 +131,27 @@ def test_too_big_object_has_no_grasps():
 def test_bad_mesh_raises():
     with pytest.raises(ValueError, match="mesh"):
         annotate("not a mesh", cache_dir=False)
+
+
+def test_two_concurrent_callers_compute_an_entry_once(box, tmp_path, monkeypatch):
+    import threading
+    import time
+
+    import gamma.perception.annotation as annotation
+
+    calls = []
+
+    def slow(mesh, grip, seed, cfg):
+        calls.append(seed)
+        time.sleep(0.3)
+        return GraspSet(quaternions=[[1.0, 0, 0, 0]], positions=[[0.0, 0, 0]], scores=[0.5])
+
+    monkeypatch.setattr(annotation, "_annotate", slow)
+    results = []
+    threads = [threading.Thread(target=lambda: results.append(
+        annotate(box, seed=7, cache_dir=tmp_path, config=FAST))) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert calls == [7] and [len(r) for r in results] == [1, 1]

@@ -1,5 +1,6 @@
 """Policy learning: encoders, the learning environment, rewards, PPO updates and resume."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -119,7 +120,13 @@ def test_ppo_updates_change_parameters_and_resume_exactly(tmp_path):
     w1 = torch.load(tmp_path / "resumed" / CHECKPOINT, weights_only=False)["modules"]
     with pytest.raises(FileExistsError):
         train(first, progress=False, max_updates=1)
+    # a run killed after logging update 2 but before checkpointing it, mid-line
+    with open(tmp_path / "resumed" / "train_log.jsonl", "a") as fh:
+        fh.write('{"update": 2, "lost": true}\n{"update": 3, "env_st')
     train(first, resume=True, progress=False, max_updates=3)
+    rows = [json.loads(x) for x in (tmp_path / "resumed" / "train_log.jsonl").read_text()
+            .splitlines()]
+    assert [r["update"] for r in rows] == [1, 2, 3] and not any("lost" in r for r in rows)
     a = torch.load(tmp_path / "full" / CHECKPOINT, weights_only=False)["modules"]["policy"]
     b = torch.load(tmp_path / "resumed" / CHECKPOINT, weights_only=False)["modules"]["policy"]
     assert a.keys() == b.keys()

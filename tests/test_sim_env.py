@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import gamma.sim  # noqa: F401  (registers the ids)
 from gamma.sim.tasks.pick import PickConfig
-from gamma.sim.vector import BatchedPickEnv
+from gamma.sim.vector import BatchedPickEnv, WorkerDied
 
 IDS = ["gamma/Pick-B1Z1-v0"]
 if importlib.util.find_spec("gymnasium_robotics") is not None:
@@ -94,5 +94,42 @@ def test_partial_reset():
             env.reset(mask=[True])
         with pytest.raises(ValueError, match="actions"):
             env.step(np.zeros((3, env.action_dim)))
+    finally:
+        env.close()
+
+
+def test_bad_actions_are_rejected_before_any_environment_steps():
+    env = BatchedPickEnv(2, "b1z1", num_workers=0, seed=1, grasp_source=_no_grasps)
+    try:
+        env.reset()
+        before = env.obs["arm_joints"].copy()
+        a = np.zeros((2, env.action_dim))
+        a[0, 3:-1] = 1.0  # env 0 would move its arm
+        a[1, 0] = np.nan
+        with pytest.raises(ValueError, match=r"environments \[1\]"):
+            env.step(a)
+        np.testing.assert_array_equal(env.obs["arm_joints"], before)
+        a[1, 0] = 1e39  # finite but beyond float32: clipped to the action box, not inf
+        env.step(a)
+        assert np.isfinite(env._v["_action"]).all() and env._v["_action"].max() == 1.0
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_named_and_the_others_closed():
+    import os
+    import signal
+
+    env = BatchedPickEnv(4, "b1z1", num_workers=2, seed=1, grasp_source=_no_grasps)
+    try:
+        env.reset()
+        procs = list(env._procs)
+        os.kill(procs[1].pid, signal.SIGKILL)
+        with pytest.raises(WorkerDied, match=r"worker 1 .*environments 2\.\.3.*signal 9"):
+            env.step(np.zeros((4, env.action_dim)))
+        assert not any(p.is_alive() for p in procs)
+        with pytest.raises(RuntimeError, match="closed"):
+            env.step(np.zeros((4, env.action_dim)))
     finally:
         env.close()

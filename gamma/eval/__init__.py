@@ -1,6 +1,8 @@
-"""Evaluation: success metrics (GazeSR, GraspSR, LiftSR, path length) as pure functions."""
+"""Evaluation: methods on the fixed sets, tables and figures. The success tests themselves
+(GazeSR, GraspSR, LiftSR, path length) belong to the task (gamma.sim.tasks.success) and are
+re-exported here."""
 
-from gamma.eval.metrics import (
+from gamma.sim.tasks.success import (
     gaze_errors,
     gaze_success,
     grasp_errors,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -11,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
-from gamma.eval.tables import format_failures, format_table, paired_comparison, write_records
+from gamma.eval.tables import format_failures, format_table, paired_comparison
 
 DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
 
@@ -33,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the records already in --out's records.jsonl made by this "
+                             "same configuration and run only the missing episodes")
     parser.add_argument("--stochastic", action="store_true",
                         help="learned methods sample their actions as in training (default: "
                              "the policy's mean)")
@@ -81,49 +85,125 @@ def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object
     return points, pipe.maps.grasps(0), pipe.goals[0]
 
 
-def run(args: argparse.Namespace) -> int:
-    from gamma.eval.figures import plot_fig5, plot_fig6
-    from gamma.rl.presets import METHODS as LEARNED
-    from gamma.sim.episodes import available_size, eval_set_name
+def _check_arguments(args) -> str | None:
+    """The first problem with the command line, as one line; None when it is usable."""
+    from gamma.eval.methods import METHODS
+    from gamma.sim.episodes import EVAL_KINDS, available_size
+    from gamma.sim.robots import ROBOTS
 
-    learned = [m for m in args.methods if m in LEARNED]
-    try:
-        ckpts = checkpoints(args, learned)
-        if learned:
-            from gamma.rl.agent import default_checkpoint
-
-            for m in learned:
-                for robot in args.robots:
-                    if m not in ckpts:
-                        default_checkpoint(m, robot)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"gamma eval: {err}")
-        return 2
+    for name, given, known in (("--methods", args.methods, METHODS),
+                               ("--robots", args.robots, ROBOTS), ("--sets", args.sets,
+                                                                   EVAL_KINDS)):
+        unknown = [x for x in given if x not in known]
+        if unknown:
+            return f"{name}: unknown {', '.join(map(repr, unknown))} (known: {', '.join(known)})"
+    if min(args.depth_size) < 1:
+        return f"--depth-size: expected two positive integers W H, got {args.depth_size}"
+    if args.workers < 0:
+        return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
     for robot in args.robots:
         for kind in args.sets:
             size = available_size(robot, kind)
             if not 1 <= args.episodes <= size:
-                print(f"gamma eval: -n must lie in [1, {size}] for {robot}/{kind}, got "
-                      f"{args.episodes}")
-                return 2
-    args.out.mkdir(parents=True, exist_ok=True)
+                return f"-n must lie in [1, {size}] for {robot}/{kind}, got {args.episodes}"
+    return None
+
+
+def _resumable(path: Path, digests: set[str]) -> tuple[list[dict], str | None]:
+    """Records of an earlier run in ``path`` that this run may keep, or a reason to refuse.
+
+    A last line cut short by a killed run is dropped (its episode runs again); a record
+    under a digest this run does not produce means the folder holds another configuration's
+    run, and the run is refused rather than mixing the two."""
+    if path.is_dir():
+        return [], f"{path} is a folder, not a records file"
+    if not path.exists():
+        return [], None
+    kept, lines = [], path.read_text().splitlines()
+    for i, line in enumerate(lines):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:
+                print(f"  {path}: dropped an incomplete last record (its episode runs again)")
+                continue
+            return [], f"{path}: line {i + 1} is not a record"
+        if rec.get("config_digest") not in digests:
+            return [], (f"{path} holds records of another configuration (digest "
+                        f"{rec.get('config_digest')}); use another --out or drop --resume")
+        kept.append(rec)
+    return kept, None
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gamma.eval.figures import plot_fig5, plot_fig6
+    from gamma.eval.runner import config_digest
+    from gamma.rl.presets import METHODS as LEARNED
+    from gamma.sim.episodes import eval_set_name
+
+    problem = _check_arguments(args)
+    learned = [m for m in args.methods if m in LEARNED]
+    paths: dict[tuple[str, str], str] = {}  # (method, robot) -> policy.pt
+    if problem is None:
+        try:
+            ckpts = checkpoints(args, learned)
+            if learned:
+                from gamma.rl.agent import default_checkpoint
+
+                for m in learned:
+                    for robot in args.robots:
+                        paths[(m, robot)] = str(ckpts.get(m) or default_checkpoint(m, robot))
+        except (ValueError, FileNotFoundError) as err:
+            problem = str(err)
+    if problem is not None:
+        print(f"gamma eval: {problem}")
+        return 2
     # What every run of this command shares (also the run's recorded configuration).
     shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,
                         depth_size=tuple(args.depth_size),
                         stochastic=args.stochastic)
-    records, sets = [], {}
+    blocks = [replace(shared, method=method, robot=robot, kind=kind, n_episodes=args.episodes,
+                      workers=args.workers, checkpoint=paths.get((method, robot)))
+              for robot in args.robots for kind in args.sets for method in args.methods]
+    digests = [config_digest(cfg) for cfg in blocks]
+    path = args.out / "records.jsonl"
+    kept: list[dict] = []
+    if args.resume:
+        kept, problem = _resumable(path, set(digests))
+        if problem is not None:
+            print(f"gamma eval: {problem}")
+            return 2
+    elif path.is_dir():
+        print(f"gamma eval: {path} is a folder, not a records file")
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    for stale in ("table.md", "run.json"):  # an earlier run's results must not look current
+        (args.out / stale).unlink(missing_ok=True)
+    # Records are appended as each episode ends (a killed run keeps them; --resume goes on).
+    _write_atomic(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
+    sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, args.episodes) for c in blocks}
+    records: list[dict] = []
     t0 = time.perf_counter()
-    for robot in args.robots:
-        for kind in args.sets:
-            sets[f"{robot}/{kind}"] = eval_set_name(robot, kind, args.episodes)
-            for method in args.methods:
-                cfg = replace(shared, method=method, robot=robot, kind=kind,
-                              n_episodes=args.episodes, workers=args.workers,
-                              checkpoint=ckpts.get(method))
-                recs = evaluate(cfg, progress=not args.no_progress)
-                print(f"  {method:<10} {robot:<6} {kind:<13} {summary_line(recs)}", flush=True)
-                records.extend(recs)
-                write_records(args.out / "records.jsonl", records)  # kept as each block ends
+    with path.open("a") as fh:
+        def append(rec: dict) -> None:
+            fh.write(json.dumps(rec, sort_keys=True) + "\n")
+            fh.flush()
+
+        for cfg, digest in zip(blocks, digests):
+            done = {r["episode"]: r for r in kept
+                    if r["config_digest"] == digest and r["episode"] < cfg.n_episodes}
+            recs = evaluate(cfg, progress=not args.no_progress, skip=done, on_record=append)
+            recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
+            resumed = f" ({len(done)} resumed)" if done else ""
+            print(f"  {cfg.method:<10} {cfg.robot:<6} {cfg.kind:<13} {summary_line(recs)}"
+                  f"{resumed}", flush=True)
+            records.extend(recs)
     elapsed = time.perf_counter() - t0
     table = format_table(records, methods=args.methods)
     table += ("\n\nFailed episodes by cause (gamma.baselines.scripted.FAILURE_CAUSES):\n\n"
@@ -139,11 +219,12 @@ def run(args: argparse.Namespace) -> int:
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}{sampled}, "
               f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
               f"{len(records)} episodes in {elapsed / 60:.1f} min.")
-    (args.out / "table.md").write_text(header + "\n\n" + table + "\n")
+    _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: str(v) for k, v in vars(args).items()},
-            "config": config_dict(shared),
+            "config": config_dict(shared), "config_digests": dict(zip(
+                (f"{c.method} {c.robot} {c.kind}" for c in blocks), digests)),
             "minutes": elapsed / 60}
-    (args.out / "run.json").write_text(json.dumps(meta, indent=2))
+    _write_atomic(args.out / "run.json", json.dumps(meta, indent=2))
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
     fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
     snap_cfg = replace(shared, method=fig_method, robot=args.robots[0], kind=args.sets[-1],

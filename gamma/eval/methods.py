@@ -1,4 +1,4 @@
-"""The methods of the evaluation table (rows), registered in gamma.eval.runner.METHODS.
+"""The methods of the evaluation table (rows): ``METHODS``, name -> Method.
 
 A method's factory is ``make(robot, pipeline, config, sim=None) -> policy``: the RobotSpec, the
 episode's graspability pipeline and the EvalConfig. Only a factory marked ``privileged`` (an
@@ -19,10 +19,23 @@ its observations, its pipeline and its own robot.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 
 from gamma.baselines import ScriptedPolicy, SensePlanActPolicy, SPAConfig
-from gamma.eval.runner import METHODS, Method, register_method
+
+
+@dataclass(frozen=True)
+class Method:
+    """A row of the evaluation table."""
+
+    make: Callable
+    """``make(robot, pipeline, config, sim=None) -> policy`` with
+    ``policy.act(obs, graspability)``."""
+    use_fusion: bool = True
+    """Whether the method's pipeline fuses grasps (False: latest predictions only)."""
+    description: str = ""
+    """One line for ``gamma eval --help``."""
 
 
 def privileged(make):
@@ -65,7 +78,8 @@ def _learned_methods() -> dict:
             for name, preset in PRESETS.items()}
 
 
-_BUILTIN = {
+#: The table's rows by name.
+METHODS: dict[str, Method] = {
     "scripted": Method(_scripted, True,
                        "privileged scripted planner (annotated grasps, full scene): ceiling"),
     "spa-fused": Method(_spa("fused"), True, "sense-plan-act on the valid fused grasps"),
@@ -73,6 +87,13 @@ _BUILTIN = {
     "spa-reach": Method(_spa("none"), True, "sense-plan-act with no grasps (reachability)"),
     **_learned_methods(),
 }
-for _name, _method in _BUILTIN.items():
-    if _name not in METHODS:
-        register_method(_name, _method)
+
+
+def register_method(name: str, method: Method) -> None:
+    """Add a method to the table (names are unique)."""
+    if name in METHODS:
+        raise ValueError(f"name: method {name!r} is already registered")
+    METHODS[name] = method
+
+
+__all__ = ["METHODS", "Method", "privileged", "register_method"]

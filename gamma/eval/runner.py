@@ -3,8 +3,9 @@ per episode (JSON lines) with the success flags and the per-step graspability tr
 
 A *method* is a policy plus the graspability pipeline that feeds it: the graspability pipeline
 runs in every episode (also for methods that do not read it), so that Fig. 6's curves exist
-for every row of the table. Methods are registered in ``METHODS`` by name; each is a factory
-``make(sim, pipeline, config) -> policy`` and a flag telling whether its pipeline fuses.
+for every row of the table. The methods are gamma.eval.methods.METHODS by name; each is a
+factory ``make(robot, pipeline, config, sim=None) -> policy`` and a flag telling whether its
+pipeline fuses.
 A policy has ``act(obs, graspability: PipelineOutput) -> action``.
 """
 
@@ -14,12 +15,13 @@ import math
 import multiprocessing as mp
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field, replace
 from typing import Literal
 
 import numpy as np
 
+from gamma.eval.methods import METHODS
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.sim.episodes import DEFAULT_VERSION
 
@@ -31,28 +33,6 @@ ORACLE_DROPOUT = 0.7
 #: object every ~6 mm and the annotated contacts sit a few mm off the surface (the opening
 #: exceeds the object's width), so the nearest observed point is 8-15 mm away.
 ORACLE_VISIBILITY_RADIUS = 0.015
-
-
-@dataclass(frozen=True)
-class Method:
-    """A row of the evaluation table."""
-
-    make: Callable
-    """``make(sim, pipeline, config) -> policy`` with ``policy.act(obs, graspability)``."""
-    use_fusion: bool = True
-    """Whether the method's pipeline fuses grasps (False: latest predictions only)."""
-    description: str = ""
-    """One line for ``gamma eval --help``."""
-
-
-METHODS: dict[str, Method] = {}
-
-
-def register_method(name: str, method: Method) -> None:
-    """Add a method to the table (names are unique)."""
-    if name in METHODS:
-        raise ValueError(f"name: method {name!r} is already registered")
-    METHODS[name] = method
 
 
 @dataclass(frozen=True)
@@ -146,14 +126,14 @@ def planned_grasp_error(policy, sim) -> float | None:
 
     A measurement of the planner's grasp quality apart from whether the arm got there; it
     reads the annotations, so only the harness calls it, never a policy."""
-    from gamma.eval import metrics
     from gamma.geometry.rotations import matrix_to_quat
+    from gamma.sim.tasks import success
 
     T = getattr(policy, "T_grasp", None)
     grasps = sim.target_grasps()
     if not getattr(policy, "plan_ok", False) or T is None or grasps is None or not len(grasps):
         return None
-    dist, angle = metrics.grasp_errors(T[None, :3, 3], matrix_to_quat(T[:3, :3])[None],
+    dist, angle = success.grasp_errors(T[None, :3, 3], matrix_to_quat(T[:3, :3])[None],
                                        grasps.positions[None], grasps.quaternions[None])
     near = dist[0] < sim.config.grasp_max_distance
     return float(np.degrees(angle[0][near].min())) if near.any() else None
@@ -250,45 +230,77 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
     return record
 
 
+def config_digest(config: EvalConfig) -> str:
+    """16 hex digits naming what an episode's record depends on: the configuration (without
+    the episode count and the worker count, which select and schedule episodes but do not
+    change one), the set version, and the content of a learned method's checkpoint file."""
+    import hashlib
+    import json
+
+    d = config_dict(config)
+    for k in ("n_episodes", "workers", "checkpoint"):
+        d.pop(k)
+    d["set_version"] = DEFAULT_VERSION
+    if config.checkpoint is not None:
+        d["checkpoint_sha256"] = hashlib.sha256(open(config.checkpoint, "rb").read()).hexdigest()
+    text = json.dumps(d, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
 def _worker(args) -> dict:
     config, index = args
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import torch
 
     torch.set_num_threads(1)
-    import gamma.eval.methods  # noqa: F401  (registers the built-in methods in this process)
-
     return run_episode(config, index)
 
 
-def evaluate(config: EvalConfig, progress: bool = True) -> list[dict]:
-    """Run every episode of the configured set; records in episode order.
+def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = (),
+             on_record: Callable[[dict], None] | None = None) -> list[dict]:
+    """Run the episodes of the configured set; the new records in episode order.
 
-    Episodes run in ``config.workers`` processes (0: all cores) with a progress bar.
+    Episodes run in ``config.workers`` processes (0: all cores) with a progress bar. Each
+    record carries ``config_digest`` (``config_digest(config)``).
+
+    Args:
+        config: the evaluation.
+        progress: show a progress bar.
+        skip: episode indices not to run (already recorded under the same digest).
+        on_record: called with each record as its episode ends (in completion order), e.g.
+            to append it to a file at once.
     """
-    import gamma.eval.methods  # noqa: F401
-
     if config.method not in METHODS:
         raise ValueError(f"method: expected one of {sorted(METHODS)}, got {config.method!r}")
     if config.n_episodes < 1:
         raise ValueError(f"n_episodes: must be >= 1, got {config.n_episodes}")
+    if config.workers < 0:
+        raise ValueError(f"workers: must be >= 0 (0: one per core), got {config.workers}")
     from tqdm import tqdm
 
+    digest = config_digest(config)
     workers = config.workers or os.cpu_count() or 1
-    jobs = [(config, i) for i in range(config.n_episodes)]
+    skip = set(skip)
+    jobs = [(config, i) for i in range(config.n_episodes) if i not in skip]
     bar = tqdm(total=len(jobs), desc=f"{config.method} {config.robot} {config.kind}",
-               disable=not progress, unit="ep")
+               disable=not progress or not jobs, unit="ep")
     records = []
-    if workers == 1:
+
+    def done(rec: dict) -> None:
+        rec["config_digest"] = digest
+        records.append(rec)
+        if on_record is not None:
+            on_record(rec)
+        bar.update()
+
+    if workers == 1 or len(jobs) <= 1:
         for job in jobs:
-            records.append(_worker(job))
-            bar.update()
-    else:
+            done(_worker(job))
+    elif jobs:
         ctx = mp.get_context("spawn")  # torch and numba are not fork-safe
         with ctx.Pool(min(workers, len(jobs))) as pool:
             for rec in pool.imap_unordered(_worker, jobs):
-                records.append(rec)
-                bar.update()
+                done(rec)
     bar.close()
     return sorted(records, key=lambda r: r["episode"])
 
@@ -314,5 +326,5 @@ def summary_line(records: list[dict]) -> str:
             f"{t:.2f} s/episode")
 
 
-__all__ = ["METHODS", "EvalConfig", "Method", "config_dict", "evaluate", "planned_grasp_error",
-           "register_method", "run_episode", "start_episode", "summary_line"]
+__all__ = ["METHODS", "EvalConfig", "config_dict", "config_digest", "episode_failure_cause",
+           "evaluate", "planned_grasp_error", "run_episode", "start_episode", "summary_line"]

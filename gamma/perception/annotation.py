@@ -12,9 +12,11 @@ antipodal test of ``gamma.perception.quality``, and a light non-maximum suppress
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -99,24 +101,101 @@ def annotate(mesh: trimesh.Trimesh, gripper: GripperModel | None = None, seed: i
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError("mesh: expected a non-empty trimesh.Trimesh")
     grip = gripper or GripperModel()
-    path = None
-    if cache_dir is not False:
-        folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-        path = folder / f"{mesh_key(mesh, grip, seed, config)}.npz"
-        if path.exists():
-            return GraspSet.load(path)
+    if cache_dir is False:
+        return _annotate_now(mesh, grip, seed, config)
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = folder / f"{mesh_key(mesh, grip, seed, config)}.npz"
+    grasps = load_cached(path)
+    if grasps is not None:
+        return grasps
+    folder.mkdir(parents=True, exist_ok=True)
+    with _file_lock(path):  # a second process waits here and then reads the first's result
+        grasps = load_cached(path)
+        if grasps is None:
+            grasps = _annotate_now(mesh, grip, seed, config)
+            _store(path, grasps)
+    return grasps
+
+
+def _annotate_now(mesh, grip: GripperModel, seed: int, config: AnnotationConfig) -> GraspSet:
     previous = torch.get_num_threads()
     torch.set_num_threads(1)   # small tensors: extra OpenMP threads only hurt on a busy CPU
     try:
-        grasps = _annotate(mesh, grip, seed, config)
+        return _annotate(mesh, grip, seed, config)
     finally:
         torch.set_num_threads(previous)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
-        grasps.save(tmp)
-        tmp.replace(path)   # atomic: parallel workers never read half a file
-    return grasps
+
+
+def _checksum_path(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def _file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_cached(path) -> GraspSet | None:
+    """The cache entry at ``path`` (``.npz``), or None when there is none or it is damaged.
+
+    An entry is its ``.npz`` and a ``.npz.sha256`` beside it holding the file's SHA-256,
+    written after it. A file that fails to load or fails its checksum (truncated,
+    bit-flipped, replaced, half written) is reported by path with a warning and removed, so
+    that the caller recomputes it. An entry without a checksum (written before checksums
+    existed, or by a process killed between the two renames) is kept if it loads and holds
+    grasps, and its checksum is written then; an empty one is recomputed."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    side = _checksum_path(path)
+    try:
+        if not side.exists():
+            grasps = GraspSet.load(path)
+            if len(grasps) == 0:
+                raise ValueError("it holds no grasps and has no checksum")
+            _write_checksum(side, _file_sha256(path))
+            return grasps
+        if _file_sha256(path) != side.read_text().strip():
+            raise ValueError(f"its SHA-256 differs from {side.name}")
+        return GraspSet.load(path)
+    except Exception as err:  # any damage (zip, pickle, shape errors): recompute it
+        warnings.warn(f"annotation cache: {path} is unusable ({type(err).__name__}: {err}); "
+                      "it is recomputed", stacklevel=2)
+        path.unlink(missing_ok=True)
+        side.unlink(missing_ok=True)
+        return None
+
+
+def _store(path: Path, grasps: GraspSet) -> None:
+    """Write an entry atomically: the ``.npz`` by rename, then its checksum by rename (a
+    crash between the two leaves an entry without checksum, which is recomputed)."""
+    tmp = path.with_name(path.stem + f".tmp{os.getpid()}.npz")
+    grasps.save(tmp)
+    digest = _file_sha256(tmp)
+    tmp.replace(path)
+    _write_checksum(_checksum_path(path), digest)
+
+
+def _write_checksum(side: Path, digest: str) -> None:
+    tmp = side.with_name(side.name + f".tmp{os.getpid()}")
+    tmp.write_text(digest + "\n")
+    tmp.replace(side)
+
+
+@contextlib.contextmanager
+def _file_lock(path: Path):
+    """An exclusive lock on ``<path>.lock`` while computing the entry (POSIX ``flock``;
+    without ``fcntl`` no lock is taken and two processes may both compute it)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(path.with_name(path.name + ".lock"), "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> GraspSet:
@@ -157,8 +236,9 @@ def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> Gra
                                     heights=np.full(idx.numel(), grip.finger_height),
                                     depths=dep[idx].numpy())
     # Duplicates first: the ground-truth test below is a per-grasp loop.
-    keep = nms(torch.as_tensor(grasps.positions), torch.as_tensor(grasps.rotations),
-               torch.as_tensor(grasps.scores), cfg.nms_distance,
+    # torch.tensor copies: GraspSet arrays are read-only, which torch cannot share.
+    keep = nms(torch.tensor(grasps.positions), torch.as_tensor(grasps.rotations),
+               torch.tensor(grasps.scores), cfg.nms_distance,
                math.radians(cfg.nms_angle_deg), cfg.max_grasps)
     grasps = grasps[keep.numpy()]
     truth = MeshTruth(mesh, density=cfg.truth_density, seed=seed, plane_z=None)

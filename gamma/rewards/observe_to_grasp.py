@@ -56,7 +56,7 @@ class RewardConfig:
     success_on: Literal["grasp", "distance"] = "grasp"
     """When r_success is paid: ``"grasp"`` (default) when the call meets GraspSR, the test
     the evaluation reports (gripper within 10 cm and 10 degrees of a feasible annotated
-    grasp, gamma.eval.metrics.grasp_success); ``"distance"`` (the paper's text,
+    grasp, gamma.sim.tasks.success.grasp_success); ``"distance"`` (the paper's text,
     ``RewardConfig.paper()``) when the call is made with the end effector within
     ``success_distance`` of p_goal, which a call 14 cm from the target with any orientation
     also meets."""

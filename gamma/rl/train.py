@@ -211,6 +211,24 @@ class _EpisodeStats:
                 **{f"term/{k}": float(np.mean(v)) for k, v in self.terms.items()}}
 
 
+def _truncate_log(path: Path, updates: int) -> None:
+    """Keep the log rows of updates 1..``updates`` (those the checkpoint holds): the rows a
+    killed run wrote after its last checkpoint are run again on resume, not kept twice."""
+    if not path.exists():
+        return
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:  # a line cut short by the kill
+            continue
+        if row.get("update", 0) <= updates:
+            rows.append(line)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(r + "\n" for r in rows))
+    os.replace(tmp, path)
+
+
 def _approx_kl(agent, model, n: int = 512) -> float:
     """Approximate KL between the policy that collected the last rollout and the updated one,
     on up to ``n`` of its samples (skrl logs none without a KL-adaptive schedule)."""
@@ -264,6 +282,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=False)
         if ckpt["config"]["train"] | {"steps": 0} != cfg_dict["train"] | {"steps": 0}:
             raise ValueError(f"resume: {ckpt_path} was written by another configuration")
+        _truncate_log(out / LOG, ckpt["updates"])
     else:
         if ckpt_path.exists():
             raise FileExistsError(f"out: {out} holds a run already; pass resume=True (--resume)"

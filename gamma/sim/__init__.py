@@ -17,7 +17,7 @@ Map of the package (data flows top to bottom):
   ``mj_multiRay`` ray casting as the exact reference), with intrinsics and OpenCV poses.
 - ``ik``: damped least-squares IK on MuJoCo Jacobians.
 - ``tasks/``: ``pick`` (``PickSim``: actions, kinematic / physics modes, observations, success
-  at the grasp call via gamma.eval.metrics), ``grasps`` (annotated grasps of scene objects:
+  at the grasp call via gamma.sim.tasks.success), ``grasps`` (annotated grasps of scene objects:
   gamma.perception.annotation, cached per pool instance; an analytic stand-in).
 - ``env``: the Gymnasium environment; ``registration``: ids ``gamma/Pick-Fetch-v0`` and
   ``gamma/Pick-B1Z1-v0`` (registered on import of ``gamma.sim``).
@@ -27,8 +27,8 @@ Map of the package (data flows top to bottom):
   the kinematic base model, collision tests of joint-space moves); ``robot_model``: the robot
   alone on an empty floor, the model an observation-only planner may hold of itself. The
   planners themselves (the privileged scripted one included) are in gamma.baselines.
-- ``render`` and ``render_episode``: third-person view beside the two depth images; the
-  ``gamma render-episode`` command.
+- ``render``: third-person view beside the two depth images (the ``gamma render-episode``
+  command, gamma.eval.render_episode, draws an episode with it).
 """
 
 from gamma.sim.registration import ENV_IDS, register_envs

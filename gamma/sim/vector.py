@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import multiprocessing as mp
+import multiprocessing.connection
 import os
 from dataclasses import dataclass
 from multiprocessing import shared_memory
@@ -166,6 +167,11 @@ def _worker_main(conn, shm_name, layout, args, extension=None):
         shm.close()
 
 
+class WorkerDied(RuntimeError):
+    """A worker process of a BatchedPickEnv ended while the environment was in use (killed,
+    out of memory, crashed in native code); the environment is closed."""
+
+
 class BatchedPickEnv:
     """E pick environments stepped in one call.
 
@@ -205,33 +211,64 @@ class BatchedPickEnv:
         extra = () if extension is None else tuple(extension.fields)
         self.obs = {k: a for k, a in self._v.items() if not k.startswith("_") and k not in extra}
         self.extra = {k: self._v[k] for k in extra}
-        self._procs, self._conns, self._local = [], [], None
+        self._procs, self._conns, self._local, self._bounds = [], [], None, []
         bounds = np.linspace(0, num_envs, min(workers, num_envs) + 1).astype(int)
         if workers == 0:
             self._local = _Worker(0, num_envs, robot, cluttered, config, seed, grasp_source,
                                   self._v, extension)
         else:
             ctx = mp.get_context("forkserver")
-            for lo, hi in itertools.pairwise(bounds):
+            self._bounds = list(itertools.pairwise(int(b) for b in bounds))
+            for lo, hi in self._bounds:
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker_main, daemon=True, args=(
                     child, self._shm.name, self._layout,
-                    (int(lo), int(hi), robot, cluttered, config, seed, grasp_source),
-                    extension))
+                    (lo, hi, robot, cluttered, config, seed, grasp_source), extension))
                 p.start()
+                child.close()  # the worker's end: once it dies, our end reads end-of-file
                 self._procs.append(p)
                 self._conns.append(parent)
-            for c in self._conns:
-                if c.recv() != "ready":
-                    raise RuntimeError("a worker failed to start")
+            for k in range(len(self._conns)):
+                if self._recv(k, "start") != "ready":
+                    self.close()
+                    raise RuntimeError(f"worker {k} failed to start")
+
+    def _recv(self, k: int, cmd: str):
+        """Worker k's answer to ``cmd``; WorkerDied (after closing the others) if it ended."""
+        conn, proc = self._conns[k], self._procs[k]
+        try:
+            ready = mp.connection.wait([conn, proc.sentinel])
+            if conn in ready:
+                return conn.recv()
+        except (EOFError, OSError):
+            pass
+        self._died(k, cmd)
+
+    def _died(self, k: int, cmd: str):
+        proc = self._procs[k]
+        proc.join(timeout=1)
+        code = proc.exitcode
+        how = ("still running but unreachable" if code is None else
+               f"killed by signal {-code}" if code < 0 else f"exit code {code}")
+        lo, hi = self._bounds[k]
+        self.close()
+        raise WorkerDied(f"BatchedPickEnv worker {k} (pid {proc.pid}, environments {lo}.."
+                         f"{hi - 1}) died during {cmd} ({how}); the other workers were closed")
+
+    def _check_open(self) -> None:
+        if self._shm is None:
+            raise RuntimeError("BatchedPickEnv: the environment is closed")
 
     def _call(self, cmd: str) -> None:
         if self._local is not None:
             getattr(self._local, cmd)()
             return
-        for c in self._conns:
-            c.send(cmd)
-        errors = [c.recv() for c in self._conns]
+        for k, c in enumerate(self._conns):
+            try:
+                c.send(cmd)
+            except OSError:  # BrokenPipeError, ConnectionResetError: the worker is gone
+                self._died(k, cmd)
+        errors = [self._recv(k, cmd) for k in range(len(self._conns))]
         errors = [e for e in errors if e is not None]
         if errors:
             raise RuntimeError(f"worker error during {cmd}: {errors[0]}")
@@ -241,6 +278,7 @@ class BatchedPickEnv:
 
         ``seed``: restart the masked environments' episode generators from ``(seed, i)``
         (as at construction with that seed), so what follows does not depend on the past."""
+        self._check_open()
         m = np.ones(self.num_envs, bool) if mask is None else np.asarray(mask, bool)
         if m.shape != (self.num_envs,):
             raise ValueError(f"mask: expected shape ({self.num_envs},), got {m.shape}")
@@ -264,11 +302,17 @@ class BatchedPickEnv:
             truncated: (E,) bool (step limit).
             info: dict INFO_KEYS -> (E,) float64 statistics of the step / ended episode.
         """
-        a = np.asarray(actions, dtype=np.float32)
+        self._check_open()
+        a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, self.action_dim):
             raise ValueError(f"actions: expected shape ({self.num_envs}, {self.action_dim}), "
                              f"got {a.shape}")
-        self._v["_action"][:] = a
+        bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        if len(bad):  # checked before any environment steps
+            raise ValueError(f"actions: non-finite values in environments {bad.tolist()}")
+        # [-1, 1] is the action space; clipping here keeps large finite values finite in the
+        # float32 buffer (the simulators clip to the same box)
+        self._v["_action"][:] = np.clip(a, -1.0, 1.0)
         self._call("step")
         info = {k: self._v[f"_info_{k}"].copy() for k in INFO_KEYS}
         return (self.obs, self._v["_reward"].copy(), self._v["_terminated"].copy(),

@@ -13,9 +13,12 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import trimesh
 
 from gamma.geometry.rotations import quat_from_axis_angle, quat_to_matrix
+from gamma.sim.scenes.parts import (
+    part_bounds,
+    part_volume,
+)
 from gamma.sim.scenes.types import ObjectPart
 
 #: Smallest and largest extent of a library object, m (issue: 3 to 15 cm).
@@ -28,35 +31,12 @@ OBJECT_DENSITY = 400.0
 OBJECT_POOL_SEED = 7_000_000
 
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
-_SECTIONS = 20  # facets of trimesh cylinders: enough for annotation, cheap to build
 
 
 def _part(type_, size, pos=(0, 0, 0), quat=_IDENTITY, vertices=None) -> ObjectPart:
     s = np.zeros(3)
     s[:len(size)] = size
     return ObjectPart(type_, s, np.asarray(pos, float), np.asarray(quat, float), vertices)
-
-
-def _part_mesh(p: ObjectPart) -> trimesh.Trimesh:
-    """The trimesh surface of one part in the object frame."""
-    if p.type == "box":
-        m = trimesh.creation.box(extents=2 * p.size)
-    elif p.type == "cylinder":
-        m = trimesh.creation.cylinder(radius=p.size[0], height=2 * p.size[1], sections=_SECTIONS)
-    elif p.type == "sphere":
-        m = trimesh.creation.icosphere(subdivisions=2, radius=p.size[0])
-    elif p.type == "capsule":
-        m = trimesh.creation.capsule(height=2 * p.size[1], radius=p.size[0],
-                                     count=[_SECTIONS, _SECTIONS])
-    elif p.type == "mesh":
-        m = trimesh.convex.convex_hull(p.vertices)  # MuJoCo also hulls a vertex-only mesh
-    else:
-        raise ValueError(f"part type: unknown {p.type!r}")
-    T = np.eye(4)
-    T[:3, :3] = quat_to_matrix(p.quat)
-    T[:3, 3] = p.pos
-    m.apply_transform(T)
-    return m
 
 
 def _rest_on_largest_facet(pts: np.ndarray) -> np.ndarray:
@@ -119,60 +99,6 @@ def _shape_parts(kind: str, rng: np.random.Generator) -> list[ObjectPart]:
     raise ValueError(f"kind: expected one of {OBJECT_KINDS}, got {kind!r}")
 
 
-def _rotated(p: ObjectPart) -> bool:
-    return p.type != "mesh" and abs(p.quat[0]) < 1.0 - 1e-12
-
-
-def part_bounds(p: ObjectPart) -> np.ndarray:
-    """(2, 3) axis-aligned bounds of a part in the object frame, m."""
-    if _rotated(p) and p.type == "capsule":  # analytic: segment along R z, swept sphere
-        axis = quat_to_matrix(p.quat)[:, 2]
-        half = np.abs(axis) * p.size[1] + p.size[0]
-        return np.stack([p.pos - half, p.pos + half])
-    if _rotated(p):
-        v = np.asarray(_part_mesh(p).vertices)
-        return np.stack([v.min(axis=0), v.max(axis=0)])
-    if p.type == "mesh":
-        return np.stack([p.vertices.min(axis=0), p.vertices.max(axis=0)]) + p.pos
-    r = p.size[0]
-    half = {"box": p.size, "cylinder": np.array([r, r, p.size[1]]),
-            "sphere": np.array([r, r, r]), "capsule": np.array([r, r, p.size[1] + r])}[p.type]
-    return np.stack([p.pos - half, p.pos + half])
-
-
-def _part_volume(p: ObjectPart) -> float:
-    r = p.size[0]
-    if p.type == "box":
-        return float(8 * np.prod(p.size))
-    if p.type == "cylinder":
-        return float(np.pi * r * r * 2 * p.size[1])
-    if p.type == "sphere":
-        return float(4 / 3 * np.pi * r**3)
-    if p.type == "capsule":
-        return float(np.pi * r * r * 2 * p.size[1] + 4 / 3 * np.pi * r**3)
-    from scipy.spatial import ConvexHull
-
-    return float(ConvexHull(p.vertices).volume)
-
-
-def footprint_radius(parts) -> float:
-    """Radius about the object-frame z axis of a disk covering every part, m."""
-    r = 0.0
-    for p in parts:
-        if _rotated(p) and p.type == "capsule":
-            axis = quat_to_matrix(p.quat)[:2, 2]
-            r = max(r, float(np.hypot(*p.pos[:2]) + np.hypot(*axis) * p.size[1] + p.size[0]))
-        elif _rotated(p):
-            r = max(r, float(np.hypot(*np.asarray(_part_mesh(p).vertices)[:, :2].T).max()))
-        elif p.type == "mesh":
-            r = max(r, float(np.hypot(*(p.vertices[:, :2] + p.pos[:2]).T).max()))
-        elif p.type == "box":
-            r = max(r, float(np.hypot(abs(p.pos[0]) + p.size[0], abs(p.pos[1]) + p.size[1])))
-        else:
-            r = max(r, float(np.hypot(*p.pos[:2])) + p.size[0])
-    return r
-
-
 def make_parts(kind: str, rng: np.random.Generator) -> tuple[tuple[ObjectPart, ...], float]:
     """Generate the parts of one object of a library kind (cheap: no mesh is built).
 
@@ -198,7 +124,7 @@ def make_parts(kind: str, rng: np.random.Generator) -> tuple[tuple[ObjectPart, .
             out.append(_part("mesh", (), vertices=(p.vertices - center) * scale))
         else:
             out.append(_part(p.type, p.size * scale, (p.pos - center) * scale, p.quat))
-    mass = max(0.02, sum(_part_volume(p) for p in out) * OBJECT_DENSITY)
+    mass = max(0.02, sum(part_volume(p) for p in out) * OBJECT_DENSITY)
     return tuple(out), mass
 
 
@@ -216,11 +142,6 @@ def library_object(kind: str, index: int) -> tuple[tuple[ObjectPart, ...], float
         raise ValueError(f"index: must be non-negative, got {index}")
     rng = np.random.default_rng([OBJECT_POOL_SEED, OBJECT_KINDS.index(kind), index])
     return make_parts(kind, rng)
-
-
-def parts_mesh(parts) -> trimesh.Trimesh:
-    """The object's surface (parts concatenated, not boolean-united), object frame."""
-    return trimesh.util.concatenate([_part_mesh(p) for p in parts])
 
 
 def yaw_quat(yaw: float) -> np.ndarray:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gamma.sim.scenes.parts import footprint_radius, parts_mesh
+
 
 @dataclass(frozen=True, eq=False)
 class StaticGeom:
@@ -110,15 +112,11 @@ class SceneObject:
     def mesh(self):
         """The surface as a ``trimesh.Trimesh`` in the object frame (parts concatenated), for
         grasp annotation; built on first use and kept."""
-        from gamma.sim.scenes.objects import parts_mesh
-
         return parts_mesh(self.parts)
 
     @functools.cached_property
     def radius(self) -> float:
         """Radius of the object's footprint about its z axis, m."""
-        from gamma.sim.scenes.objects import footprint_radius
-
         return footprint_radius(self.parts)
 
 

@@ -166,7 +166,12 @@ def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = Fa
 
 def _is_cached(job) -> bool:
     from gamma.grasps import GripperModel
-    from gamma.perception.annotation import AnnotationConfig, default_cache_dir, mesh_key
+    from gamma.perception.annotation import (
+        AnnotationConfig,
+        default_cache_dir,
+        load_cached,
+        mesh_key,
+    )
     from gamma.sim.scenes.objects import library_object
 
     kind, index = job
@@ -174,7 +179,7 @@ def _is_cached(job) -> bool:
     obj = SceneObject(f"{kind}{index}", kind, parts, np.zeros(3), np.array([1.0, 0, 0, 0]),
                       mass, instance=index)
     key = mesh_key(obj.mesh, GripperModel(), 0, AnnotationConfig())
-    return (default_cache_dir() / f"{key}.npz").exists()
+    return load_cached(default_cache_dir() / f"{key}.npz") is not None
 
 
 def _annotate_instance(job):

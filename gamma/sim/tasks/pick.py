@@ -28,7 +28,7 @@ Modes:
 - ``"physics"``: velocity servos drive the base and position servos the arm (gravity
   compensated) for ``control_dt`` per step; objects are dynamic and settle at reset. At the grasp
   call the fingers close, the gripper rises LIFT_HEIGHT by damped least-squares IK and holds
-  for LIFT_HOLD_S, and LiftSR is measured (gamma.eval.metrics.lift_success).
+  for LIFT_HOLD_S, and LiftSR is measured (gamma.sim.tasks.success.lift_success).
 
 Observations (dict of float32 arrays, world frame unless stated):
 ``head_depth``, ``gripper_depth`` (H, W) z-depth in metres (0 = no return);
@@ -60,7 +60,6 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from gamma.eval import metrics
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.rewards import RewardConfig, task_reward
 from gamma.sim.depth import DepthConfig, make_cameras
@@ -68,6 +67,7 @@ from gamma.sim.ik import dls_step
 from gamma.sim.model import PHYSICS_TIMESTEP, build_model
 from gamma.sim.robots.base import RobotSpec
 from gamma.sim.scenes.types import Episode
+from gamma.sim.tasks import success
 from gamma.sim.tasks.grasps import GraspSource, lowest_point, mesh_annotation_source, world_grasps
 from gamma.sim.tasks.solvable import support_clear
 
@@ -109,18 +109,18 @@ class PickConfig:
     max_steps: int | None = None
     control_dt: float = 0.1
     depth: DepthConfig = field(default_factory=DepthConfig)
-    gaze_max_distance: float = metrics.GAZE_MAX_DISTANCE
-    gaze_max_angle_deg: float = metrics.GAZE_MAX_ANGLE_DEG
-    grasp_max_distance: float = metrics.GRASP_MAX_DISTANCE
-    grasp_max_angle_deg: float = metrics.GRASP_MAX_ANGLE_DEG
+    gaze_max_distance: float = success.GAZE_MAX_DISTANCE
+    gaze_max_angle_deg: float = success.GAZE_MAX_ANGLE_DEG
+    grasp_max_distance: float = success.GRASP_MAX_DISTANCE
+    grasp_max_angle_deg: float = success.GRASP_MAX_ANGLE_DEG
     grasp_symmetric: bool = True
     reward: RewardConfig = field(default_factory=RewardConfig)
     settle_s: float = 0.3
     close_s: float = 0.5
-    lift_height: float = metrics.LIFT_HEIGHT
+    lift_height: float = success.LIFT_HEIGHT
     lift_s: float = 1.0
-    hold_s: float = metrics.LIFT_HOLD_S
-    lift_min_gain: float = metrics.LIFT_MIN_GAIN
+    hold_s: float = success.LIFT_HOLD_S
+    lift_min_gain: float = success.LIFT_MIN_GAIN
     grasps_in_info: bool = False
     grasp_call_max_distance: float | None = 0.15
 
@@ -437,14 +437,14 @@ class PickSim:
         cfg = self.config
         cam = self.gripper.pose(self.data)
         goal = self.goal()
-        gaze = metrics.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
+        gaze = success.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
                                     cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
         grasps = self.feasible_grasps()
         T = self.gripper_pose()
         if grasps is None or len(grasps) == 0:
             grasp = False
         else:
-            grasp = metrics.grasp_success(
+            grasp = success.grasp_success(
                 T[None, :3, 3], matrix_to_quat(T[:3, :3])[None], grasps.positions[None],
                 grasps.quaternions[None], max_distance=cfg.grasp_max_distance,
                 max_angle_deg=cfg.grasp_max_angle_deg, symmetric=cfg.grasp_symmetric)[0]
@@ -485,7 +485,7 @@ class PickSim:
                 gains.append(self.goal()[2] - z0)
                 contact.append(self._target_in_gripper_contact())
         self._forward()
-        return bool(metrics.lift_success(np.array([gains]), np.array([contact]),
+        return bool(success.lift_success(np.array([gains]), np.array([contact]),
                                          cfg.lift_min_gain)[0])
 
     # -- observation --------------------------------------------------------------------------

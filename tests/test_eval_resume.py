@@ -1,0 +1,94 @@
+"""``gamma eval`` keeps its records through a kill: streamed records, --resume, refusals."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from gamma.eval.runner import EvalConfig, config_digest, evaluate
+
+#: Fields that measure the machine, not the episode.
+TIMING = ("seconds", "pipeline_seconds_per_step")
+ARGS = ["--robots", "b1z1", "--sets", "noncluttered", "--methods", "scripted", "-n", "3",
+        "--workers", "1", "--no-progress"]
+
+
+def _gamma(*args):
+    return [sys.executable, "-c", "import sys; from gamma.cli import main; sys.exit(main())",
+            "eval", *args]
+
+
+def _read(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def _episode(rec):
+    return {k: v for k, v in rec.items() if k not in TIMING}
+
+
+@pytest.mark.slow
+def test_kill_then_resume_gives_the_uninterrupted_records(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(_gamma(*ARGS, "--out", str(out)), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    path = out / "records.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if path.exists() and path.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first = _read(path)
+    assert 1 <= len(first) < 3  # killed midway, the finished episodes kept
+    done = subprocess.run(_gamma(*ARGS, "--out", str(out), "--resume"), capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert f"({len(first)} resumed)" in done.stdout
+    resumed = sorted(_read(path), key=lambda r: r["episode"])
+    cfg = EvalConfig(method="scripted", robot="b1z1", kind="noncluttered", n_episodes=3,
+                     workers=1)
+    reference = evaluate(cfg, progress=False)
+    assert [_episode(r) for r in resumed] == [_episode(r) for r in reference]
+    assert {r["config_digest"] for r in resumed} == {config_digest(cfg)}
+    assert (out / "table.md").exists()
+
+
+def test_resume_refuses_another_configurations_records(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    other = {"config_digest": "0" * 16, "episode": 0}
+    (out / "records.jsonl").write_text(json.dumps(other) + "\n")
+    done = subprocess.run(_gamma(*ARGS, "--out", str(out), "--resume"), capture_output=True,
+                          text=True)
+    assert done.returncode == 2
+    assert "another configuration" in done.stdout and len(done.stdout.splitlines()) == 1
+    assert json.loads((out / "records.jsonl").read_text()) == other  # left as it was
+
+
+@pytest.mark.parametrize("bad, says", [
+    (["--robots", "nope"], "--robots"), (["--methods", "nope"], "--methods"),
+    (["--sets", "nope"], "--sets"), (["-n", "0"], "-n"), (["-n", "-1"], "-n"),
+    (["-n", "100000"], "-n"), (["--depth-size", "0", "0"], "--depth-size"),
+    (["--workers", "-1"], "--workers"),
+])
+def test_bad_arguments_give_one_line_and_no_output(tmp_path, capsys, bad, says):
+    from gamma.cli import main
+
+    out = tmp_path / "run"
+    assert main(["eval", "--out", str(out), "--no-progress", *bad]) == 2
+    message = capsys.readouterr().out.splitlines()
+    assert len(message) == 1 and message[0].startswith(f"gamma eval: {says}")
+    assert not out.exists()
+
+
+def test_config_digest_ignores_scheduling_not_content():
+    a = EvalConfig(method="spa-fused", n_episodes=3, workers=1)
+    assert config_digest(a) == config_digest(EvalConfig(method="spa-fused", n_episodes=9,
+                                                        workers=2))
+    assert config_digest(a) != config_digest(EvalConfig(method="spa-frame", n_episodes=3))
+    assert config_digest(a) != config_digest(EvalConfig(method="spa-fused", seed=1))
