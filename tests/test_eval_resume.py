@@ -92,3 +92,22 @@ def test_config_digest_ignores_scheduling_not_content():
                                                         workers=2))
     assert config_digest(a) != config_digest(EvalConfig(method="spa-frame", n_episodes=3))
     assert config_digest(a) != config_digest(EvalConfig(method="spa-fused", seed=1))
+
+
+def test_episode_ranges_select_any_slice(tmp_path, capsys):
+    from gamma.cli import main
+    from gamma.eval.command import episode_range
+
+    assert episode_range("7") == (0, 7) and episode_range("200:400") == (200, 400)
+    out = tmp_path / "slice"
+    assert main(["eval", "--robots", "b1z1", "--sets", "noncluttered", "--methods",
+                 "spa-reach", "-n", "5:7", "--workers", "1", "--no-progress", "--out",
+                 str(out)]) == 0
+    recs = sorted(_read(out / "records.jsonl"), key=lambda r: r["episode"])
+    assert [r["episode"] for r in recs] == [5, 6]
+    assert "b1z1/noncluttered@v1[5:7]@" in (out / "table.md").read_text()
+    # the same episode as when it is run on its own
+    cfg = EvalConfig(method="spa-reach", robot="b1z1", kind="noncluttered", start=6,
+                     n_episodes=1, workers=1)
+    assert _episode(evaluate(cfg, progress=False)[0]) == _episode(recs[1])
+    assert main(["eval", "--robots", "b1z1", "-n", "7:5", "--out", str(out / "bad")]) == 2

@@ -23,8 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robots", nargs="+", default=["fetch", "b1z1"])
     parser.add_argument("--sets", nargs="+", default=["noncluttered", "cluttered"],
                         help="evaluation set kinds")
-    parser.add_argument("-n", "--episodes", type=int, default=10,
-                        help="episodes per set (the first n of each fixed set of 1,000)")
+    parser.add_argument("-n", "--episodes", type=episode_range, default=(0, 10),
+                        metavar="N|START:STOP",
+                        help="episodes of each set: the first N, or indices START .. STOP-1")
     parser.add_argument("--detector", choices=["oracle", "antipodal"], default="oracle")
     parser.add_argument("--mode", choices=["kinematic", "physics"], default="kinematic")
     parser.add_argument("--depth-size", type=int, nargs=2, default=[64, 64],
@@ -44,6 +45,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="policy.pt of the learned methods (gamma, gamma-nofusion, reachmm, "
                              "hb); a bare PATH applies to every learned method of the run; "
                              "default: the checkpoint shipped for the method and robot")
+
+
+def episode_range(text: str) -> tuple[int, int]:
+    """``"N"`` -> (0, N); ``"START:STOP"`` -> (START, STOP): episode indices START .. STOP-1."""
+    start, sep, stop = str(text).partition(":")
+    try:
+        lo, hi = (int(start), int(stop)) if sep else (0, int(start))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N or START:STOP, got {text!r}") from None
+    return lo, hi
 
 
 def checkpoints(args, learned) -> dict:
@@ -104,8 +115,10 @@ def _check_arguments(args) -> str | None:
     for robot in args.robots:
         for kind in args.sets:
             size = available_size(robot, kind)
-            if not 1 <= args.episodes <= size:
-                return f"-n must lie in [1, {size}] for {robot}/{kind}, got {args.episodes}"
+            lo, hi = args.episodes
+            if not 0 <= lo < hi <= size:
+                return (f"-n must select episodes within [0, {size}) of {robot}/{kind} "
+                        f"(N in [1, {size}] or START:STOP with START < STOP), got {lo}:{hi}")
     return None
 
 
@@ -168,7 +181,8 @@ def run(args: argparse.Namespace) -> int:
     shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,
                         depth_size=tuple(args.depth_size),
                         stochastic=args.stochastic)
-    blocks = [replace(shared, method=method, robot=robot, kind=kind, n_episodes=args.episodes,
+    lo, hi = args.episodes
+    blocks = [replace(shared, method=method, robot=robot, kind=kind, start=lo, n_episodes=hi - lo,
                       workers=args.workers, checkpoint=paths.get((method, robot)))
               for robot in args.robots for kind in args.sets for method in args.methods]
     digests = [config_digest(cfg) for cfg in blocks]
@@ -187,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
         (args.out / stale).unlink(missing_ok=True)
     # Records are appended as each episode ends (a killed run keeps them; --resume goes on).
     _write_atomic(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
-    sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, args.episodes) for c in blocks}
+    sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, start=lo) for c in blocks}
     records: list[dict] = []
     t0 = time.perf_counter()
     with path.open("a") as fh:
@@ -197,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
 
         for cfg, digest in zip(blocks, digests):
             done = {r["episode"]: r for r in kept
-                    if r["config_digest"] == digest and r["episode"] < cfg.n_episodes}
+                    if r["config_digest"] == digest and lo <= r["episode"] < hi}
             recs = evaluate(cfg, progress=not args.no_progress, skip=done, on_record=append)
             recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
             resumed = f" ({len(done)} resumed)" if done else ""
@@ -228,10 +242,10 @@ def run(args: argparse.Namespace) -> int:
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
     fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
     snap_cfg = replace(shared, method=fig_method, robot=args.robots[0], kind=args.sets[-1],
-                       n_episodes=1)
-    points, grasps, goal = episode_snapshot(snap_cfg, 0)
+                       start=lo, n_episodes=1, checkpoint=paths.get((fig_method, args.robots[0])))
+    points, grasps, goal = episode_snapshot(snap_cfg, lo)
     fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
-                     title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode 0: "
+                     title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode {lo}: "
                            f"{len(grasps)} valid fused grasps")
     print()
     print(header)

@@ -46,7 +46,9 @@ class EvalConfig:
     kind: Literal["noncluttered", "cluttered"] = "noncluttered"
     """Evaluation set kind (gamma.sim.episodes)."""
     n_episodes: int = 20
-    """Episodes 0 .. n-1 of the set (the full sets hold 1,000)."""
+    """How many episodes: ``start`` .. ``start + n_episodes - 1`` of the set."""
+    start: int = 0
+    """The first episode's index in the set."""
     detector: Literal["oracle", "antipodal"] = "oracle"
     """Grasp detector of the pipeline: the noisy oracle (fast) or the built-in detector."""
     mode: Literal["kinematic", "physics"] = "kinematic"
@@ -238,7 +240,7 @@ def config_digest(config: EvalConfig) -> str:
     import json
 
     d = config_dict(config)
-    for k in ("n_episodes", "workers", "checkpoint"):
+    for k in ("n_episodes", "start", "workers", "checkpoint"):
         d.pop(k)
     d["set_version"] = DEFAULT_VERSION
     if config.checkpoint is not None:
@@ -274,6 +276,8 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
         raise ValueError(f"method: expected one of {sorted(METHODS)}, got {config.method!r}")
     if config.n_episodes < 1:
         raise ValueError(f"n_episodes: must be >= 1, got {config.n_episodes}")
+    if config.start < 0:
+        raise ValueError(f"start: must be >= 0, got {config.start}")
     if config.workers < 0:
         raise ValueError(f"workers: must be >= 0 (0: one per core), got {config.workers}")
     from tqdm import tqdm
@@ -281,7 +285,8 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
     digest = config_digest(config)
     workers = config.workers or os.cpu_count() or 1
     skip = set(skip)
-    jobs = [(config, i) for i in range(config.n_episodes) if i not in skip]
+    stop = config.start + config.n_episodes
+    jobs = [(config, i) for i in range(config.start, stop) if i not in skip]
     bar = tqdm(total=len(jobs), desc=f"{config.method} {config.robot} {config.kind}",
                disable=not progress or not jobs, unit="ep")
     records = []
