@@ -35,11 +35,12 @@ import torch
 from hardware import describe
 
 from gamma.geometry.camera import roi_mask
+from gamma.grasps.symmetry import grasp_rotation_angle
 from gamma.perception import render, shapes
 from gamma.perception.annotation import AnnotationConfig, annotate
 from gamma.perception.detector import FULL_CLOUD, AntipodalConfig, AntipodalDetector
 from gamma.perception.oracle import OracleConfig, OracleDetector
-from gamma.perception.quality import MeshTruth, grasp_rotation_angle
+from gamma.perception.quality import MeshTruth
 
 TOP = 20
 
@@ -324,14 +325,15 @@ def main() -> int:
     parser.add_argument("--quick", action="store_true", help="2 shapes per family")
     parser.add_argument("--width", type=int, default=WIDTH,
                         help="single-view image width in pixels (the point density: the "
-                             "detector's precision falls on sparse clouds; see the README)")
+                             "detector's precision falls on sparse clouds; see docs/perception.md)")
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
     parser.add_argument("--seed", type=int, nargs="+", default=[2024],
                         help="seeds of the shapes and views, --shapes per family each, pooled "
-                             "(2024: the figures quoted in the README; the detector's defaults "
-                             "were chosen on 2024 7 99 5 11 13 and checked on 17 23 31 37 41 43)")
+                             "(2024: the figures quoted in docs/perception.md; the detector's "
+                             "defaults were chosen on 2024 7 99 5 11 13 and checked on 17 23 31 "
+                             "37 41 43)")
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["quality", "speed", "annotation", "oracle", "full",
                                  "baseline"],

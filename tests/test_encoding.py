@@ -77,3 +77,11 @@ def test_encode_needs_the_frame_pose():
     assert state.shape == (128, 10) and reach
     with pytest.raises(ValueError, match="frame"):
         GraspStateConfig(frame="camera")
+
+
+def test_grasp_features_refuse_a_non_rigid_frame():
+    g = GraspSet(np.tile([1.0, 0, 0, 0], (2, 1)), np.zeros((2, 3)), [0.5, 0.5])
+    with pytest.raises(ValueError, match=r"frame_pose: .*orthonormal"):
+        grasp_features(g, np.diag([2.0, 2.0, 2.0, 1.0]))
+    with pytest.raises(ValueError, match="score_feature"):
+        grasp_features(g, None, "log")

@@ -272,6 +272,121 @@ def test_bad_input_raises_and_leaves_the_map_intact():
     assert maps.counts.tolist() == [1, 1]
 
 
+def _state(maps: BatchedGraspFusion):
+    """Everything observable about a batched map, for before/after comparisons."""
+    sm = maps.summary()
+    return (maps.counts.tolist(), maps.frames.tolist(), maps.out_of_grid.tolist(),
+            maps.centers.tolist(), sm.n_valid.tolist(), sm.score_sum.tolist(),
+            [maps.grasps(e, valid_only=False).positions.tolist() for e in range(maps.n_envs)])
+
+
+@pytest.mark.parametrize("env_ids, error, match", [
+    ([0.7], TypeError, "env_ids: expected integer indices"),
+    ([1.0], TypeError, "env_ids: expected integer indices"),
+    ([True, False], TypeError, "env_ids: expected integer indices"),
+    ([2], ValueError, r"env_ids: indices must be in \[0, 2\)"),
+    ([-1], ValueError, "env_ids: indices must be in"),
+    ([1, 1], ValueError, "env_ids: repeated"),
+    ([[0, 1]], ValueError, r"env_ids: expected shape \(K,\)"),
+])
+def test_reset_refuses_bad_ids_and_changes_nothing(env_ids, error, match):
+    """reset(env_ids=[0.7]) used to truncate to map 0 and empty it."""
+    maps = BatchedGraspFusion(FusionConfig(min_support=1, min_cluster_size=1), np.zeros((2, 3)))
+    maps.update_arrays([0, 1], random_quaternions(2, 0), np.zeros((2, 3)), [0.5, 0.5])
+    before = _state(maps)
+    with pytest.raises(error, match=match):
+        maps.reset(env_ids)
+    with pytest.raises(ValueError, match="centers"):
+        maps.reset([0], centers=[[0.0, 0.0, np.nan]])
+    with pytest.raises(ValueError, match="centers"):
+        maps.reset([0, 1], centers=[[0.0, 0.0, 0.0]])
+    assert _state(maps) == before
+    maps.reset(np.array([1], dtype=np.uint8))  # any integer dtype is fine
+    assert maps.counts.tolist() == [1, 0]
+
+
+def test_update_refuses_a_bare_graspset_and_non_graspsets():
+    maps = BatchedGraspFusion(FusionConfig(), np.zeros((2, 3)))
+    g = gs([rot_z(0), rot_z(90)], np.zeros((2, 3)), [1.0, 1.0])
+    with pytest.raises(TypeError, match="grasps: expected a sequence"):
+        maps.update(g)  # len(g) == E: it used to be read as one grasp per map
+    with pytest.raises(TypeError, match=r"grasps\[1\]: expected a GraspSet"):
+        maps.update([g, "not a grasp set"])
+    with pytest.raises(TypeError, match="env: expected integer"):
+        maps.update_arrays([0.0, 1.0], g.quaternions, g.positions, g.scores)
+    assert maps.counts.tolist() == [0, 0] and maps.frames.tolist() == [0, 0]
+    with pytest.raises(TypeError, match="grasps: expected a GraspSet"):
+        open_map().update([g])
+
+
+def test_gripper_pose_errors_name_the_callers_arguments():
+    f = open_map(min_support=1, min_cluster_size=1)
+    f.update(gs(rot_z(0), voxel_center(0, 0, 0), 1.0))
+    for bad, match in (([0.0, 0, 0, 0], "gripper_q: zero-norm"),
+                       ([np.nan, 0, 0, 1], "gripper_q: must be finite"),
+                       ([1.0, 0, 0], r"gripper_q: expected shape \(4,\)"),
+                       (["1", "0", "0", "0"], "gripper_q: expected real numbers")):
+        with pytest.raises((ValueError, TypeError), match=match):
+            f.distance_to_grasps(bad, CENTER)
+    with pytest.raises(ValueError, match="gripper_p: must be finite"):
+        f.distance_to_grasps(rot_z(0), [np.inf, 0, 0])
+    maps = f._maps
+    with pytest.raises(ValueError, match=r"gripper_q: expected shape \(1, 4\)"):
+        maps.distance_to_grasps(np.zeros((2, 4)), np.zeros((1, 3)))
+    from gamma.fusion.distance import distance_to_grasps
+
+    with pytest.raises(ValueError, match="gripper_q: zero-norm"):
+        distance_to_grasps(f.valid(), [0.0, 0, 0, 0], CENTER)
+    with pytest.raises(ValueError, match="gripper_p"):
+        distance_to_grasps(GraspSet.empty(), rot_z(0), [0.0, 0.0])
+
+
+def test_huge_gripper_quaternion_gives_the_right_dgg():
+    """A gripper quaternion of norm 1e200 used to normalize to (0, 0, 0, 0), theta = pi, and a
+    wrong D_gg. Truth: Eq. (7) by hand, same rotation as the unit quaternion."""
+    f = open_map(min_support=1, min_cluster_size=1, dgg_score="fused")
+    p = voxel_center(0, 0, 0)
+    f.update(gs(rot_z(0), p, 0.5))
+    q = rot_z(20)
+    d_big = f.distance_to_grasps(q * 1e200, p + [0.1, 0, 0])
+    expect = math.exp(-0.5) * (0.3 * 0.1 + 0.2 * math.radians(20))
+    assert d_big == pytest.approx(expect, rel=1e-12)
+    maps = BatchedGraspFusion(f.config, CENTER[None])
+    maps.update([gs(rot_z(0), p, 0.5)])
+    assert maps.distance_to_grasps(q[None] * 1e200, (p + [0.1, 0, 0])[None])[0] == \
+        pytest.approx(expect, rel=1e-12)
+    from gamma.fusion.distance import distance_to_grasps
+
+    assert distance_to_grasps(f.valid(), q * 1e200, p + [0.1, 0, 0]) == \
+        pytest.approx(expect, rel=1e-12)
+
+
+def test_fused_scores_saturate_at_max_score_and_are_counted():
+    """A score of 1e308 merged twice made score_sum inf and poisoned the map. Scores are now
+    bounded by MAX_SCORE and fused sums are held there."""
+    from gamma.grasps.grasp_set import MAX_SCORE
+
+    with pytest.raises(ValueError, match="scores"):
+        gs(rot_z(0), voxel_center(0, 0, 0), 1e308)
+    f = open_map(min_support=1, min_cluster_size=1)
+    ref = ReferenceGraspFusion(f.config, CENTER)
+    p = voxel_center(0, 0, 0)
+    stats = []
+    for k, s in enumerate([MAX_SCORE, MAX_SCORE, 1.0]):
+        frame = gs(rot_z(k), p, s)
+        stats.append(f.update(frame))
+        ref.update(frame)
+    assert [st.n_saturated for st in stats] == [0, 1, 1]
+    g = f.valid()
+    assert g.scores.tolist() == [MAX_SCORE] and g.support.tolist() == [3]
+    assert ref.valid().scores.tolist() == [MAX_SCORE]
+    sm = f.summary()
+    assert sm.score_sum == MAX_SCORE and sm.mean_score_sum == pytest.approx(MAX_SCORE / 3)
+    assert math.isfinite(f.distance_to_grasps(rot_z(0), p))
+    # Eq. (3) weights still use the unsaturated total: the second merge pulled halfway.
+    assert scipy_angle(g.quaternions[0], rot_z(0.5)) < 1e-6
+
+
 def test_empty_update_changes_nothing():
     f = open_map(min_support=1)
     p = voxel_center(0, 0, 0)
@@ -378,6 +493,71 @@ def test_memory_follows_what_is_observed():
     f.update(GraspSet(q, CENTER + rng.uniform(-0.15, 0.15, (2000, 3)), np.ones(2000)))
     assert len(f) > 1500
     assert f.memory_bytes() < 1_000_000
+
+
+def test_memory_follows_each_maps_own_content():
+    """All maps used to grow to the fullest map's capacity: 20,000 predictions into one of 256
+    maps took 1.2 GB. Each map now has its own block (gamma.fusion.pool)."""
+    E, n = 256, 20_000
+    cfg = FusionConfig()
+    maps = BatchedGraspFusion(cfg, np.zeros((E, 3)))
+    empty = maps.memory_bytes()
+    rng = np.random.default_rng(0)
+    maps.update_arrays(np.zeros(n, dtype=np.int64), random_quaternions(n, rng),
+                       rng.uniform(-0.5, 0.5, (n, 3)), np.ones(n))
+    caps = maps.capacities
+    assert caps[0] >= maps.counts[0] > 15_000
+    assert np.all(caps[1:] == cfg.initial_capacity)
+    row = 4 * 8 + 3 * 8 + 7 * 8 + 1  # bytes per grasp slot: q, p, 7 scalars, valid
+    # pool bound: <= 2 x the blocks' rows; hash tables: 16 bytes a slot, < 4 slots a voxel
+    assert maps.memory_bytes() <= empty + 2 * caps.sum() * row + 16 * 4 * n + 2 ** 20
+    assert maps.memory_bytes() < 40 * 2 ** 20  # was 1.2 GB
+    assert maps.summary().n_fused[1:].sum() == 0
+    # A reset keeps what the last episode needed; the next reset gives it back.
+    maps.reset([0])
+    assert maps.capacities[0] == caps[0]
+    maps.update_arrays([0, 0], random_quaternions(2, rng), np.zeros((2, 3)), [1.0, 1.0])
+    maps.reset([0])
+    assert maps.capacities[0] == cfg.initial_capacity
+    assert maps.memory_bytes() < 1.5 * empty + 2 ** 16
+
+
+def test_block_pool_keeps_every_blocks_rows_and_its_memory_bound():
+    """Random grow / shrink sequences against a dict-of-arrays model of the blocks."""
+    from gamma.fusion.pool import BlockPool
+
+    rng = np.random.default_rng(3)
+    B, initial = 7, 4
+    pool = BlockPool(B, initial, {"x": ((2,), np.int64, -1), "y": ((), np.float64, None)})
+    model = {k: np.full((initial, 2), -1) for k in range(B)}
+    used = np.zeros(B, dtype=np.int64)
+    for step in range(400):
+        k = int(rng.integers(B))
+        if rng.random() < 0.8:  # write a row, growing the block when it is full
+            if used[k] == pool.cap[k]:
+                rows = 2 * int(pool.cap[k])
+                pool.grow(k, rows, int(used[k]), used)
+                model[k] = np.concatenate([model[k], np.full((rows - len(model[k]), 2), -1)])
+            value = [step, k]
+            pool.arrays["x"][pool.base[k] + used[k]] = value
+            model[k][used[k]] = value
+            used[k] += 1
+        else:  # a reset: drop the block's data, keep at most `initial` rows
+            used[k] = 0
+            pool.shrink([k], initial, used)
+            model[k] = np.full((min(len(model[k]), initial), 2), -1)
+        assert pool.size <= max(2 * pool.cap.sum(), B * initial)
+        ends = np.sort(pool.base + pool.cap)
+        starts = np.sort(pool.base)
+        assert np.all(starts[1:] >= ends[:-1]) and ends[-1] <= pool.size  # blocks disjoint
+        for j in range(B):
+            b = pool.base[j]
+            np.testing.assert_array_equal(pool.arrays["x"][b:b + used[j]], model[j][:used[j]])
+            assert len(model[j]) == pool.cap[j]
+    # fresh rows of a filled column hold the fill value
+    for j in range(B):
+        b = pool.base[j]
+        assert np.all(pool.arrays["x"][b + used[j]:b + pool.cap[j]] == -1)
 
 
 def test_paper_preset_is_sec_iv_b():

@@ -111,6 +111,24 @@ def test_check_pose_rejects_bad_transforms(bad, match):
         tf.transform_points(bad, np.zeros((1, 3)))
 
 
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros((3, 3)), "orthonormal"),
+    (2 * np.eye(3), "orthonormal"),
+    (np.diag([1.0, 1, -1]), "reflection"),
+    (np.diag([1.0, 1.0011, 1]), "orthonormal"),  # a 0.11 % stretch is not a rotation
+    (np.full((3, 3), np.inf), "finite"),
+])
+def test_check_rotation_refuses_matrices_that_are_not_rotations(bad, match):
+    with pytest.raises(ValueError, match=f"rotations: .*{match}"):
+        tf.check_rotation(np.stack([np.eye(3), bad]), "rotations")
+
+
+def test_check_rotation_accepts_rotations_to_float32_rounding():
+    R = Rotation.random(50, random_state=0).as_matrix()
+    np.testing.assert_array_equal(tf.check_rotation(R), R)
+    assert tf.check_rotation(R.astype(np.float32)).dtype == np.float32
+
+
 def test_transform_points_rejects_stacked_poses():
     with pytest.raises(ValueError, match=r"pose: expected shape \(4, 4\)"):
         tf.transform_points(np.stack([np.eye(4)] * 4), np.zeros((5, 3)))

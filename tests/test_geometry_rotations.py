@@ -7,6 +7,8 @@ case whose answer is known independently of both libraries.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -97,6 +99,35 @@ def test_normalize_batched(dtype):
 def test_normalize_rejects_bad_quaternions(bad):
     with pytest.raises(ValueError, match="q"):
         rot.quat_normalize(np.array([[1.0, 0, 0, 0], bad]))
+
+
+@pytest.mark.parametrize("dtype, big", [(np.float64, 1e200), (np.float64, 1e-200),
+                                        (np.float32, 1e25), (np.float32, 1e-25)])
+def test_normalize_and_norm_do_not_overflow_or_underflow(dtype, big):
+    """Norms past sqrt(max float) used to overflow to inf and normalize to (0, 0, 0, 0).
+    Truth: math.hypot (exact scaling) and the 3-4-5 triangle."""
+    q = np.array([[3.0, 4.0, 0.0, 0.0], [1.0, 2.0, 2.0, 4.0]], dtype=dtype) * dtype(big)
+    with np.errstate(all="raise"):
+        norms = rot.quat_norm(q)
+    expect = [math.hypot(*map(float, row)) for row in q]
+    np.testing.assert_allclose(norms, expect, rtol=1e-6 if dtype == np.float32 else 1e-15)
+    if big > 1:  # a tiny norm is (correctly) refused as zero, below
+        n = rot.quat_normalize(q)
+        assert n.dtype == dtype
+        np.testing.assert_allclose(n, [[0.6, 0.8, 0, 0], [0.2, 0.4, 0.4, 0.8]],
+                                   atol=ATOL[dtype])
+    else:
+        with pytest.raises(ValueError, match="zero-norm"):
+            rot.quat_normalize(q)
+
+
+def test_normalize_errors_name_the_callers_argument():
+    with pytest.raises(ValueError, match="gripper_q: zero-norm"):
+        rot.quat_normalize([0.0, 0, 0, 0], name="gripper_q")
+    with pytest.raises(ValueError, match="gripper_q: quaternions must be finite"):
+        rot.quat_normalize([np.inf, 0, 0, 0], name="gripper_q")
+    with pytest.raises(ValueError, match=r"gripper_q: expected shape \(\.\.\., 4\)"):
+        rot.quat_normalize(np.ones(3), name="gripper_q")
 
 
 def test_shape_errors_name_the_argument():

@@ -144,6 +144,99 @@ def test_object_ids_may_be_negative_but_integer_fields_must_be_integers():
             GraspSet(**_valid_kwargs(), **{name: [1.0, 2.5, 3.0]})
 
 
+def test_huge_quaternion_norms_normalize_exactly():
+    """Norms above ~1.3e154 overflowed in the norm and were stored as (0, 0, 0, 0), which the
+    fusion map then carried as a grasp with no rotation. Truth: the 3-4-5 triangle."""
+    g = GraspSet([[1e200, 0, 0, 0], [0, 3e300, 4e300, 0]], np.zeros((2, 3)), [1.0, 1.0])
+    np.testing.assert_array_equal(g.quaternions, [[1, 0, 0, 0], [0, 0.6, 0.8, 0]])
+    with pytest.raises(ValueError, match="quaternions: contains zero-norm"):
+        GraspSet([[1e-10, 0, 0, 0]], np.zeros((1, 3)), [1.0])
+
+
+@pytest.mark.parametrize("score", [1e308, gs_module.MAX_SCORE * (1 + 1e-12), np.inf])
+def test_scores_are_bounded(score):
+    with pytest.raises(ValueError, match="scores"):
+        GraspSet(**{**_valid_kwargs(), "scores": [1.0, score, 0.0]})
+    g = GraspSet(**{**_valid_kwargs(), "scores": [0.0, gs_module.MAX_SCORE, 1.0]})
+    assert g.scores[1] == gs_module.MAX_SCORE
+
+
+@pytest.mark.parametrize("value, error, match", [
+    ([0, 1e30, 2], ValueError, "object_ids: must be in the int64 range"),
+    ([0, 2.0**63, 2], ValueError, "object_ids: must be in the int64 range"),
+    ([0, 2**63, 2], ValueError, "object_ids: must be in the int64 range"),
+    ([0, 2**64, 2], TypeError, "object_ids: expected integers"),
+    (["0", "1", "2"], TypeError, "object_ids: expected integers"),
+    (np.array(["2020", "2021", "2022"], dtype="datetime64[Y]"), TypeError, "object_ids"),
+    ([1 + 2j, 0, 1], TypeError, "object_ids"),
+    ([True, False, True], TypeError, "object_ids"),
+    ([[1], [2, 3], [4]], ValueError, "object_ids: expected a rectangular array"),
+])
+def test_object_ids_refuse_what_int64_cannot_hold(value, error, match):
+    """1e30 and 2**63 used to be stored as INT64_MIN; strings, dates and complex numbers were
+    coerced; a ragged list gave numpy's error without the argument's name."""
+    with pytest.raises(error, match=match):
+        GraspSet(**_valid_kwargs(), object_ids=value)
+
+
+def test_object_ids_keep_the_whole_int64_range():
+    ids = [np.iinfo(np.int64).min, -1, np.iinfo(np.int64).max]
+    np.testing.assert_array_equal(GraspSet(**_valid_kwargs(), object_ids=ids).object_ids, ids)
+    big = 2.0**62  # floats holding integers (files) are read exactly
+    assert GraspSet(**_valid_kwargs(), object_ids=[big, 0.0, -big]).object_ids[0] == 2**62
+
+
+@pytest.mark.parametrize("name", ["quaternions", "positions", "scores", "widths", "support"])
+def test_non_numeric_and_ragged_inputs_name_the_argument(name):
+    kwargs = _valid_kwargs()
+    width = {"quaternions": 4, "positions": 3}.get(name)
+    text = np.full((3, width) if width else 3, "1")
+    with pytest.raises(TypeError, match=f"{name}: expected"):
+        GraspSet(**{**kwargs, name: text})
+    ragged = [[1.0] * width, [1.0], [1.0] * width] if width else [[1.0], [], [2.0]]
+    with pytest.raises(ValueError, match=name):
+        GraspSet(**{**kwargs, name: ragged})
+
+
+def test_arrays_are_read_only_copies_everywhere():
+    """Fusion trusts a GraspSet's arrays; a caller writing into them afterwards (or into the
+    arrays it passed) must not change the set."""
+    src = {k: np.array(v) for k, v in _valid_kwargs().items()}
+    g = GraspSet(**src, widths=np.full(3, 0.05), object_ids=[1, 2, 3], support=[1, 1, 2])
+    src["positions"][0, 0] = 5.0
+    assert g.positions[0, 0] == 0.0
+    import pickle
+
+    derived = [g, g[:2], g[np.array([True, False, True])], g.transform(_pose(1)),
+               g.sorted_by_score(), GraspSet.concatenate([g, g]),
+               pickle.loads(pickle.dumps(g))]
+    for d in derived:
+        for name in ("quaternions", "positions", "scores", *gs_module._OPTIONAL):
+            a = getattr(d, name)
+            if a is None:
+                continue
+            assert not a.flags.writeable, name
+            with pytest.raises(ValueError, match="read-only"):
+                a[...] = 0
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(g)).support, [1, 1, 2])
+
+
+@pytest.mark.parametrize("R, match", [
+    (np.zeros((3, 3)), "orthonormal"),
+    (2 * np.eye(3), "orthonormal"),
+    (np.diag([1.0, -1.0, 1.0]), "reflection"),
+])
+def test_rotations_that_are_not_rotations_are_refused(R, match):
+    """Zero, 2I and reflection matrices used to come out as the identity (or some other
+    rotation) through Shepperd's method."""
+    arr = _grasps(2, seed=5).to_graspnet_array()
+    arr[1, 4:13] = R.ravel()
+    with pytest.raises(ValueError, match=f"array .*{match}"):
+        GraspSet.from_graspnet_array(arr)
+    with pytest.raises(ValueError, match=f"rotations: .*{match}"):
+        GraspSet.from_matrices(np.stack([np.eye(3), R]), np.zeros((2, 3)), [1.0, 1.0])
+
+
 # -- GraspNet interchange ---------------------------------------------------------------------
 
 
@@ -342,3 +435,31 @@ def test_file_errors_name_the_path(tmp_path):
     np.savez(tmp_path / "partial.npz", quaternions=g.quaternions, positions=g.positions)
     with pytest.raises(ValueError, match=r"path: .*scores"):
         GraspSet.load(tmp_path / "partial.npz")
+
+
+def test_half_turn_symmetry_one_definition_three_forms():
+    from scipy.spatial.transform import Rotation
+
+    from gamma.geometry.conventions import from_scipy
+    from gamma.grasps.symmetry import (
+        HALF_TURN_MATRIX,
+        grasp_angle,
+        grasp_rotation_angle,
+        half_turn,
+    )
+
+    rng = np.random.default_rng(3)
+    ra, rb = Rotation.random(50, rng), Rotation.random(50, rng)
+    qa, qb = from_scipy(ra), from_scipy(rb)
+    # oracle: scipy's angle to the nearer of b and b turned half about its x axis
+    flip = Rotation.from_rotvec([np.pi, 0, 0])
+    truth = np.minimum((ra.inv() * rb).magnitude(), (ra.inv() * rb * flip).magnitude())
+    np.testing.assert_allclose(grasp_angle(qa, qb), truth, atol=1e-7)
+    np.testing.assert_allclose(grasp_rotation_angle(ra.as_matrix(), rb.as_matrix()), truth,
+                               atol=1e-6)
+    np.testing.assert_allclose(grasp_angle(qa, qb, symmetric=False),
+                               (ra.inv() * rb).magnitude(), atol=1e-7)
+    # a grasp's twin is the same grasp, and the twin is R @ diag(1, -1, -1)
+    np.testing.assert_allclose(grasp_angle(qb, half_turn(qb)), 0.0, atol=1e-7)
+    np.testing.assert_allclose(Rotation.from_quat(half_turn(qb)[:, [1, 2, 3, 0]]).as_matrix(),
+                               rb.as_matrix() @ HALF_TURN_MATRIX, atol=1e-12)

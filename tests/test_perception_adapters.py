@@ -126,3 +126,64 @@ def test_replay_bad_folder(tmp_path):
     np.save(tmp_path / "camera_poses.npy", np.tile(np.eye(4), (2, 1, 1)))
     with pytest.raises(ValueError, match="frame"):
         ReplayDetector(tmp_path)
+
+
+@pytest.mark.parametrize("R, match", [
+    (np.zeros((3, 3)), "orthonormal"),
+    (2 * np.eye(3), "orthonormal"),
+    (np.diag([1.0, 1.0, -1.0]), "reflection"),
+])
+def test_graspnet_adapter_refuses_rows_that_are_not_rotations(R, match):
+    """Zero, 2I and reflection 'rotations' from the model used to become the identity."""
+    def model(points):
+        row = fake_graspnet(points)
+        row[0, 4:13] = R.ravel()
+        return row
+
+    with pytest.raises(ValueError, match=f"array .*{match}"):
+        GraspNetArrayDetector(model).detect(CLOUD, POSE)
+
+
+def test_adapters_refuse_non_rigid_camera_poses():
+    scaled, reflected = POSE.copy(), POSE.copy()
+    scaled[:3, :3] *= 2.0
+    reflected[:3, 0] *= -1.0
+    for det in (GraspNetArrayDetector(fake_graspnet),
+                PoseScoreDetector(lambda p: (np.eye(4)[None], np.array([0.5])))):
+        for bad, match in ((scaled, "orthonormal"), (reflected, "reflection")):
+            with pytest.raises(ValueError, match=f"camera_pose: .*{match}"):
+                det.detect(CLOUD, bad)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(top_k=-1), "top_k"), (dict(top_k=0), "top_k"), (dict(top_k=1.5), "top_k"),
+    (dict(top_k=True), "top_k"), (dict(min_points=-1), "min_points"),
+    (dict(min_points=2.5), "min_points"),
+])
+def test_adapters_refuse_bad_counts(kwargs, match):
+    """top_k=-1 used to slice off the last grasp silently."""
+    for cls in (GraspNetArrayDetector, PoseScoreDetector):
+        with pytest.raises(ValueError, match=match):
+            cls(fake_graspnet, **kwargs)
+
+
+def test_top_k_keeps_the_best():
+    def two(points):
+        rows = np.concatenate([fake_graspnet(points)] * 2)
+        rows[1, 0] = 0.9
+        return rows
+
+    g = GraspNetArrayDetector(two, top_k=1).detect(CLOUD, POSE)
+    assert g.scores.tolist() == [0.9]
+    assert len(GraspNetArrayDetector(two, top_k=None).detect(CLOUD, POSE)) == 2
+
+
+def test_replay_refuses_a_bad_pose_without_advancing(tmp_path):
+    arr = GraspSet.from_matrices(np.eye(3)[None], np.zeros((1, 3)), [0.5]).to_graspnet_array()
+    ReplayDetector.write(tmp_path, [arr, arr], [np.eye(4), np.eye(4)])
+    det = ReplayDetector(tmp_path)
+    with pytest.raises(ValueError, match="camera_pose"):
+        det.detect(None, 2 * np.eye(4))
+    assert det.cursor == 0
+    det.detect(None, np.eye(4))
+    assert det.cursor == 1

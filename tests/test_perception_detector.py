@@ -47,6 +47,28 @@ def test_is_a_grasp_detector():
     assert isinstance(AntipodalDetector(), GraspDetector)
 
 
+@pytest.mark.parametrize("scale, match", [
+    (np.diag([2.0, 2.0, 2.0, 1.0]), "orthonormal"),
+    (np.diag([1.0, 1.0, -1.0, 1.0]), "reflection"),
+    (np.diag([0.0, 0.0, 0.0, 1.0]), "orthonormal"),
+])
+def test_non_rigid_camera_poses_are_refused_before_anything_changes(scale, match):
+    """The detector used to accept any finite 4x4; the adapters and the pipeline refuse the
+    same pose through the one shared check_pose."""
+    det = AntipodalDetector()
+    det.detect(np.full((40, 3), np.nan), POSE)
+    info = det.last_info
+    with pytest.raises(ValueError, match=f"camera_pose: .*{match}"):
+        det.detect(np.zeros((100, 3)), POSE @ scale)
+    bad_row = POSE.copy()
+    bad_row[3, 0] = 0.5
+    with pytest.raises(ValueError, match="camera_pose: last row"):
+        det.detect(np.zeros((100, 3)), bad_row)
+    with pytest.raises(ValueError, match="scene_points"):
+        det.detect(np.zeros((100, 3)), POSE, scene_points=np.zeros((5, 2)))
+    assert det.last_info is info and info.n_nonfinite == 40
+
+
 def test_empty_tiny_and_nonfinite_clouds():
     det = AntipodalDetector()
     assert len(det.detect(np.zeros((0, 3)), POSE)) == 0
@@ -294,8 +316,8 @@ def test_scene_points_block_grasps():
 
 
 def test_nms_matches_brute_force_greedy():
+    from gamma.grasps.symmetry import grasp_rotation_angle
     from gamma.perception.detector import nms
-    from gamma.perception.quality import grasp_rotation_angle
 
     rng = np.random.default_rng(0)
     n = 60
@@ -309,7 +331,7 @@ def test_nms_matches_brute_force_greedy():
                grasp_rotation_angle(R[i], R[j]) >= np.radians(30) for j in kept):
             kept.append(i)
     for block in (4, 256):
-        got = nms(torch.as_tensor(p), torch.as_tensor(R), torch.as_tensor(g.scores), 0.01,
+        got = nms(torch.tensor(p), torch.as_tensor(R), torch.tensor(g.scores), 0.01,
                   np.radians(30), top_k=100, block=block).numpy()
         np.testing.assert_array_equal(got, kept)
     assert len(kept) < n   # something was suppressed

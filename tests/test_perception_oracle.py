@@ -15,7 +15,7 @@ POSE = np.eye(4)
 
 def _grasps(n, x0=0.0):
     """n top-down grasps along a line at x0 + i cm, width 4 cm, depth 2 cm."""
-    R = np.array([[0.0, 1, 0], [0, 0, 1], [-1, 0, 0]])   # approach -z, closing +x
+    R = np.array([[0.0, 1, 0], [0, 0, -1], [-1, 0, 0]])   # approach -z, closing +x, height -y
     pos = np.c_[x0 + 0.01 * np.arange(n), np.zeros(n), np.full(n, 0.05)]
     return GraspSet.from_matrices(np.tile(R, (n, 1, 1)), pos, np.linspace(0.5, 0.9, n),
                                   widths=np.full(n, 0.04), depths=np.full(n, 0.02))
@@ -88,3 +88,20 @@ def test_bad_input():
         OracleDetector(np.zeros((3, 17)))
     with pytest.raises(ValueError, match="camera_pose"):
         OracleDetector(_grasps(2)).detect(np.zeros((4, 3)), np.eye(3))
+
+
+@pytest.mark.parametrize("max_grasps", [-1, 0, 2.5])
+def test_max_grasps_must_be_a_positive_integer(max_grasps):
+    """max_grasps=-1 used to drop the last grasp silently ([: -1])."""
+    with pytest.raises(ValueError, match="max_grasps"):
+        OracleDetector(_grasps(3), max_grasps=max_grasps)
+    with pytest.raises(ValueError, match="min_visible_contacts"):
+        OracleDetector(_grasps(3), min_visible_contacts=3)
+
+
+def test_non_rigid_camera_pose_is_refused_before_the_noise_stream_moves():
+    det = OracleDetector(_grasps(3), CLEAN)
+    state = det.rng.bit_generator.state
+    with pytest.raises(ValueError, match=r"camera_pose: .*orthonormal"):
+        det.detect(_contact_cloud(_grasps(3)), 2 * np.eye(4))
+    assert det.rng.bit_generator.state == state

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from gamma.grasps import GraspSet, GripperModel
+from gamma.grasps.symmetry import grasp_rotation_angle
 from gamma.perception import shapes
-from gamma.perception.quality import MeshTruth, grasp_rotation_angle
+from gamma.perception.quality import MeshTruth
 
 
 def _topdown(closing_angle_deg, z=0.05, depth=0.02, width=0.06, x=0.0):

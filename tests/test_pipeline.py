@@ -132,3 +132,87 @@ def test_pipeline_with_the_built_in_detector_and_an_adapter():
             # the adapter's camera-frame approach (+z of each camera) comes out in the world
             # frame: it points from the cameras towards the sphere
             assert np.all(fused.approach @ (GOAL - cams[0][:3, 3]) > 0)
+
+
+def _pipeline_state(pipe):
+    maps = pipe.maps
+    return (maps.counts.tolist(), maps.frames.tolist(), pipe._steps.tolist(), pipe.total_steps,
+            pipe.goals.tolist(), maps.grasps(0, valid_only=False).positions.tolist())
+
+
+def test_a_rejected_step_changes_nothing_and_a_retry_fuses_once():
+    """A NaN gripper pose on a detector step used to raise only after the frame was fused
+    (support 3 -> 4), and the retry fused the same frame again."""
+    det = LineDetector()
+    pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(detect_every=1))
+    pipe.reset([0], [GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    depth = sphere_depth(cam)[None]
+    pipe.step(depth, K, cam[None], np.eye(4)[None])
+    before, calls = _pipeline_state(pipe), len(det.calls)
+    nan_pose = np.eye(4)
+    nan_pose[0, 3] = np.nan
+    scaled = np.diag([2.0, 2.0, 2.0, 1.0])
+    bad_cam = cam.copy()
+    bad_cam[:3, 0] *= -1  # a reflection
+    for args, match in (((depth, K, cam[None], nan_pose[None]), "gripper_poses: must be finite"),
+                        ((depth, K, cam[None], scaled[None]), "gripper_poses: .*orthonormal"),
+                        ((depth, K, bad_cam[None], np.eye(4)[None]), "camera_poses: .*reflection"),
+                        ((depth, np.zeros((3, 3)), cam[None], np.eye(4)[None]), "intrinsics"),
+                        ((depth, K, cam[None], np.eye(4)[None], scaled[None]), "base_poses")):
+        with pytest.raises(ValueError, match=match):
+            pipe.step(*args)
+        assert _pipeline_state(pipe) == before and len(det.calls) == calls
+    pipe.step(depth, K, cam[None], np.eye(4)[None])   # the retry fuses the frame once
+    assert pipe.maps.grasps(0).support.tolist() == [2, 2, 2]
+
+
+def test_state_frame_base_needs_base_poses_before_anything_runs():
+    from gamma.encoding.graspability_state import GraspStateConfig
+
+    det = LineDetector()
+    pipe = GraspabilityPipeline(det, config=PipelineConfig(state=GraspStateConfig(frame="base")))
+    pipe.reset([0], [GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    with pytest.raises(ValueError, match="base_poses: required"):
+        pipe.step(sphere_depth(cam)[None], K, cam[None], np.eye(4)[None])
+    assert det.calls == [] and pipe.maps.frames.tolist() == [0]
+
+
+class NoneDetector:
+    def detect(self, points, camera_pose, *, scene_points=None):
+        return None
+
+
+def test_a_detector_returning_none_is_named_and_nothing_is_fused():
+    """Used to fail deep inside with 'NoneType has no len()'."""
+    pipe = GraspabilityPipeline([LineDetector(), NoneDetector()], n_envs=2,
+                                config=PipelineConfig(detect_every=1))
+    pipe.reset([0, 1], [GOAL, GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    before = _pipeline_state(pipe)
+    with pytest.raises(TypeError, match=r"detector: detectors\[1\] \(NoneDetector\)\.detect "
+                                        r"returned NoneType"):
+        pipe.step(sphere_depth(cam)[None].repeat(2, 0), K, cam[None].repeat(2, 0),
+                  np.eye(4)[None].repeat(2, 0))
+    assert _pipeline_state(pipe) == before
+    with pytest.raises(TypeError, match="detector: entry 0"):
+        GraspabilityPipeline(object())
+
+
+@pytest.mark.parametrize("args, error, match", [
+    (([0.7], [GOAL]), TypeError, "env_ids: expected integer"),
+    (([0, 0], [GOAL, GOAL]), ValueError, "env_ids: repeated"),
+    (([3], [GOAL]), ValueError, "env_ids: indices must be in"),
+    (([0, 1], [GOAL]), ValueError, r"goals: expected shape \(2, 3\)"),
+    (([0], [[np.nan, 0, 0]]), ValueError, "goals: must be finite"),
+    (([0], [GOAL], [-1]), ValueError, "seeds"),
+    (([0], [GOAL], [0.5]), ValueError, "seeds"),
+])
+def test_reset_refuses_bad_input_and_changes_nothing(args, error, match):
+    pipe = GraspabilityPipeline(LineDetector(), n_envs=2)
+    pipe.reset([0, 1], [GOAL, GOAL + 0.1])
+    before = _pipeline_state(pipe)
+    with pytest.raises(error, match=match):
+        pipe.reset(*args)
+    assert _pipeline_state(pipe) == before

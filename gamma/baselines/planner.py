@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gamma.grasps.symmetry import HALF_TURN_MATRIX
 from gamma.sim.motion import (
     ArmKinematics,
     FreeTest,
@@ -61,7 +62,7 @@ from gamma.sim.robots.base import RobotSpec
 
 #: Half turn about the gripper's approach (x) axis, as a right-multiplied rotation matrix: a
 #: parallel-jaw grasp and this twin are the same grasp.
-HALF_TURN = np.diag([1.0, -1.0, -1.0])
+HALF_TURN = HALF_TURN_MATRIX
 
 
 @dataclass(frozen=True)

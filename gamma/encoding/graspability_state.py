@@ -34,6 +34,7 @@ import numpy as np
 
 from gamma.geometry.rot6d import matrix_to_rot6d
 from gamma.geometry.rotations import random_quaternions
+from gamma.geometry.transforms import check_pose
 from gamma.grasps import GraspSet
 
 N_FEATURES = 10
@@ -88,16 +89,19 @@ def grasp_features(grasps: GraspSet, frame_pose=None, score_feature: str = "fuse
 
     Args:
         grasps: N grasps, world frame.
-        frame_pose: (4, 4) ``T_world_frame`` of the frame to express them in, or None for world.
+        frame_pose: (4, 4) rigid ``T_world_frame`` (metres, checked by ``check_pose``) of the
+            frame to express them in, or None for world.
         score_feature: "fused" (as is) or "log1p".
 
     Returns:
         (N, 10) float32.
     """
+    if score_feature not in ("fused", "log1p"):
+        raise ValueError(f"score_feature: expected 'fused' or 'log1p', got {score_feature!r}")
     R = grasps.rotations
     p = grasps.positions
     if frame_pose is not None:
-        T = np.asarray(frame_pose, dtype=np.float64)
+        T = np.asarray(check_pose(frame_pose, "frame_pose"), dtype=np.float64)
         if T.shape != (4, 4):
             raise ValueError(f"frame_pose: expected shape (4, 4), got {T.shape}")
         Rf = T[:3, :3]

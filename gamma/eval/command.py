@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import time
@@ -35,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
+                        help="run the episodes as Ray tasks: on a local cluster of --workers "
+                             "CPUs (no ADDRESS) or on the running cluster at ADDRESS (needs "
+                             "pip install 'gamma-mm[cluster]')")
     parser.add_argument("--resume", action="store_true",
                         help="keep the records already in --out's records.jsonl made by this "
                              "same configuration and run only the missing episodes")
@@ -112,6 +117,8 @@ def _check_arguments(args) -> str | None:
         return f"--depth-size: expected two positive integers W H, got {args.depth_size}"
     if args.workers < 0:
         return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
+    if args.ray is not None and importlib.util.find_spec("ray") is None:
+        return "--ray: Ray is not installed (pip install 'gamma-mm[cluster]')"
     for robot in args.robots:
         for kind in args.sets:
             size = available_size(robot, kind)
@@ -204,20 +211,31 @@ def run(args: argparse.Namespace) -> int:
     sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, start=lo) for c in blocks}
     records: list[dict] = []
     t0 = time.perf_counter()
-    with path.open("a") as fh:
-        def append(rec: dict) -> None:
-            fh.write(json.dumps(rec, sort_keys=True) + "\n")
-            fh.flush()
+    if args.ray is not None:
+        from gamma.eval import cluster
 
-        for cfg, digest in zip(blocks, digests):
-            done = {r["episode"]: r for r in kept
-                    if r["config_digest"] == digest and lo <= r["episode"] < hi}
-            recs = evaluate(cfg, progress=not args.no_progress, skip=done, on_record=append)
-            recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
-            resumed = f" ({len(done)} resumed)" if done else ""
-            print(f"  {cfg.method:<10} {cfg.robot:<6} {cfg.kind:<13} {summary_line(recs)}"
-                  f"{resumed}", flush=True)
-            records.extend(recs)
+        res = cluster.connect(None if args.ray == "local" else args.ray,
+                              num_cpus=args.workers or None)
+        print(f"  Ray cluster: {res.get('CPU', 0):.0f} CPUs")
+    try:
+        with path.open("a") as fh:
+            def append(rec: dict) -> None:
+                fh.write(json.dumps(rec, sort_keys=True) + "\n")
+                fh.flush()
+
+            for cfg, digest in zip(blocks, digests):
+                done = {r["episode"]: r for r in kept
+                        if r["config_digest"] == digest and lo <= r["episode"] < hi}
+                recs = evaluate(cfg, progress=not args.no_progress, skip=done,
+                                on_record=append, ray=args.ray is not None)
+                recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
+                resumed = f" ({len(done)} resumed)" if done else ""
+                print(f"  {cfg.method:<10} {cfg.robot:<6} {cfg.kind:<13} "
+                      f"{summary_line(recs)}{resumed}", flush=True)
+                records.extend(recs)
+    finally:
+        if args.ray is not None:
+            cluster.shutdown()
     elapsed = time.perf_counter() - t0
     table = format_table(records, methods=args.methods)
     table += ("\n\nFailed episodes by cause (gamma.baselines.scripted.FAILURE_CAUSES):\n\n"

@@ -64,7 +64,7 @@ class EvalConfig:
     depth_size: tuple[int, int] = (64, 64)
     """Width and height of both cameras' depth images, pixels (the issue's 64x64). The
     built-in detector's precision falls on sparse clouds (about 5 mm between points from the
-    64x64 gripper camera; see the README): a larger gripper image tests it denser."""
+    64x64 gripper camera; see docs/perception.md): a larger gripper image tests it denser."""
 
     checkpoint: str | None = None
     """A learned method's ``policy.pt`` (gamma.rl); None: the one shipped for the method and
@@ -259,11 +259,12 @@ def _worker(args) -> dict:
 
 
 def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = (),
-             on_record: Callable[[dict], None] | None = None) -> list[dict]:
+             on_record: Callable[[dict], None] | None = None, ray: bool = False) -> list[dict]:
     """Run the episodes of the configured set; the new records in episode order.
 
-    Episodes run in ``config.workers`` processes (0: all cores) with a progress bar. Each
-    record carries ``config_digest`` (``config_digest(config)``).
+    Episodes run in ``config.workers`` processes (0: all cores), or as Ray tasks
+    (``ray=True``, gamma.eval.cluster), with a progress bar. Each record carries
+    ``config_digest`` (``config_digest(config)``).
 
     Args:
         config: the evaluation.
@@ -271,6 +272,8 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
         skip: episode indices not to run (already recorded under the same digest).
         on_record: called with each record as its episode ends (in completion order), e.g.
             to append it to a file at once.
+        ray: run the episodes on the Ray cluster of gamma.eval.cluster.connect (a local one
+            is started if none is connected).
     """
     if config.method not in METHODS:
         raise ValueError(f"method: expected one of {sorted(METHODS)}, got {config.method!r}")
@@ -298,7 +301,11 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
             on_record(rec)
         bar.update()
 
-    if workers == 1 or len(jobs) <= 1:
+    if ray:
+        from gamma.eval import cluster
+
+        cluster.run(_worker, jobs, done)
+    elif workers == 1 or len(jobs) <= 1:
         for job in jobs:
             done(_worker(job))
     elif jobs:

@@ -13,7 +13,7 @@ class FusionConfig:
     ``FusionConfig.paper()`` is Sec. IV-B with nothing added.
 
     The defaults were chosen with ``python benchmarks/fusion_quality.py`` on the synthetic
-    multi-view streams of ``gamma.fusion.synthetic`` (see the README for the figures).
+    multi-view streams of ``gamma.fusion.synthetic`` (figures in docs/fusion.md).
     """
 
     voxel_size: float = 0.03

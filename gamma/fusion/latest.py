@@ -13,7 +13,13 @@ import numpy as np
 
 from gamma.fusion.config import FusionConfig
 from gamma.fusion.distance import distance_to_grasps
-from gamma.fusion.fusion import FusionSummary
+from gamma.fusion.fusion import (
+    FusionSummary,
+    check_centers,
+    check_env_ids,
+    check_grasp_sequence,
+    check_gripper_poses,
+)
 from gamma.grasps import GraspSet
 
 
@@ -22,17 +28,18 @@ class LatestGrasps:
 
     Args:
         config: FusionConfig; only ``beta1``, ``beta2`` and ``symmetric`` (for D_gg) are used.
-        centers: (E, 3) world-frame p_goal (kept for the interface; not used).
+        centers: (E, 3) world-frame p_goal, metres (kept for the interface; not used).
     """
 
     def __init__(self, config: FusionConfig | None = None, centers=None):
         self.config = config if config is not None else FusionConfig()
-        c = np.asarray(centers, dtype=np.float64)
-        if c.ndim != 2 or c.shape[1] != 3:
-            raise ValueError(f"centers: expected shape (E, 3), got {c.shape}")
-        self._centers = c.copy()
-        self._latest = [GraspSet.empty() for _ in range(len(c))]
-        self._frames = np.zeros(len(c), dtype=np.int64)
+        if centers is None:
+            raise ValueError("centers: required, shape (E, 3)")
+        self._centers = check_centers(centers)
+        if len(self._centers) < 1:
+            raise ValueError("centers: need at least one map")
+        self._latest = [GraspSet.empty() for _ in range(len(self._centers))]
+        self._frames = np.zeros(len(self._centers), dtype=np.int64)
 
     @property
     def n_envs(self) -> int:
@@ -44,33 +51,55 @@ class LatestGrasps:
         return self._frames.copy()
 
     def update(self, grasps: Sequence[GraspSet | None]) -> None:
-        """Replace each environment's grasps by this frame's (None keeps the previous ones)."""
-        if len(grasps) != self.n_envs:
-            raise ValueError(f"grasps: expected {self.n_envs} entries, got {len(grasps)}")
+        """Replace each environment's grasps by this frame's (None keeps the previous ones).
+
+        Args:
+            grasps: E world-frame GraspSets or None.
+
+        Raises:
+            TypeError / ValueError naming ``grasps``; nothing is replaced then.
+        """
+        check_grasp_sequence(grasps, self.n_envs)
         for e, g in enumerate(grasps):
             if g is not None:
                 self._latest[e] = g
                 self._frames[e] += 1
 
     def grasps(self, env: int, *, valid_only: bool = True) -> GraspSet:
-        return self._latest[env]
+        """The latest predictions of environment ``env`` (all count as valid), world frame."""
+        return self._latest[int(check_env_ids([env], self.n_envs, "env")[0])]
 
     def summary(self) -> FusionSummary:
+        """(E,) number of latest predictions and their score sums (every one is valid)."""
         n = np.array([len(g) for g in self._latest], dtype=np.int64)
         s = np.array([g.scores.sum() for g in self._latest])
         return FusionSummary(n_valid=n, score_sum=s, n_fused=n, mean_score_sum=s.copy())
 
     def distance_to_grasps(self, gripper_q, gripper_p) -> np.ndarray:
-        """(E,) D_gg of Eq. (7) over each environment's latest predictions."""
+        """(E,) D_gg of Eq. (7) over each environment's latest predictions.
+
+        Args:
+            gripper_q: (E, 4) gripper orientations (w, x, y, z), world frame.
+            gripper_p: (E, 3) gripper grasp points, world frame, metres.
+        """
+        gq, gp = check_gripper_poses(gripper_q, gripper_p, self.n_envs)
         cfg = self.config
         return np.array([distance_to_grasps(g, q, p, beta1=cfg.beta1, beta2=cfg.beta2,
                                             symmetric=cfg.symmetric)
-                         for g, q, p in zip(self._latest, gripper_q, gripper_p)])
+                         for g, q, p in zip(self._latest, gq, gp)])
 
     def reset(self, env_ids=None, centers=None) -> None:
-        ids = np.arange(self.n_envs) if env_ids is None else np.asarray(env_ids, dtype=np.int64)
+        """Forget the predictions of environments ``env_ids`` ((K,) distinct integer indices,
+        None for all); ``centers`` (K, 3) world frame, metres, replaces their p_goal.
+
+        Raises:
+            TypeError / ValueError naming ``env_ids`` or ``centers``; nothing is reset then.
+        """
+        ids = np.arange(self.n_envs) if env_ids is None else check_env_ids(env_ids,
+                                                                            self.n_envs)
+        c = None if centers is None else check_centers(centers, len(ids))
         for e in ids:
             self._latest[e] = GraspSet.empty()
         self._frames[ids] = 0
-        if centers is not None:
-            self._centers[ids] = np.asarray(centers, dtype=np.float64)
+        if c is not None:
+            self._centers[ids] = c

@@ -7,10 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gamma.geometry.rotations import quat_angle, quat_multiply
 from gamma.grasps import GraspSet
-
-_FLIP = np.array([0.0, 1.0, 0.0, 0.0])
+from gamma.grasps.symmetry import grasp_angle
 
 
 def grasp_angles(a, b, symmetric: bool = True) -> np.ndarray:
@@ -25,12 +23,8 @@ def grasp_angles(a, b, symmetric: bool = True) -> np.ndarray:
     Returns:
         (N, M) angles in [0, pi].
     """
-    a = np.asarray(a, dtype=np.float64)[:, None]
-    b = np.asarray(b, dtype=np.float64)[None]
-    ang = quat_angle(a, b)
-    if symmetric:
-        ang = np.minimum(ang, quat_angle(a, quat_multiply(b, _FLIP)))
-    return ang
+    return grasp_angle(np.asarray(a, dtype=np.float64)[:, None],
+                       np.asarray(b, dtype=np.float64)[None], symmetric)
 
 
 def match_matrix(a: GraspSet, b: GraspSet, position_tol: float = 0.02,

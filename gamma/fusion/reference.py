@@ -11,6 +11,7 @@ import math
 
 from gamma.fusion.config import FusionConfig
 from gamma.grasps import GraspSet
+from gamma.grasps.grasp_set import MAX_SCORE
 
 
 def _closeness(a, b, symmetric):
@@ -67,7 +68,7 @@ class ReferenceGraspFusion:
         w = s / total if total > 0 else 0.5
         g.p = [(1 - w) * a + w * b for a, b in zip(g.p, p)]
         g.q = _slerp(g.q, q, w)
-        g.s = total
+        g.s = min(total, MAX_SCORE)  # the numba map's saturation
 
     def update(self, grasps: GraspSet) -> None:
         if len(grasps) == 0:

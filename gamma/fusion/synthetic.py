@@ -17,15 +17,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gamma.geometry.rotations import (
-    quat_angle,
     quat_apply,
     quat_from_axis_angle,
     quat_multiply,
     random_quaternions,
 )
 from gamma.grasps import GraspSet
-
-_FLIP = np.array([0.0, 1.0, 0.0, 0.0])  # 180 degrees about the approach (x) axis
+from gamma.grasps.symmetry import grasp_angle, half_turn
 
 
 @dataclass(frozen=True)
@@ -98,9 +96,7 @@ class GraspStream:
 def _family_orientations(n: int, min_angle: float, rng: np.random.Generator) -> np.ndarray:
     for _ in range(10_000):
         q = random_quaternions(n, rng)
-        a = quat_angle(q[:, None], q[None])
-        af = quat_angle(q[:, None], quat_multiply(q, _FLIP)[None])
-        sym = np.minimum(a, af)
+        sym = grasp_angle(q[:, None], q[None])
         np.fill_diagonal(sym, np.pi)
         if sym.min() >= min_angle:
             return q
@@ -160,7 +156,7 @@ def generate_stream(config: StreamConfig | None = None, seed: int = 0,
         observed[idx] = True
         q = _noisy_rotation(truth.quaternions[idx], math.radians(cfg.rotation_noise_deg), rng)
         flip = rng.random(len(idx)) < cfg.flip_prob
-        q[flip] = quat_multiply(q[flip], _FLIP)
+        q[flip] = half_turn(q[flip])
         p = truth.positions[idx] + rng.normal(scale=cfg.position_noise / math.sqrt(3),
                                               size=(len(idx), 3))
         n_out = int(rng.integers(cfg.outliers[0], cfg.outliers[1] + 1))

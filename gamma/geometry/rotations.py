@@ -28,25 +28,53 @@ def _check_last_dim(a: np.ndarray, size: int, name: str) -> None:
         raise ValueError(f"{name}: expected shape (..., {size}), got {a.shape}")
 
 
-def quat_normalize(q) -> np.ndarray:
-    """Scale quaternions to unit norm.
+def quat_norm(q) -> np.ndarray:
+    """Euclidean norms of quaternions, without overflow or underflow.
+
+    ``np.linalg.norm`` squares the components, so a norm above ~1.3e154 (float64; ~1.8e19 for
+    float32) overflows to inf and one below ~1e-154 loses its digits; such rows are recomputed
+    after scaling by their largest absolute component. Other rows are ``np.linalg.norm``'s,
+    bit for bit.
 
     Args:
-        q: (..., 4) quaternions (w, x, y, z), any non-zero norm.
+        q: (..., 4) quaternions (w, x, y, z), finite.
+
+    Returns:
+        (...) norms, same floating dtype (float64 for integer input).
+    """
+    q = _float_array(q, "q")
+    _check_last_dim(q, 4, "q")
+    with np.errstate(over="ignore", under="ignore"):
+        norm = np.asarray(np.linalg.norm(q, axis=-1))
+    redo = ~np.isfinite(norm) | (norm < np.sqrt(np.finfo(q.dtype).tiny))
+    if np.any(redo):
+        scale = np.max(np.abs(q[redo]), axis=-1)
+        safe = np.where(scale > 0, scale, 1.0).astype(q.dtype)
+        norm[redo] = scale * np.linalg.norm(q[redo] / safe[..., None], axis=-1)
+    return norm
+
+
+def quat_normalize(q, name: str = "q") -> np.ndarray:
+    """Scale quaternions to unit norm (overflow-free, see ``quat_norm``).
+
+    Args:
+        q: (..., 4) quaternions (w, x, y, z), any finite norm of at least 1e-12.
+        name: the caller's argument name, used in error messages.
 
     Returns:
         (..., 4) unit quaternions, same dtype.
 
     Raises:
-        ValueError: if a quaternion has (near) zero norm or is not finite.
+        ValueError: naming ``name``, if a quaternion has (near) zero norm or is not finite.
     """
-    q = _float_array(q, "q")
-    _check_last_dim(q, 4, "q")
+    q = _float_array(q, name)
+    _check_last_dim(q, 4, name)
     if not np.all(np.isfinite(q)):
-        raise ValueError("q: quaternions must be finite")
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+        raise ValueError(f"{name}: quaternions must be finite")
+    norm = quat_norm(q)[..., None]
     if np.any(norm < _EPS_NORM):
-        raise ValueError("q: zero-norm quaternion cannot be normalized")
+        raise ValueError(f"{name}: zero-norm quaternion cannot be normalized (norm < "
+                         f"{_EPS_NORM:g})")
     return q / norm
 
 

@@ -6,22 +6,71 @@ import numpy as np
 
 from gamma.geometry.rotations import _check_last_dim, _float_array, matrix_to_quat, quat_to_matrix
 
+#: Largest allowed entry of ``R^T R - I`` for a matrix to count as a rotation. Loose enough
+#: for float32 poses from simulators and networks, tight enough to refuse scaled, sheared or
+#: degenerate matrices (a 1.001x scale already fails).
+ORTHONORMAL_TOL = 1e-3
+
+
+def check_rotation(R, name: str = "rotation") -> np.ndarray:
+    """Validate (..., 3, 3) rotation matrices and return them as a float array.
+
+    A rotation is finite, orthonormal (``max |R^T R - I| <= ORTHONORMAL_TOL``) and proper
+    (determinant +1): zero, scaled (e.g. 2I) and reflection matrices are refused rather than
+    silently turned into some quaternion.
+
+    Args:
+        R: (..., 3, 3) matrices.
+        name: the caller's argument name, used in error messages.
+
+    Returns:
+        (..., 3, 3) float array (float32 stays float32).
+
+    Raises:
+        ValueError: naming ``name``, with the largest orthonormality error or the determinant.
+    """
+    R = _float_array(R, name)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise ValueError(f"{name}: expected shape (..., 3, 3), got {R.shape}")
+    if not np.all(np.isfinite(R)):
+        raise ValueError(f"{name}: must be finite")
+    if R.size == 0:
+        return R
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
+    if err > ORTHONORMAL_TOL:
+        raise ValueError(f"{name}: rotation block is not orthonormal (max |R^T R - I| "
+                         f"{err:.2e} > {ORTHONORMAL_TOL:g})")
+    # An orthonormal block can still be a reflection (det -1), which no quaternion represents.
+    det = np.linalg.det(R)
+    if np.any(det < 0):
+        raise ValueError(f"{name}: rotation block is a reflection (determinant "
+                         f"{det.min():.3g}, expected +1)")
+    return R
+
 
 def check_pose(pose, name: str = "pose") -> np.ndarray:
-    """Validate (..., 4, 4) homogeneous transforms and return them as a float array."""
+    """Validate (..., 4, 4) rigid transforms and return them as a float array.
+
+    The one rigid-pose check of the project: finite, the rotation block a proper rotation
+    (``check_rotation``), the last row ``[0, 0, 0, 1]`` (within 1e-6).
+
+    Args:
+        pose: (..., 4, 4) homogeneous transforms ``T_parent_child``, translation in metres.
+        name: the caller's argument name, used in error messages.
+
+    Returns:
+        (..., 4, 4) float array (float32 stays float32).
+
+    Raises:
+        ValueError: naming ``name`` and what is wrong.
+    """
     pose = _float_array(pose, name)
     if pose.ndim < 2 or pose.shape[-2:] != (4, 4):
         raise ValueError(f"{name}: expected shape (..., 4, 4), got {pose.shape}")
     if not np.all(np.isfinite(pose)):
         raise ValueError(f"{name}: must be finite")
-    R = pose[..., :3, :3]
-    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max() if R.size else 0.0
-    if err > 1e-3:
-        raise ValueError(f"{name}: rotation block is not orthonormal (max error {err:.2e})")
-    # An orthonormal block can still be a reflection (det -1), which no quaternion represents.
-    if R.size and np.any(np.linalg.det(R) < 0):
-        raise ValueError(f"{name}: rotation block is a reflection (determinant -1)")
-    if R.size and np.abs(pose[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max() > 1e-6:
+    check_rotation(pose[..., :3, :3], name)
+    if pose.size and np.abs(pose[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max() > 1e-6:
         raise ValueError(f"{name}: last row must be [0, 0, 0, 1]")
     return pose
 

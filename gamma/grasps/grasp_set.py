@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from gamma.geometry.conventions import graspnet_rotation_to_quat, quat_to_graspnet_rotation
-from gamma.geometry.rotations import matrix_to_quat, quat_multiply, quat_normalize, quat_to_matrix
-from gamma.geometry.transforms import check_pose
+from gamma.geometry.rotations import matrix_to_quat, quat_multiply, quat_norm, quat_to_matrix
+from gamma.geometry.transforms import check_pose, check_rotation
 
 #: Values written to GraspNet arrays for fields a GraspSet does not carry (GraspNet's usual
 #: gripper: 2 cm finger height, 2 cm approach depth; object id -1 = unknown).
@@ -28,34 +28,99 @@ GRASPNET_DEFAULT_DEPTH = 0.02
 GRASPNET_DEFAULT_OBJECT_ID = -1
 
 _OPTIONAL = ("widths", "heights", "depths", "object_ids", "support")
+_INTEGER = ("object_ids", "support")
+
+#: Largest score a GraspSet accepts. Detector scores are in [0, 1] (``GraspDetector``); fused
+#: scores are sums that grow by at most one detector score per merged prediction, so 1e6
+#: leaves room for a million merges while sums over a map, mean scores and the exp(-s) of D_gg
+#: (Eq. (7)) stay finite. The fusion map saturates its sums at this value and counts it
+#: (``UpdateStats.n_saturated``).
+MAX_SCORE = 1e6
+
+#: Quaternions with a smaller norm are refused: their direction is noise, not a rotation.
+MIN_QUATERNION_NORM = 1e-9
 
 
-def _as_rows(x, width: int, dtype) -> np.ndarray:
-    """A copy of ``x`` as an array; an empty input becomes (0, width)."""
-    a = np.array(x, dtype=dtype)
+def _asarray(x, name: str) -> np.ndarray:
+    """``np.asarray(x)``, with numpy's error for ragged nested sequences given a name."""
+    try:
+        return np.asarray(x)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{name}: expected a rectangular array, got a ragged or mixed "
+                         f"sequence ({err})") from None
+
+
+def _real_array(x, name: str) -> np.ndarray:
+    """A new float64 array of ``x``; refuses strings, dates, complex, bool and objects rather
+    than coercing them."""
+    a = _asarray(x, name)
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{name}: expected real numbers (float or int), got dtype {a.dtype}")
+    return np.array(a, dtype=np.float64)
+
+
+def _rows(x, width: int, name: str) -> np.ndarray:
+    """``_real_array`` of ``x``; an empty input becomes (0, width)."""
+    a = _real_array(x, name)
     return a.reshape(0, width) if a.size == 0 else a
+
+
+def _int_array(x, name: str) -> np.ndarray:
+    """A new int64 array of ``x``: integers in the int64 range, or floats holding such integers
+    (GraspNet arrays and files store ids as floats). NaN, inf, 1.5, 1e30 or 2**63 would
+    otherwise become INT64_MIN, truncate or wrap."""
+    a = _asarray(x, name)
+    kind = a.dtype.kind
+    if kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
+        raise ValueError(f"{name}: must be in the int64 range, max is {a.max()}")
+    if kind in "iu":
+        return a.astype(np.int64)
+    if kind != "f":
+        raise TypeError(f"{name}: expected integers in the int64 range (or floats holding "
+                        f"them), got dtype {a.dtype}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)) or np.any(a != np.rint(a)):
+        raise ValueError(f"{name}: must be finite integers")
+    if a.size and (a.min() < -(2.0**63) or a.max() >= 2.0**63):
+        raise ValueError(f"{name}: must be in the int64 range [-2**63, 2**63), got values in "
+                         f"[{a.min():g}, {a.max():g}]")
+    return a.astype(np.int64)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 @dataclass(frozen=True, eq=False)
 class GraspSet:
     """N grasps with orientation, position, score and optional per-grasp attributes.
 
+    Every array is a private read-only copy: a GraspSet cannot change after construction, so
+    the fusion map and other consumers can trust what they were given. Copy an array
+    (``g.positions.copy()``, or ``torch.tensor(g.positions)`` rather than ``torch.as_tensor``,
+    which cannot share read-only memory) to modify it and build a new set.
+
     Attributes:
         quaternions: (N, 4) float64 unit quaternions (w, x, y, z); columns of the rotation are
-            approach, closing and height axes. Normalized on construction.
+            approach, closing and height axes. Normalized on construction (overflow-free: any
+            finite norm of at least ``MIN_QUATERNION_NORM`` is accepted).
         positions: (N, 3) float64 grasp points, metres.
-        scores: (N,) float64 non-negative quality scores (detector scores are in [0, 1]; fused
-            scores are sums and grow with every merge).
+        scores: (N,) float64 quality scores in [0, ``MAX_SCORE``] (detector scores are in
+            [0, 1]; fused scores are sums and grow with every merge).
         widths: (N,) float64 gripper opening in metres, or None.
         heights: (N,) float64 finger height in metres (GraspNet field), or None.
         depths: (N,) float64 approach depth in metres (GraspNet field), or None.
-        object_ids: (N,) int64 object ids (GraspNet field), or None.
+        object_ids: (N,) int64 object ids (GraspNet field, may be negative), or None.
         support: (N,) int64 number of distinct fusion updates (frames) merged into each grasp,
             for fused grasps; None otherwise.
 
     Raises:
-        ValueError: on mismatched shapes, non-finite values, zero-norm quaternions or negative
-            scores, naming the offending argument.
+        ValueError: on mismatched or ragged shapes, non-finite values, (near) zero-norm
+            quaternions, scores outside [0, MAX_SCORE], negative widths/heights/depths/support
+            or integer fields that are not int64 integers, naming the offending argument.
+        TypeError: on arrays of strings, dates, complex numbers, bools or objects, naming the
+            argument.
     """
 
     quaternions: np.ndarray
@@ -68,55 +133,54 @@ class GraspSet:
     support: np.ndarray | None = None
 
     def __post_init__(self):
-        q = _as_rows(self.quaternions, 4, np.float64)
+        q = _rows(self.quaternions, 4, "quaternions")
         if q.ndim != 2 or q.shape[1] != 4:
             raise ValueError(f"quaternions: expected shape (N, 4), got {q.shape}")
         n = q.shape[0]
-        p = _as_rows(self.positions, 3, np.float64)
+        p = _rows(self.positions, 3, "positions")
         if p.shape != (n, 3):
             raise ValueError(f"positions: expected shape ({n}, 3), got {p.shape}")
-        s = np.array(self.scores, dtype=np.float64)
+        s = _real_array(self.scores, "scores")
         if s.shape != (n,):
             raise ValueError(f"scores: expected shape ({n},), got {s.shape}")
         for name, arr in (("quaternions", q), ("positions", p), ("scores", s)):
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name}: contains NaN or infinite values")
-        if np.any(np.linalg.norm(q, axis=1) < 1e-9):
-            raise ValueError("quaternions: contains zero-norm quaternions")
-        if np.any(s < 0):
-            raise ValueError(f"scores: must be non-negative, min is {s.min()}")
+        norm = quat_norm(q) if n else np.zeros(0)
+        if np.any(norm < MIN_QUATERNION_NORM):
+            raise ValueError(f"quaternions: contains zero-norm quaternions (norm < "
+                             f"{MIN_QUATERNION_NORM:g}), row {int(np.argmin(norm))}")
+        if n and s.min() < 0:
+            raise ValueError(f"scores: must be non-negative (in [0, {MAX_SCORE:g}]), min is "
+                             f"{s.min():g}")
+        if n and s.max() > MAX_SCORE:
+            raise ValueError(f"scores: must be at most MAX_SCORE = {MAX_SCORE:g} (detector "
+                             f"scores are in [0, 1]), max is {s.max():g}")
         if n:
             # Rows already unit to rounding are kept bit for bit: dividing again would move them
             # by an ulp on every derived set (indexing, transform, load), so a save/load round
             # trip would not be lossless.
-            norm = np.linalg.norm(q, axis=1, keepdims=True)
-            q = np.where(np.abs(norm - 1.0) <= 1e-12, q, quat_normalize(q))
-        object.__setattr__(self, "quaternions", q)
-        object.__setattr__(self, "positions", p)
-        object.__setattr__(self, "scores", s)
+            q = np.where(np.abs(norm - 1.0)[:, None] <= 1e-12, q, q / norm[:, None])
+        object.__setattr__(self, "quaternions", _frozen(q))
+        object.__setattr__(self, "positions", _frozen(p))
+        object.__setattr__(self, "scores", _frozen(s))
         for name in _OPTIONAL:
             value = getattr(self, name)
             if value is None:
                 continue
-            dtype = np.int64 if name in ("object_ids", "support") else np.float64
-            if dtype is np.int64:
-                a = np.asarray(value)
-                # Integer fields often arrive as floats (GraspNet arrays, files): NaN/inf would
-                # become INT64_MIN (or raise an unnamed error) and 1.5 would silently truncate.
-                if a.dtype.kind not in "iub":
-                    a = a.astype(np.float64)
-                    if not np.all(np.isfinite(a)) or np.any(a != np.rint(a)):
-                        raise ValueError(f"{name}: must be finite integers")
-                a = a.astype(np.int64)
-            else:
-                a = np.array(value, dtype=dtype)
+            a = _int_array(value, name) if name in _INTEGER else _real_array(value, name)
             if a.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},), got {a.shape}")
-            if dtype is np.float64 and not np.all(np.isfinite(a)):
+            if a.dtype == np.float64 and not np.all(np.isfinite(a)):
                 raise ValueError(f"{name}: contains NaN or infinite values")
             if np.any(a < 0) and name != "object_ids":
                 raise ValueError(f"{name}: must be non-negative")
-            object.__setattr__(self, name, a)
+            object.__setattr__(self, name, _frozen(a))
+
+    def __reduce__(self):
+        # Through the constructor, so that unpickled and copied sets are validated and
+        # read-only too (numpy unpickles arrays writable).
+        return (type(self), tuple(getattr(self, f.name) for f in fields(self)))
 
     # -- construction -------------------------------------------------------------------------
 
@@ -127,10 +191,22 @@ class GraspSet:
 
     @classmethod
     def from_matrices(cls, rotations, positions, scores, **optional) -> GraspSet:
-        """Build from (N, 3, 3) rotation matrices (columns approach, closing, height)."""
-        rotations = np.asarray(rotations, dtype=np.float64)
-        return cls(matrix_to_quat(rotations) if len(rotations) else np.zeros((0, 4)),
-                   positions, scores, **optional)
+        """Build from rotation matrices.
+
+        Args:
+            rotations: (N, 3, 3) proper rotations (columns approach, closing, height);
+                checked by ``check_rotation``, so zero, scaled or reflection matrices raise.
+            positions: (N, 3) grasp points, metres.
+            scores: (N,) scores in [0, MAX_SCORE].
+            **optional: the optional (N,) fields of ``GraspSet``.
+        """
+        rotations = _real_array(rotations, "rotations")
+        if rotations.size == 0:
+            return cls(np.zeros((0, 4)), positions, scores, **optional)
+        if rotations.ndim != 3:
+            raise ValueError(f"rotations: expected shape (N, 3, 3), got {rotations.shape}")
+        return cls(matrix_to_quat(check_rotation(rotations, "rotations")), positions, scores,
+                   **optional)
 
     @classmethod
     def concatenate(cls, sets) -> GraspSet:
@@ -162,17 +238,25 @@ class GraspSet:
 
         Returns:
             GraspSet with widths, heights, depths and object_ids filled.
+
+        Raises:
+            ValueError: naming ``array``, for a wrong shape, non-finite entries or rotation
+                entries that are not a proper rotation (zero, scaled, reflection; see
+                ``check_rotation``): such rows would otherwise become some arbitrary
+                orientation.
         """
-        a = np.asarray(array, dtype=np.float64)
-        if a.size == 0:
-            a = a.reshape(0, 17)
+        a = _rows(array, 17, "array")
         if a.ndim != 2 or a.shape[1] != 17:
             raise ValueError(f"array: expected GraspNet shape (N, 17), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("array: contains NaN or infinite values")
+        if len(a):
+            check_rotation(a[:, 4:13].reshape(-1, 3, 3), "array (columns 4:13, row-major R)")
         q = graspnet_rotation_to_quat(a[:, 4:13]) if len(a) else np.zeros((0, 4))
+        # Ids are stored as floats: round off float noise, then the constructor checks that
+        # they are integers in the int64 range.
         return cls(q, a[:, 13:16], a[:, 0], widths=a[:, 1], heights=a[:, 2], depths=a[:, 3],
-                   object_ids=np.rint(a[:, 16]).astype(np.int64))
+                   object_ids=np.rint(a[:, 16]))
 
     def to_graspnet_array(self) -> np.ndarray:
         """(N, 17) GraspNet ``GraspGroup`` array; missing fields take GRASPNET_DEFAULT_* values."""

@@ -20,6 +20,17 @@ from gamma.grasps.grasp_set import GraspSet
 from gamma.perception.protocol import clean_points
 
 
+def _check_counts(min_points, top_k) -> None:
+    """``min_points`` an integer >= 0, ``top_k`` None or an integer >= 1 (a negative top_k
+    would slice off the last grasps, 0 would return none)."""
+    if isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) \
+            or min_points < 0:
+        raise ValueError(f"min_points: expected an integer >= 0, got {min_points!r}")
+    if top_k is not None and (isinstance(top_k, bool) or not isinstance(top_k, (int, np.integer))
+                              or top_k < 1):
+        raise ValueError(f"top_k: expected None or an integer >= 1, got {top_k!r}")
+
+
 def _camera_points(points, camera_pose, min_points: int):
     """(camera-frame finite points or None if too few, pose, number of non-finite rows)."""
     pts, _, removed = clean_points(points, "points")
@@ -37,12 +48,16 @@ class GraspNetArrayDetector:
             camera frame, metres; ``array`` (M, 17) ``[score, width, height, depth, R (9),
             t (3), object_id]`` in the same frame.
         min_points: clouds with fewer finite points give an empty set without calling model.
-        top_k: keep the best this many (None: all).
+        top_k: keep the best this many (None: all; else an integer >= 1).
+
+    ``detect`` refuses a non-rigid ``camera_pose`` (``check_pose``) and model rows whose
+    rotation entries are not a proper rotation (``GraspSet.from_graspnet_array``).
     """
 
     def __init__(self, model: Callable, min_points: int = 30, top_k: int | None = None):
         if not callable(model):
             raise ValueError("model: expected a callable")
+        _check_counts(min_points, top_k)
         self.model, self.min_points, self.top_k = model, min_points, top_k
         self.n_nonfinite = 0   # non-finite rows dropped by the last call
 
@@ -113,7 +128,7 @@ class PoseScoreDetector:
             (N, 3) float32 in the camera frame (OpenCV), poses in the camera frame.
         convention: the poses' axis convention (``CONTACT_GRASPNET_POSES``, ...).
         min_points: clouds with fewer finite points give an empty set.
-        top_k: keep the best this many (None: all).
+        top_k: keep the best this many (None: all; else an integer >= 1).
     """
 
     def __init__(self, model: Callable, convention: PoseConvention = CONTACT_GRASPNET_POSES,
@@ -122,6 +137,7 @@ class PoseScoreDetector:
             raise ValueError("model: expected a callable")
         if not isinstance(convention, PoseConvention):
             raise ValueError("convention: expected a PoseConvention")
+        _check_counts(min_points, top_k)
         self.model, self.convention = model, convention
         self.min_points, self.top_k = min_points, top_k
         self.n_nonfinite = 0   # non-finite rows dropped by the last call
@@ -179,9 +195,13 @@ class ReplayDetector:
             if not self.loop or len(self) == 0:
                 return GraspSet.empty()
             self.cursor = 0
+        if camera_pose is not None:
+            camera_pose = check_pose(camera_pose, "camera_pose")
+            if camera_pose.shape != (4, 4):
+                raise ValueError(f"camera_pose: expected shape (4, 4), got {camera_pose.shape}")
         pose, grasps = self.frame(self.cursor)
         if camera_pose is not None and self.pose_tol is not None:
-            diff = np.abs(np.asarray(camera_pose, dtype=np.float64) - pose).max()
+            diff = np.abs(camera_pose - pose).max()
             if diff > self.pose_tol:
                 raise ValueError(f"camera_pose: differs from recorded frame {self.cursor} by "
                                  f"{diff:.3g} (> pose_tol {self.pose_tol})")

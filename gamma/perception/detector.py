@@ -42,8 +42,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from gamma.geometry.transforms import check_pose
 from gamma.grasps.grasp_set import GraspSet
 from gamma.grasps.gripper import GripperModel
+from gamma.grasps.symmetry import symmetric_trace
 from gamma.perception.candidates import (
     farthest_point_sampling,
     pair_frames,
@@ -339,15 +341,19 @@ class AntipodalDetector:
         Args:
             points: (N, 3) RoI points, world frame, metres. Non-finite rows are dropped and
                 counted in ``last_info.n_nonfinite``.
-            camera_pose: (4, 4) ``T_world_camera`` (OpenCV optical frame) of the view: its
-                position orients the normals, the whole pose projects points for the
-                occlusion check.
+            camera_pose: (4, 4) rigid ``T_world_camera`` (OpenCV optical frame, metres) of
+                the view, checked by ``check_pose``: its position orients the normals, the
+                whole pose projects points for the occlusion check.
             scene_points: (M, 3) other observed points, world frame: obstacles for the
                 collision check and part of the occlusion z-buffer.
 
         Returns:
             Up to ``config.top_k`` grasps, world frame, best first, with widths, heights
             (finger height) and depths; empty if fewer than ``config.min_points`` remain.
+
+        Raises:
+            ValueError naming ``points``, ``camera_pose`` or ``scene_points``; ``last_info``
+                is left as it was.
         """
         n = self.config.num_threads
         if n is None:
@@ -364,11 +370,14 @@ class AntipodalDetector:
         cfg, grip = self.config, self.gripper
         t_start = time.perf_counter()
         info = DetectionInfo()
-        self.last_info = info
+        # Every input is checked before last_info changes: a rejected call leaves no trace.
         pts, info.n_input, info.n_nonfinite = clean_points(points, "points")
-        pose = np.asarray(camera_pose, dtype=np.float64)
-        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"camera_pose: expected a finite (4, 4) pose, got {pose.shape}")
+        pose = np.asarray(check_pose(camera_pose, "camera_pose"), dtype=np.float64)
+        if pose.shape != (4, 4):
+            raise ValueError(f"camera_pose: expected shape (4, 4), got {pose.shape}")
+        scene_clean = None if scene_points is None else clean_points(scene_points,
+                                                                    "scene_points")[0]
+        self.last_info = info
         if pts.shape[0] < cfg.min_points:
             return GraspSet.empty()
         t0 = t_start
@@ -377,8 +386,8 @@ class AntipodalDetector:
         if P.shape[0] < cfg.min_points:
             return GraspSet.empty()
         obstacles, scene = P, None
-        if scene_points is not None:
-            scene, _, _ = clean_points(scene_points, "scene_points")
+        if scene_clean is not None:
+            scene = scene_clean
             lo, hi = pts.min(0) - cfg.scene_margin, pts.max(0) + cfg.scene_margin
             scene = scene[np.all((scene > lo) & (scene < hi), axis=1)]
             if len(scene):
@@ -917,11 +926,8 @@ def similar(p1: torch.Tensor, r1: torch.Tensor, p2: torch.Tensor, r2: torch.Tens
         p2, r2: (B, 3) positions and (B, 3, 3) rotations.
     """
     close = torch.cdist(p1, p2) < distance
-    # tr(Ri^T Rj) and tr(Ri^T Rj diag(1, -1, -1)): the second is the flipped twin of grasp j.
     dots = torch.einsum("aik,bik->kab", r1, r2)               # per column: (3, A, B)
-    tr = dots.sum(0)
-    tr_flip = dots[0] - dots[1] - dots[2]
-    return close & (torch.maximum(tr, tr_flip) > 1 + 2 * math.cos(angle))
+    return close & (symmetric_trace(dots[0], dots[1], dots[2]) > 1 + 2 * math.cos(angle))
 
 
 def nms(positions: torch.Tensor, rotations: torch.Tensor, scores: torch.Tensor,

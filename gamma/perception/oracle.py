@@ -79,6 +79,13 @@ class OracleDetector:
         if unknown:
             raise ValueError(f"noise: unknown OracleConfig fields {sorted(unknown)}")
         config = replace(config, **noise)
+        # A max_grasps below 1 would slice off the last grasps ([:-1]) or return none.
+        if isinstance(config.max_grasps, bool) or \
+                not isinstance(config.max_grasps, (int, np.integer)) or config.max_grasps < 1:
+            raise ValueError(f"max_grasps: expected an integer >= 1, got {config.max_grasps!r}")
+        if config.min_visible_contacts not in (0, 1, 2):
+            raise ValueError(f"min_visible_contacts: expected 0, 1 or 2, got "
+                             f"{config.min_visible_contacts!r}")
         for name in ("dropout",):
             if not 0 <= getattr(config, name) <= 1:
                 raise ValueError(f"{name}: must be in [0, 1], got {getattr(config, name)}")

@@ -40,8 +40,18 @@ def clean_points(points, name: str = "points") -> tuple[np.ndarray, int, int]:
         finite: (M, 3) float64 finite rows.
         n_input: N.
         n_removed: N - M rows that had a NaN or infinite coordinate.
+
+    Raises:
+        ValueError: for a ragged sequence or a shape other than (N, 3); TypeError: for
+            strings, complex numbers, bools or objects (not coerced); both name ``name``.
     """
-    a = np.asarray(points, dtype=np.float64)
+    try:
+        a = np.asarray(points)
+    except ValueError:
+        raise ValueError(f"{name}: expected shape (N, 3), got a ragged sequence") from None
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
+    a = a.astype(np.float64, copy=False)
     if a.size == 0:
         return np.zeros((0, 3)), 0, 0
     if a.ndim != 2 or a.shape[1] != 3:

@@ -48,26 +48,6 @@ class GraspTruth:
         return self.antipodal & self.collision_free
 
 
-def grasp_rotation_angle(R1, R2) -> np.ndarray:
-    """Angle between parallel-jaw grasp rotations, half-turn symmetric about the approach axis.
-
-    A parallel jaw closing along +y or -y is the same grasp: R and R @ diag(1, -1, -1) match.
-
-    Args:
-        R1: (..., 3, 3) rotations (columns approach, closing, height).
-        R2: (..., 3, 3) rotations, broadcastable against R1.
-
-    Returns:
-        (...) angles in radians, in [0, pi].
-    """
-    R1, R2 = np.asarray(R1, dtype=np.float64), np.asarray(R2, dtype=np.float64)
-    dots = np.sum(R1 * R2, axis=-2)                     # (..., 3) column dot products
-    tr = dots.sum(-1)
-    tr_flip = dots[..., 0] - dots[..., 1] - dots[..., 2]
-    cos = (np.maximum(tr, tr_flip) - 1) / 2
-    return np.arccos(np.clip(cos, -1.0, 1.0))
-
-
 class MeshTruth:
     """Dense surface samples of a mesh for ``check``.
 

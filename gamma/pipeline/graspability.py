@@ -15,10 +15,11 @@ import numpy as np
 
 from gamma.encoding.graspability_state import N_FEATURES, GraspStateConfig, GraspStateEncoder
 from gamma.fusion.config import FusionConfig
-from gamma.fusion.fusion import BatchedGraspFusion
+from gamma.fusion.fusion import BatchedGraspFusion, check_centers, check_env_ids
 from gamma.fusion.latest import LatestGrasps
 from gamma.geometry.camera import ROI_RADIUS, depth_to_world_points
 from gamma.geometry.rotations import matrix_to_quat
+from gamma.geometry.transforms import check_pose
 from gamma.grasps import GraspSet
 
 STAGES = ("backproject", "detect", "fuse", "encode")
@@ -81,13 +82,29 @@ class PipelineOutput:
 
 
 def _stack(x, n_envs: int, shape: tuple, name: str) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
+    """(E, *shape) float64 of ``x`` given per environment or once for all."""
+    try:
+        a = np.asarray(x)
+    except ValueError:
+        raise ValueError(f"{name}: expected shape ({n_envs}, {', '.join(map(str, shape))}) or "
+                         f"{shape}, got a ragged sequence") from None
+    if a.dtype.kind not in "fiu":
+        raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
+    a = a.astype(np.float64)
     if a.shape == shape:
         a = np.broadcast_to(a, (n_envs, *shape))
     if a.shape != (n_envs, *shape):
         raise ValueError(f"{name}: expected shape ({n_envs}, {', '.join(map(str, shape))})"
                          f" or {shape}, got {a.shape}")
     return a
+
+
+def _check_intrinsics(K: np.ndarray) -> None:
+    """(E, 3, 3) pinhole intrinsics: finite, positive focal lengths."""
+    if not np.all(np.isfinite(K)):
+        raise ValueError("intrinsics: must be finite")
+    if np.any(K[:, 0, 0] <= 0) or np.any(K[:, 1, 1] <= 0):
+        raise ValueError("intrinsics: focal lengths K[0, 0] and K[1, 1] must be positive")
 
 
 class GraspabilityPipeline:
@@ -105,14 +122,18 @@ class GraspabilityPipeline:
 
     def __init__(self, detector, n_envs: int = 1, config: PipelineConfig | None = None,
                  seed: int = 0):
-        if n_envs < 1:
-            raise ValueError(f"n_envs: must be >= 1, got {n_envs}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs: expected an integer >= 1, got {n_envs!r}")
         self.config = config if config is not None else PipelineConfig()
         self.n_envs = n_envs
         detectors = detector if isinstance(detector, (list, tuple)) else [detector] * n_envs
         if len(detectors) != n_envs:
             raise ValueError(f"detector: expected one detector or {n_envs}, got "
                              f"{len(detectors)}")
+        for k, d in enumerate(detectors):
+            if not callable(getattr(d, "detect", None)):
+                raise TypeError(f"detector: entry {k} ({type(d).__name__}) has no detect() "
+                                "method; expected a GraspDetector")
         self.detectors = list(detectors)
         centers = np.zeros((n_envs, 3))
         cls = BatchedGraspFusion if self.config.use_fusion else LatestGrasps
@@ -132,50 +153,96 @@ class GraspabilityPipeline:
         """Start new episodes.
 
         Args:
-            env_ids: (K,) environment indices.
-            goals: (K, 3) world-frame target positions p_goal, metres.
-            seeds: (K,) optional seeds of the episodes' state sampling (then an episode's
-                rows do not depend on the episodes before it).
+            env_ids: (K,) distinct integer environment indices in [0, E) (a scalar for one).
+            goals: (K, 3) world-frame target positions p_goal, metres ((3,) for one
+                environment).
+            seeds: (K,) optional non-negative integer seeds of the episodes' state sampling
+                (then an episode's rows do not depend on the episodes before it).
+
+        Raises:
+            TypeError / ValueError naming ``env_ids``, ``goals`` or ``seeds``; nothing is reset
+                then.
         """
-        ids = np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
-        g = np.asarray(goals, dtype=np.float64).reshape(len(ids), 3)
+        if not isinstance(env_ids, (list, tuple)) and np.ndim(env_ids) == 0:
+            env_ids = [env_ids]  # one environment given as a scalar
+        ids = check_env_ids(env_ids, self.n_envs)
+        if len(ids) == 1:
+            g = np.array(_stack(goals, 1, (3,), "goals"))
+        else:
+            g = check_centers(np.zeros((0, 3)) if np.size(goals) == 0 else goals, len(ids),
+                              "goals")
         if not np.all(np.isfinite(g)):
             raise ValueError("goals: must be finite")
-        if seeds is not None and len(np.atleast_1d(seeds)) != len(ids):
-            raise ValueError(f"seeds: expected {len(ids)} seeds, got {len(np.atleast_1d(seeds))}")
+        seed_list = None
+        if seeds is not None:
+            s = np.atleast_1d(np.asarray(seeds))
+            if s.shape != (len(ids),):
+                raise ValueError(f"seeds: expected {len(ids)} seeds, got shape {s.shape}")
+            if s.size and (s.dtype.kind not in "iu" or s.min() < 0):
+                raise ValueError(f"seeds: expected non-negative integers, got {s.tolist()}")
+            seed_list = [int(x) for x in s]
         self.maps.reset(ids, g)
         for k, (e, goal) in enumerate(zip(ids, g)):
-            seed = None if seeds is None else int(np.atleast_1d(seeds)[k])
+            seed = None if seed_list is None else seed_list[k]
             self.encoder.reset(int(e), goal, seed)
         self._goals[ids] = g
         self._steps[ids] = 0
+
+    def _check_step_inputs(self, depth, intrinsics, camera_poses, gripper_poses, base_poses):
+        """Every input of ``step``, validated before anything changes: (depth, K, cams, grips,
+        bases)."""
+        E = self.n_envs
+        if np.isnan(self._goals).any():
+            raise ValueError("reset: every environment needs a goal before step()")
+        try:
+            depth = np.asarray(depth)
+        except ValueError:
+            raise ValueError(f"depth: expected shape ({E}, H, W), got a ragged sequence"
+                             ) from None
+        if depth.ndim != 3 or depth.shape[0] != E:
+            raise ValueError(f"depth: expected shape ({E}, H, W), got {depth.shape}")
+        if depth.dtype.kind not in "fiu":
+            raise TypeError(f"depth: expected real numbers, got dtype {depth.dtype}")
+        K = _stack(intrinsics, E, (3, 3), "intrinsics")
+        _check_intrinsics(K)
+        cams = check_pose(_stack(camera_poses, E, (4, 4), "camera_poses"), "camera_poses")
+        grips = check_pose(_stack(gripper_poses, E, (4, 4), "gripper_poses"), "gripper_poses")
+        bases = None
+        if base_poses is not None:
+            bases = check_pose(_stack(base_poses, E, (4, 4), "base_poses"), "base_poses")
+        elif self.config.state.frame == "base":
+            raise ValueError('base_poses: required for PipelineConfig.state.frame == "base"')
+        return depth, K, cams, grips, bases
 
     def step(self, depth, intrinsics, camera_poses, gripper_poses, base_poses=None
              ) -> PipelineOutput:
         """Process one step of every environment.
 
+        Every input is validated, and every detector's output checked, before the maps, the
+        state sampler or the step counters change: a rejected call leaves the pipeline as it
+        was (detectors with internal state, e.g. a replay cursor, may have advanced).
+
         Args:
             depth: (E, H, W) gripper-camera z-depth images, metres (0 or non-finite: no return).
-            intrinsics: (E, 3, 3) or (3, 3) pinhole intrinsics of the gripper camera.
-            camera_poses: (E, 4, 4) ``T_world_camera`` of the gripper camera's OpenCV optical
-                frame.
-            gripper_poses: (E, 4, 4) ``T_world_gripper`` (GraspNet axes, origin at the grasp
-                point), for D_gg and the gripper-frame state.
-            base_poses: (E, 4, 4) ``T_world_base``, needed only for ``state.frame == "base"``.
+            intrinsics: (E, 3, 3) or (3, 3) pinhole intrinsics of the gripper camera, pixels.
+            camera_poses: (E, 4, 4) rigid ``T_world_camera`` of the gripper camera's OpenCV
+                optical frame, metres.
+            gripper_poses: (E, 4, 4) rigid ``T_world_gripper`` (GraspNet axes, origin at the
+                grasp point, metres), for D_gg and the gripper-frame state.
+            base_poses: (E, 4, 4) rigid ``T_world_base``, needed only for
+                ``state.frame == "base"``.
 
         Returns:
             PipelineOutput.
+
+        Raises:
+            ValueError / TypeError naming the argument (poses are checked by ``check_pose``:
+                finite, orthonormal, det +1, last row 0 0 0 1), or naming the detector whose
+                ``detect`` did not return a GraspSet.
         """
         E = self.n_envs
-        if np.isnan(self._goals).any():
-            raise ValueError("reset: every environment needs a goal before step()")
-        depth = np.asarray(depth)
-        if depth.ndim != 3 or depth.shape[0] != E:
-            raise ValueError(f"depth: expected shape ({E}, H, W), got {depth.shape}")
-        K = _stack(intrinsics, E, (3, 3), "intrinsics")
-        cams = _stack(camera_poses, E, (4, 4), "camera_poses")
-        grips = _stack(gripper_poses, E, (4, 4), "gripper_poses")
-        bases = None if base_poses is None else _stack(base_poses, E, (4, 4), "base_poses")
+        depth, K, cams, grips, bases = self._check_step_inputs(
+            depth, intrinsics, camera_poses, gripper_poses, base_poses)
         cfg = self.config
         seconds = dict.fromkeys(STAGES, 0.0)
         detect_now = self._steps % cfg.detect_every == 0
@@ -194,6 +261,11 @@ class GraspabilityPipeline:
             seconds["backproject"] += t1 - t0
             if len(roi) >= cfg.min_roi_points:
                 g = self.detectors[e].detect(roi, cams[e], scene_points=scene)
+                if not isinstance(g, GraspSet):
+                    raise TypeError(
+                        f"detector: detectors[{e}] ({type(self.detectors[e]).__name__}).detect "
+                        f"returned {type(g).__name__}, expected a GraspSet (world frame; "
+                        "GraspSet.empty() for no grasps)")
                 predictions[e] = g
                 n_pred[e] = len(g)
                 detected[e] = True

@@ -20,8 +20,8 @@ Training presets:
   2,048 samples per update as 16 x 128, from twice as many episodes), 4 epochs of 4
   minibatches (8 gradient steps per update instead of 4) stopped early beyond an approximate
   KL of 0.05, torch on one thread; the paper's other PPO values. These are choices for this
-  machine, not tuned by learning curves; the README's policy-learning section gives what a
-  run with them measured.
+  machine, not tuned by learning curves; docs/learning.md gives what a run with them
+  measured.
 """
 
 from __future__ import annotations

@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from gamma.geometry.rotations import quat_angle, quat_multiply, quat_normalize
+from gamma.geometry.rotations import quat_normalize
+from gamma.grasps.symmetry import grasp_angle
 
 #: GazeSR thresholds (paper Sec. VI): distance, m, and angle, degrees.
 GAZE_MAX_DISTANCE, GAZE_MAX_ANGLE_DEG = 0.15, 10.0
@@ -33,8 +34,6 @@ GRASP_MAX_DISTANCE, GRASP_MAX_ANGLE_DEG = 0.10, 10.0
 #: its start through the hold (2 cm of slip in the fingers allowed), m.
 LIFT_HEIGHT, LIFT_MIN_GAIN, LIFT_HOLD_S = 0.10, 0.08, 1.0
 
-#: Half turn about the approach (x) axis, (w, x, y, z).
-_FLIP_APPROACH = np.array([0.0, 1.0, 0.0, 0.0])
 
 
 def _arr(x, name: str, last: int | None = None, ndim: int | None = None) -> np.ndarray:
@@ -117,10 +116,7 @@ def grasp_errors(gripper_pos, gripper_quat, grasp_pos, grasp_quat,
         raise ValueError(f"gripper_pos, gripper_quat, grasp_pos, grasp_quat: inconsistent "
                          f"shapes {gp.shape}, {gq.shape}, {ap.shape}, {aq.shape}")
     dist = np.linalg.norm(ap - gp[:, None, :], axis=-1)
-    angle = quat_angle(gq[:, None, :], aq)
-    if symmetric:
-        angle = np.minimum(angle, quat_angle(gq[:, None, :], quat_multiply(aq, _FLIP_APPROACH)))
-    return dist, angle
+    return dist, grasp_angle(gq[:, None, :], aq, symmetric)
 
 
 def grasp_success(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=None,
