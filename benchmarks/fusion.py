@@ -6,7 +6,8 @@ same algorithm timed in the same run.
 
 Figures (targets on one core): grasp insertions/s into one map and into 256 batched maps
 (>= 1,000,000/s), valid() on a map of about 2,000 fused grasps (< 2 ms), the memory of that
-map (< 1 MB), and the speed-up over the plain baseline (>= 25x).
+map (< 1 MB), and the speed-up over the plain baseline (>= 25x); the memory of 256 batched maps
+of which one is busy, beside that map alone.
 """
 
 from __future__ import annotations
@@ -117,6 +118,17 @@ def main() -> int:
                                                         np.array([0.3, 0, 0])), 50)
     mem = fmap.memory_bytes()
 
+    # Memory follows each map's own content: 256 maps of which one receives 20,000 predictions
+    # (100 frames x 200), against that map alone.
+    crowd = make_frames(n_true=4000, n_frames=100, per_frame=200, seed=3)
+    one_busy = BatchedGraspFusion(cfg, np.zeros((E, 3)))
+    alone = GraspFusion(cfg, center=center)
+    for fr in crowd:
+        one_busy.update_arrays(np.zeros(len(fr), dtype=np.int64), fr.quaternions, fr.positions,
+                               fr.scores)
+        alone.update(fr)
+    n_crowd = sum(len(f) for f in crowd)
+
     rows = [
         ("insertions/s, one map", n_ins / t_single, ">= 1e6", n_ins / t_single >= 1e6),
         ("insertions/s, 256 batched maps", E * n_ins / t_batched, ">= 1e6",
@@ -131,6 +143,10 @@ def main() -> int:
         (f"memory KB, map of {len(fmap)} grasps", mem / 1024, "< 1024", mem < 2**20),
         (f"memory MB, 256 batched maps (~{int(maps.counts.mean())} grasps each)",
          maps.memory_bytes() / 2**20, "", None),
+        (f"memory MB, 256 maps, one fed {n_crowd} predictions", one_busy.memory_bytes() / 2**20,
+         "", None),
+        (f"memory MB, that map alone ({len(alone)} grasps)", alone.memory_bytes() / 2**20, "",
+         None),
     ]
     print(f"{'figure':<58} {'value':>12}  {'target':<8} ok")
     for name, value, target, ok in rows:

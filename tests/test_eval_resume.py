@@ -111,3 +111,14 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
                      n_episodes=1, workers=1)
     assert _episode(evaluate(cfg, progress=False)[0]) == _episode(recs[1])
     assert main(["eval", "--robots", "b1z1", "-n", "7:5", "--out", str(out / "bad")]) == 2
+
+
+def test_a_folder_in_place_of_the_records_file_is_refused_before_any_work(tmp_path, capsys):
+    from gamma.cli import main
+
+    out = tmp_path / "run"
+    (out / "records.jsonl").mkdir(parents=True)
+    for extra in ([], ["--resume"]):
+        assert main(["eval", *ARGS, "--out", str(out), *extra]) == 2
+        assert "is a folder" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir()) == ["records.jsonl"]
