@@ -1,7 +1,6 @@
 """The privileged scripted planner: its collision checks on hand-built scenes, whole episodes,
 and the render-episode command."""
 
-import importlib.util
 import math
 
 import numpy as np
@@ -17,9 +16,6 @@ from gamma.sim.robots import get_robot
 from gamma.sim.scenes.types import Episode, ObjectPart, SceneObject, StaticGeom
 from gamma.sim.tasks.grasps import analytic_grasps
 from gamma.sim.tasks.pick import PickSim
-
-needs_fetch = pytest.mark.skipif(importlib.util.find_spec("gymnasium_robotics") is None,
-                                 reason="gymnasium-robotics (Fetch assets) not installed")
 
 
 def _scene(robot: str, boxes, start=(1.0, 1.0, 0.0)) -> Episode:
@@ -79,7 +75,7 @@ def test_joint_path_check_rejects_a_sweep_through_an_obstacle():
     assert clear.status == "clear" and clear.plan.route == ()
 
 
-@pytest.mark.parametrize("robot", [pytest.param("fetch", marks=needs_fetch), "b1z1"])
+@pytest.mark.parametrize("robot", ["fetch", "b1z1"])
 def test_route_check_follows_the_drive_and_rejects_a_blocked_path(robot):
     """The rollout is the path the executor drives (same poses, step for step, in the
     kinematic simulator), for the differential (Fetch) and the holonomic (B1Z1) drive, turns
@@ -170,7 +166,6 @@ def test_failure_causes():
     assert failure_cause("no-plan", {}) == "no-plan"
 
 
-@needs_fetch
 def test_render_episode_command(tmp_path, capsys):
     out = tmp_path / "strip.png"
     assert main(["render-episode", "--robot", "fetch", "--policy", "random", "--max-steps", "4",
