@@ -1,5 +1,7 @@
 """Table I layout and its confidence intervals."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -52,12 +54,13 @@ def test_rates_and_table(tmp_path):
 @pytest.mark.parametrize("only_a,only_b", [(0, 0), (1, 0), (8, 3), (3, 8), (2, 2), (0, 12),
                                            (30, 12)])
 def test_mcnemar_exact_is_a_two_sided_binomial_test(only_a, only_b):
-    from scipy.stats import binomtest
-
     from gamma.eval.tables import mcnemar_exact
 
-    n = only_a + only_b
-    expected = 1.0 if n == 0 else binomtest(only_a, n, 0.5).pvalue
+    # the definition: twice the smaller tail of Binomial(n, 1/2) at the discordant split
+    # (the distribution is symmetric), capped at 1
+    n, k = only_a + only_b, min(only_a, only_b)
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n
+    expected = min(1.0, 2.0 * tail)
     assert mcnemar_exact(only_a, only_b) == pytest.approx(expected, rel=1e-12)
     with pytest.raises(ValueError, match="only_a"):
         mcnemar_exact(-1, 2)

@@ -8,23 +8,25 @@ A record is a dict (one JSON line per episode) with at least ``method``, ``robot
 from __future__ import annotations
 
 import json
-import math
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from scipy import stats
+
 METRICS = (("gaze_success", "GazeSR"), ("grasp_success", "GraspSR"), ("lift_success", "LiftSR"))
 CLUTTER_ORDER = ("non-cluttered", "cluttered")
 
 
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a success rate (well behaved at 0 and n successes).
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a success rate (well behaved at 0 and n successes), from
+    ``scipy.stats.binomtest(...).proportion_ci(method="wilson")``.
 
     Args:
         successes: number of successes.
         n: number of trials (> 0).
-        z: normal quantile (1.96 for 95%).
+        confidence: confidence level (0.95 for the tables' 95%).
 
     Returns:
         (low, high) in [0, 1].
@@ -33,12 +35,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
         raise ValueError(f"n: must be positive, got {n}")
     if not 0 <= successes <= n:
         raise ValueError(f"successes: must be in [0, {n}], got {successes}")
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact ends, no rounding
-    high = 1.0 if successes == n else min(1.0, centre + half)
+    ci = stats.binomtest(successes, n).proportion_ci(confidence, method="wilson")
+    low = 0.0 if successes == 0 else max(0.0, float(ci.low))  # exact ends, no rounding
+    high = 1.0 if successes == n else min(1.0, float(ci.high))
     return low, high
 
 
@@ -144,11 +143,9 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
     """
     if only_a < 0 or only_b < 0:
         raise ValueError(f"only_a, only_b: must be >= 0, got {only_a}, {only_b}")
-    n, k = only_a + only_b, min(only_a, only_b)
-    if n == 0:
+    if only_a + only_b == 0:
         return 1.0
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
-    return min(1.0, 2.0 * tail)
+    return float(stats.binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
 def paired_comparison(records: Iterable[dict], a: str, b: str,
