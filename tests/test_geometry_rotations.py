@@ -432,3 +432,19 @@ def test_random_quaternions_seeding_and_edge_cases():
     assert rot.random_quaternions(0).shape == (0, 4)
     with pytest.raises(ValueError, match="n"):
         rot.random_quaternions(-1)
+
+
+def test_rotation_log_against_scipy_including_half_turns():
+    from scipy.spatial.transform import Rotation
+
+    from gamma.geometry.rotations import rotation_log
+
+    rng = np.random.default_rng(11)
+    for r in Rotation.random(200, rng):
+        np.testing.assert_allclose(rotation_log(r.as_matrix()), r.as_rotvec(), atol=1e-7)
+    np.testing.assert_array_equal(rotation_log(np.eye(3)), np.zeros(3))
+    for axis in np.eye(3):  # angle pi: either axis is right
+        v = rotation_log(Rotation.from_rotvec(np.pi * axis).as_matrix())
+        assert np.isclose(np.linalg.norm(v), np.pi) and np.isclose(abs(v @ axis), np.pi)
+    with pytest.raises(ValueError, match="R"):
+        rotation_log(np.eye(4))

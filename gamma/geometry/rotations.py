@@ -279,6 +279,32 @@ def slerp(q0, q1, w) -> np.ndarray:
     return quat_normalize(c0 * q0 + c1 * q1)
 
 
+def rotation_log(R) -> np.ndarray:
+    """The rotation vector (axis * angle, rad) of a rotation matrix: the log map of SO(3).
+
+    Args:
+        R: (3, 3) rotation matrix.
+
+    Returns:
+        (3,) rotation vector, angle in [0, pi] (at pi either of the two axes).
+    """
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape != (3, 3):
+        raise ValueError(f"R: expected shape (3, 3), got {R.shape}")
+    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    angle = np.arccos(cos)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    s = np.linalg.norm(v)
+    if s < 1e-9:
+        if angle < 1e-6:
+            return np.zeros(3)
+        # angle ~ pi: the axis is the column of R + I with the largest norm
+        M = R + np.eye(3)
+        axis = M[:, np.argmax(np.linalg.norm(M, axis=0))]
+        return axis / np.linalg.norm(axis) * angle
+    return v / s * angle
+
+
 def random_quaternions(n: int, rng: np.random.Generator | int | None = None,
                        dtype=np.float64) -> np.ndarray:
     """Rotations drawn uniformly (Haar measure) on SO(3).

@@ -10,22 +10,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from gamma.geometry.rotations import rotation_log
+
 
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     """(3,) rotation vector (axis * angle, world frame, rad) taking R_current to R_target."""
-    R = R_target @ R_current.T
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = np.linalg.norm(v)
-    if s < 1e-9:
-        if angle < 1e-6:
-            return np.zeros(3)
-        # angle ~ pi: the axis is the column of R + I with the largest norm
-        M = R + np.eye(3)
-        axis = M[:, np.argmax(np.linalg.norm(M, axis=0))]
-        return axis / np.linalg.norm(axis) * angle
-    return v / s * angle
+    return rotation_log(R_target @ R_current.T)
 
 
 def dls_step(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,
