@@ -28,7 +28,15 @@ from gamma.grasps.grasp_set import GraspSet
 from gamma.grasps.gripper import GripperModel
 from gamma.perception.candidates import pair_frames
 from gamma.perception.collision import collision_free
-from gamma.perception.detector import AntipodalConfig, evaluate_groups, nms
+from gamma.perception.detector import (
+    AntipodalConfig,
+    CandidateConfig,
+    CollisionConfig,
+    ContactConfig,
+    ScoringConfig,
+    evaluate_groups,
+    nms,
+)
 from gamma.perception.normals import knn_indices
 from gamma.perception.quality import MeshTruth
 
@@ -207,11 +215,13 @@ def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> Gra
     # Candidate settings of the annotation's own, not the single-view detector's defaults
     # (exact normals: the best-aligned one near the extreme; the ground-truth test below
     # decides). Changing them changes every annotation: bump ANNOTATION_VERSION.
-    det_cfg = AntipodalConfig(depths=cfg.depths, corridor=cfg.corridor, friction_max=1.0,
-                              min_inner_points=3, contact_normal="aligned", extreme_tol=0.003,
-                              hidden_friction_max=0.4)
+    det_cfg = AntipodalConfig(
+        candidates=CandidateConfig(depths=cfg.depths),
+        contacts=ContactConfig(min_inner_points=3, contact_normal="aligned", extreme_tol=0.003),
+        scoring=ScoringConfig(friction_max=1.0, hidden_friction_max=0.4),
+        collision=CollisionConfig(corridor=cfg.corridor))
     pos, rot, dep, mid = pair_frames(P, N, seeds, min_distance=grip.min_width + 0.002,
-                                     max_distance=grip.max_width - 2 * det_cfg.clearance,
+                                     max_distance=grip.max_width - 2 * det_cfg.contacts.clearance,
                                      friction=cfg.friction, n_approaches=cfg.n_approaches,
                                      depths=cfg.depths)
     if pos.shape[0] == 0:

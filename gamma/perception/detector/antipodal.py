@@ -1,0 +1,242 @@
+"""``AntipodalDetector``: the stages of the package run in order on one RoI cloud.
+
+Clean and downsample (``surface``), normals (``surface``), seeds and candidates
+(``proposals``), opening, contacts and score (``contacts``, ``scoring``), single-view
+hidden-wall tests (``hidden_walls``); then, best first and a batch at a time, occlusion
+(``visibility``), collisions (``gamma.perception.collision``) and suppression
+(``suppression``) until ``top_k`` grasps remain.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from gamma.geometry.transforms import check_pose
+from gamma.grasps.grasp_set import GraspSet
+from gamma.grasps.gripper import GripperModel
+from gamma.perception.candidates import voxel_downsample
+from gamma.perception.collision import collision_free
+from gamma.perception.detector.config import AntipodalConfig
+from gamma.perception.detector.contacts import evaluate_groups
+from gamma.perception.detector.hidden_walls import unsupported_hidden_walls
+from gamma.perception.detector.proposals import propose, select_seeds
+from gamma.perception.detector.suppression import nms, similar
+from gamma.perception.detector.surface import (
+    grid_pitch,
+    needs_pitch,
+    normal_radius,
+    surface_normals,
+)
+from gamma.perception.detector.visibility import fingers_visible, occlusion_grid
+from gamma.perception.protocol import clean_points
+
+
+@dataclass
+class DetectionInfo:
+    """What the last ``detect`` call did (counts and seconds per stage)."""
+
+    n_input: int = 0
+    """Rows of ``points`` received."""
+    n_nonfinite: int = 0
+    """Rows dropped for NaN or infinite coordinates."""
+    n_points: int = 0
+    """Points after voxel downsampling."""
+    n_candidates: int = 0
+    """Candidate grasps scored."""
+    n_valid: int = 0
+    """Candidates whose opening, inner points and friction passed (before collisions)."""
+    seconds: dict = field(default_factory=dict)
+    """Wall time per stage, seconds."""
+    pixel_pitch: float = 0.0
+    """Pixel pitch of the depth image the cloud came from, radians (``grid_pitch``; 0: the
+    points are not on a pixel grid as seen from ``camera_pose``, or no setting needed it:
+    ``sparse_spacing`` and ``occlusion_pixels`` both off)."""
+    normal_radius: int = 0
+    """Radius of the normals' neighbourhood used, voxels (``sparse_spacing``)."""
+    mu: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(G,) friction coefficient each returned grasp needs, as estimated (best first)."""
+    hidden: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """(G,) contact walls of each returned grasp that were not observed (0 to 2)."""
+    pair: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """(G,) bool, returned grasps proposed by the pair mode (else single-view mode)."""
+
+
+#: The default settings (frozen: one instance serves every detector).
+DEFAULT_CONFIG = AntipodalConfig()
+
+
+class AntipodalDetector:
+    """Weights-free antipodal grasp detector (a ``GraspDetector``).
+
+    Args:
+        config: detector settings.
+        gripper: gripper dimensions (default ``GripperModel()``).
+    """
+
+    def __init__(self, config: AntipodalConfig = DEFAULT_CONFIG,
+                 gripper: GripperModel | None = None):
+        if not isinstance(config, AntipodalConfig):
+            raise ValueError(f"config: expected an AntipodalConfig, got {type(config).__name__}")
+        self.config = config
+        self.gripper = gripper or GripperModel()
+        depths = config.candidates.depths
+        if max(depths) > self.gripper.finger_depth:
+            raise ValueError(f"config.depths: must not exceed gripper.finger_depth "
+                             f"{self.gripper.finger_depth}, got {depths}")
+        self.dtype = getattr(torch, config.compute.dtype)
+        self.last_info = DetectionInfo()
+
+    def _tensor(self, a) -> torch.Tensor:
+        return torch.as_tensor(np.ascontiguousarray(a), dtype=self.dtype,
+                               device=self.config.compute.device)
+
+    def detect(self, points, camera_pose, *, scene_points=None) -> GraspSet:
+        """Detect grasps on a region-of-interest cloud (``GraspDetector.detect``).
+
+        Args:
+            points: (N, 3) RoI points, world frame, metres. Non-finite rows are dropped and
+                counted in ``last_info.n_nonfinite``.
+            camera_pose: (4, 4) rigid ``T_world_camera`` (OpenCV optical frame, metres) of
+                the view, checked by ``check_pose``: its position orients the normals, the
+                whole pose projects points for the occlusion check.
+            scene_points: (M, 3) other observed points, world frame: obstacles for the
+                collision check and part of the occlusion z-buffer.
+
+        Returns:
+            Up to ``config.suppression.top_k`` grasps, world frame, best first, with widths,
+            heights (finger height) and depths; empty if fewer than
+            ``config.surface.min_points`` remain.
+
+        Raises:
+            ValueError naming ``points``, ``camera_pose`` or ``scene_points``; ``last_info``
+                is left as it was.
+        """
+        n = self.config.compute.num_threads
+        if n is None:
+            return self._detect(points, camera_pose, scene_points)
+        previous = torch.get_num_threads()
+        torch.set_num_threads(n)
+        try:
+            return self._detect(points, camera_pose, scene_points)
+        finally:
+            torch.set_num_threads(previous)
+
+    def _detect(self, points, camera_pose, scene_points) -> GraspSet:
+        """``detect`` with torch threads set."""
+        cfg, grip = self.config, self.gripper
+        min_points = cfg.surface.min_points
+        t_start = time.perf_counter()
+        info = DetectionInfo()
+        # Every input is checked before last_info changes: a rejected call leaves no trace.
+        pts, info.n_input, info.n_nonfinite = clean_points(points, "points")
+        pose = np.asarray(check_pose(camera_pose, "camera_pose"), dtype=np.float64)
+        if pose.shape != (4, 4):
+            raise ValueError(f"camera_pose: expected shape (4, 4), got {pose.shape}")
+        scene_clean = None if scene_points is None else clean_points(scene_points,
+                                                                    "scene_points")[0]
+        self.last_info = info
+        if pts.shape[0] < min_points:
+            return GraspSet.empty()
+        t0 = t_start
+        P = voxel_downsample(self._tensor(pts), cfg.surface.voxel_size)
+        info.n_points = P.shape[0]
+        if P.shape[0] < min_points:
+            return GraspSet.empty()
+        obstacles, scene = P, None
+        if scene_clean is not None:
+            scene = scene_clean
+            margin = cfg.collision.scene_margin
+            lo, hi = pts.min(0) - margin, pts.max(0) + margin
+            scene = scene[np.all((scene > lo) & (scene < hi), axis=1)]
+            if len(scene):
+                # Scene points only stop the gripper: a coarser grid is enough (a plane still
+                # puts a point in every finger-sized box) and keeps the check cheap.
+                obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
+                                                           2 * cfg.surface.voxel_size)])
+        t1 = time.perf_counter()
+        pitch = grid_pitch(pts, pose) if needs_pitch(cfg) else 0.0
+        radius = normal_radius(pts, pose, pitch, cfg)
+        info.pixel_pitch, info.normal_radius = pitch, radius
+        camera = self._tensor(pose[:3, 3])
+        normals, normal_ok = surface_normals(P, radius, camera, cfg)
+        t2 = time.perf_counter()
+        groups = propose(P, normals, select_seeds(P, normal_ok, cfg), grip, cfg)
+        t3 = time.perf_counter()
+        if not groups:
+            return GraspSet.empty()
+        n_depths = len(cfg.candidates.depths)
+        results = [evaluate_groups(P, normals, *g, grip, cfg, normal_ok, n_depths=n_depths)
+                   for g in groups]
+        res = {k: torch.cat([r[k] for r in results]) for k in results[0]}
+        rot = torch.cat([g.rotations.reshape(-1, 3, 3) for g in groups])
+        dep = torch.cat([g.depths.reshape(-1) for g in groups])
+        info.n_candidates = rot.shape[0]
+        valid = res["valid"]
+        if cfg.visibility.occlusion_check:
+            valid = valid & ~unsupported_hidden_walls(P, normals, normal_ok, groups, res, rot,
+                                                      dep, valid, camera, grip, cfg)
+        info.n_valid = int(valid.sum())
+        t4 = time.perf_counter()
+        idx = self._select(res, rot, dep, valid, obstacles, pts, scene, pose, pitch)
+        t5 = time.perf_counter()
+        info.seconds = {"clean_downsample": t1 - t0, "normals": t2 - t1,
+                        "candidates": t3 - t2, "evaluate": t4 - t3, "collision_nms": t5 - t4}
+        if idx.numel() == 0:
+            return GraspSet.empty()
+        n = idx.numel()
+        n_single = groups[0].rotations.shape[0] * groups[0].rotations.shape[1] \
+            if cfg.candidates.single_view else 0
+        info.mu = res["mu"][idx].double().cpu().numpy()
+        info.hidden = res["hidden"][idx].cpu().numpy()
+        info.pair = idx.cpu().numpy() >= n_single
+        return GraspSet.from_matrices(
+            rot[idx].double().cpu().numpy(), res["positions"][idx].double().cpu().numpy(),
+            res["scores"][idx].double().cpu().numpy(),
+            widths=res["widths"][idx].double().cpu().numpy(),
+            heights=np.full(n, grip.finger_height), depths=dep[idx].double().cpu().numpy())
+
+    def _select(self, res, rot, dep, valid, obstacles, pts, scene, pose,
+                pitch: float) -> torch.Tensor:
+        """Indices of the returned grasps, best first: the valid candidates in score order,
+        a batch of 2 ``top_k`` at a time, through occlusion (single views), collisions and
+        NMS until ``top_k`` are kept. Collision and occlusion checks cost most per
+        candidate, so they run on the best candidates first."""
+        cfg, grip = self.config, self.gripper
+        sup = cfg.suppression
+        order = torch.nonzero(valid)[:, 0]
+        order = order[torch.argsort(res["scores"][order], descending=True, stable=True)]
+        grid = None
+        pool = torch.zeros(0, dtype=torch.int64, device=order.device)
+        keep = pool
+        angle = math.radians(sup.nms_angle_deg)
+        for start in range(0, order.numel(), 2 * sup.top_k):
+            idx = order[start:start + 2 * sup.top_k]
+            if keep.numel():
+                # Greedy NMS keeps what it kept from a prefix of the score order, so batch
+                # members next to a kept grasp are suppressed whatever their collisions.
+                near = similar(res["positions"][idx], rot[idx], res["positions"][keep],
+                               rot[keep], sup.nms_distance, angle).any(1)
+                idx = idx[~near]
+            if cfg.visibility.occlusion_check and idx.numel():
+                grid = grid or occlusion_grid(pts, scene, pose, pitch, cfg, self.dtype)
+                idx = idx[self._fingers_visible(grid, res["positions"][idx], rot[idx],
+                                                res["widths"][idx], dep[idx],
+                                                res["hidden"][idx] == 0)]
+            ok = collision_free(obstacles, res["positions"][idx], rot[idx], res["widths"][idx],
+                                dep[idx], grip, cfg.collision.corridor)
+            pool = torch.cat([keep, idx[ok]])
+            keep = pool[nms(res["positions"][pool], rot[pool], res["scores"][pool],
+                            sup.nms_distance, angle, sup.top_k)]
+            if keep.numel() >= sup.top_k:
+                break
+        return keep
+
+    def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
+        """(V,) bool: ``fingers_visible`` with this detector's gripper and settings."""
+        return fingers_visible(grid, positions, rotations, widths, depths, probe,
+                               self.gripper, self.config)

@@ -1,0 +1,99 @@
+"""The built-in detector against recorded outputs on fixed synthetic views, and its nested
+settings against their flat names."""
+
+import dataclasses
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from gamma.geometry.camera import roi_mask
+from gamma.perception import render, shapes
+from gamma.perception.detector import (
+    FULL_CLOUD,
+    AntipodalConfig,
+    AntipodalDetector,
+    CandidateConfig,
+    ScoringConfig,
+    SurfaceConfig,
+)
+from gamma.perception.detector.config import FIELD_GROUP, GROUPS
+
+#: Grasps and per-grasp diagnostics the detector returned on the views of ``_views``,
+#: keyed "<view>/<array>" (positions, rotations, scores, widths, depths, mu, hidden, pair).
+REFERENCE = Path(__file__).parent / "data" / "detector_reference.npz"
+
+
+def _single_view(mesh, elevation, azimuth, size=(200, 150)):
+    centre = np.array([0, 0, mesh.bounds[1, 2] / 2])
+    pose = render.orbit_poses(centre, 0.45, elevation, azimuth)[0]
+    pts = render.render_points(mesh, pose, width=size[0], height=size[1])
+    inside = roi_mask(pts, centre, 0.10)
+    return pts[inside], pts[~inside], pose
+
+
+def _full_cloud(mesh, n=6000, seed=0):
+    obj, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    g = np.arange(-0.1, 0.1, 0.004)
+    a, b = np.meshgrid(g, g)
+    table = np.c_[a.ravel(), b.ravel(), np.zeros(a.size)]
+    centre = np.array([0, 0, mesh.bounds[1, 2] / 2])
+    pts = np.r_[np.asarray(obj), table]
+    return pts[roi_mask(pts, centre, 0.10)]
+
+
+def _views():
+    """(name, detector, points, camera pose, scene points, tolerance): a sphere seen once at
+    the defaults (float32), a box seen once in float64 and a convex hull's full cloud."""
+    roi, rest, pose = _single_view(shapes.random_shape("sphere", 14), 55, 300)
+    # float32 outputs to a few of their ulps: another CPU's kernels may round differently.
+    yield "sphere_single", AntipodalDetector(), roi, pose, rest, 1e-6
+    roi, rest, pose = _single_view(shapes.random_shape("box", 12), 60, 200)
+    yield ("box_single_float64", AntipodalDetector(AntipodalConfig(dtype="float64")), roi, pose,
+           rest, 1e-9)
+    yield ("convex_full", AntipodalDetector(FULL_CLOUD), _full_cloud(shapes.random_shape(
+        "convex", 16)), render.look_at([0.3, 0.2, 0.35], [0, 0, 0.03]), None, 1e-6)
+
+
+def test_grasps_match_the_recorded_reference():
+    ref = np.load(REFERENCE)
+    for name, det, pts, pose, scene, tol in _views():
+        g = det.detect(pts, pose, scene_points=scene)
+        info = det.last_info
+        assert len(g) == len(ref[f"{name}/scores"]) > 0, name
+        for key, got in (("positions", g.positions), ("rotations", g.rotations),
+                         ("scores", g.scores), ("widths", g.widths), ("depths", g.depths),
+                         ("mu", info.mu)):
+            np.testing.assert_allclose(got, ref[f"{name}/{key}"], rtol=0, atol=tol,
+                                       err_msg=f"{name}/{key}")
+        np.testing.assert_array_equal(info.hidden, ref[f"{name}/hidden"], err_msg=name)
+        np.testing.assert_array_equal(info.pair, ref[f"{name}/pair"], err_msg=name)
+
+
+def test_flat_field_names_reach_the_nested_groups():
+    assert len(FIELD_GROUP) == sum(len(dataclasses.fields(c)) for c in GROUPS.values())
+    assert not set(FIELD_GROUP) & set(GROUPS)
+    cfg = AntipodalConfig()
+    for name, group in FIELD_GROUP.items():
+        assert getattr(cfg, name) == getattr(getattr(cfg, group), name), name
+    flat = AntipodalConfig(friction_max=0.3, depths=(0.02,), normal_orientation="centroid")
+    nested = AntipodalConfig(scoring=ScoringConfig(friction_max=0.3),
+                             candidates=CandidateConfig(depths=(0.02,)),
+                             surface=SurfaceConfig(normal_orientation="centroid"))
+    assert flat == nested and flat.friction_max == 0.3
+    # A flat name applies on top of the group given; replace() takes either.
+    assert AntipodalConfig(scoring=ScoringConfig(hidden_penalty=0.5),
+                           friction_max=0.3).scoring == ScoringConfig(0.3, 0.3, 0.5)
+    single = dataclasses.replace(FULL_CLOUD, pair=False)
+    assert not single.candidates.pair and single.surface == FULL_CLOUD.surface
+    assert pickle.loads(pickle.dumps(flat)) == flat and hash(flat) == hash(nested)
+    with pytest.raises(TypeError, match="frictoin_max"):
+        AntipodalConfig(frictoin_max=0.3)
+    with pytest.raises(ValueError, match="scoring: expected a ScoringConfig"):
+        AntipodalConfig(scoring=CandidateConfig())
+    with pytest.raises(AttributeError, match="no_such_field"):
+        _ = cfg.no_such_field
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.friction_max = 1.0
