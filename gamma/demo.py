@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     print("== 1. online grasp fusion on a synthetic multi-view stream ==")
-    fusion_demo.run(argparse.Namespace(out=args.out, seed=0, frames=30, seeds=20))
+    fusion_demo.fusion_demo(args.out, seed=0, frames=30, seeds=20)
     if args.skip_eval:
         return 0
     from gamma.rl.agent import default_checkpoint
@@ -50,9 +50,6 @@ def run(args: argparse.Namespace) -> int:
           f"{rows[-1]['wall_seconds'] / 60:.0f} min; GraspSR of the last {n} training "
           f"episodes {100 * sr:.1f}%; curves: {png}")
     print("\n== 3. end-to-end evaluation in the simulator ==")
-    parser = argparse.ArgumentParser()
-    eval_command.add_arguments(parser)
-    eval_args = parser.parse_args(["--out", str(args.out / "eval"), "-n", str(args.episodes),
-                                   "--workers", str(args.workers), "--robots", "fetch",
-                                   "--stochastic", "--methods", *DEMO_METHODS])
-    return eval_command.run(eval_args)
+    return eval_command.run_request(eval_command.EvalRequest(
+        methods=list(DEMO_METHODS), robots=["fetch"], episodes=(0, args.episodes),
+        workers=args.workers, out=args.out / "eval", stochastic=True))

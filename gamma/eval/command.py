@@ -7,7 +7,7 @@ import importlib.util
 import json
 import os
 import time
-from dataclasses import replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +101,30 @@ def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object
     return points, pipe.maps.grasps(0), pipe.goals[0]
 
 
+@dataclass
+class EvalRequest:
+    """What one ``gamma eval`` run evaluates (the command line's options, typed)."""
+
+    methods: list[str] = field(default_factory=lambda: list(DEFAULT_METHODS))
+    robots: list[str] = field(default_factory=lambda: ["fetch", "b1z1"])
+    sets: list[str] = field(default_factory=lambda: ["noncluttered", "cluttered"])
+    episodes: tuple[int, int] = (0, 10)
+    """Episode indices START .. STOP-1 of each set."""
+    detector: str = "oracle"
+    mode: str = "kinematic"
+    depth_size: tuple[int, int] = (64, 64)
+    workers: int = 0
+    seed: int = 0
+    out: Path = Path("out/eval")
+    no_progress: bool = False
+    stochastic: bool = False
+    checkpoint: list[str] = field(default_factory=list)
+    """``[METHOD=]PATH`` of learned methods' policy.pt files."""
+    ray: str | None = None
+    """None: local processes; "local": a local Ray cluster; else a cluster's address."""
+    resume: bool = False
+
+
 def _check_arguments(args) -> str | None:
     """The first problem with the command line, as one line; None when it is usable."""
     from gamma.eval.methods import METHODS
@@ -162,6 +186,14 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    request = EvalRequest(**vars(args))  # every option is a field: a new one must be added
+    request.out = Path(request.out)
+    return run_request(request)
+
+
+def run_request(args: EvalRequest) -> int:
+    """Run an evaluation: records, tables and figures in ``args.out``; prints the table.
+    Returns the exit code (2 with a one-line message for unusable arguments)."""
     from gamma.eval.figures import plot_fig5, plot_fig6
     from gamma.eval.runner import config_digest
     from gamma.rl.presets import METHODS as LEARNED
@@ -252,7 +284,7 @@ def run(args: argparse.Namespace) -> int:
               f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
               f"{len(records)} episodes in {elapsed / 60:.1f} min.")
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
-    meta = {"sets": sets, "args": {k: str(v) for k, v in vars(args).items()},
+    meta = {"sets": sets, "args": {k: str(v) for k, v in asdict(args).items()},
             "config": config_dict(shared), "config_digests": dict(zip(
                 (f"{c.method} {c.robot} {c.kind}" for c in blocks), digests)),
             "minutes": elapsed / 60}

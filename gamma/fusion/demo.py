@@ -90,18 +90,25 @@ def draw(stream, results: dict, path: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    stream_cfg = StreamConfig(n_frames=args.frames)
-    stream = generate_stream(stream_cfg, seed=args.seed)
+    return fusion_demo(args.out, seed=args.seed, frames=args.frames, seeds=args.seeds)
+
+
+def fusion_demo(out: Path, seed: int = 0, frames: int = 30, seeds: int = 20) -> int:
+    """Fuse the synthetic stream ``seed`` (``frames`` frames) with every preset, draw it to
+    ``out/fusion_demo.png``, and print precision and recall over streams ``seed`` ..
+    ``seed + seeds - 1``. Returns 0."""
+    stream_cfg = StreamConfig(n_frames=frames)
+    stream = generate_stream(stream_cfg, seed=seed)
     n_reports = sum(len(f) for f in stream.frames)
-    print(f"synthetic stream (seed {args.seed}): {len(stream.truth)} true grasps, "
+    print(f"synthetic stream (seed {seed}): {len(stream.truth)} true grasps, "
           f"{len(stream.frames)} frames, {n_reports} predictions "
           f"({sum(int(o.sum()) for o in stream.outlier)} outliers)")
     results = {}
     for name, config in PRESETS.items():
         results[name] = run_stream(config, stream)
-    path = draw(stream, results, args.out / "fusion_demo.png")
+    path = draw(stream, results, Path(out) / "fusion_demo.png")
 
-    seeds = range(args.seed, args.seed + args.seeds)
+    seeds = range(seed, seed + seeds)
     streams = [generate_stream(stream_cfg, seed=s) for s in seeds]
     print(f"\nmean over streams {seeds.start}..{seeds.stop - 1} (match: 2 cm, 22.5 deg)")
     print(f"{'preset':<8} {'valid':>6} {'fused':>6} {'precision':>9} {'recall':>7} "
