@@ -122,3 +122,13 @@ def test_a_folder_in_place_of_the_records_file_is_refused_before_any_work(tmp_pa
         assert main(["eval", *ARGS, "--out", str(out), *extra]) == 2
         assert "is a folder" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["records.jsonl"]
+
+
+def test_an_inline_episode_gives_the_same_record_and_feeds_its_hook():
+    calls = []
+    cfg = EvalConfig(method="spa-fused", robot="b1z1", kind="noncluttered", n_episodes=2,
+                     workers=1)
+    plain = evaluate(cfg, progress=False)
+    hooked = evaluate(cfg, progress=False, inline={1: lambda *a: calls.append(a)})
+    assert [_episode(r) for r in hooked] == [_episode(r) for r in plain]
+    assert len(calls) == hooked[1]["steps"]  # one call per pipeline step of episode 1 only

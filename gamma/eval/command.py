@@ -78,27 +78,39 @@ def checkpoints(args, learned) -> dict:
     return out
 
 
-def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object, np.ndarray]:
-    """Run one episode and return what Fig. 5 draws: (RoI points seen at the detector calls
-    (N, 3), the valid fused grasps at the end, p_goal)."""
-    from gamma.eval.runner import run_episode
-    from gamma.geometry.camera import depth_to_world_points
+class Fig5Snapshot:
+    """What Fig. 5 draws of one episode, gathered while it runs (an ``on_step`` hook of
+    gamma.eval.runner.run_episode): the RoI points seen at the detector calls, and at the
+    end the valid fused grasps and p_goal."""
 
-    clouds: list[np.ndarray] = []
-    last: dict = {}
+    def __init__(self):
+        self.clouds: list[np.ndarray] = []
+        self.pipeline = None
 
-    def on_step(pipeline, obs, out):
-        last["pipeline"] = pipeline
+    def __call__(self, pipeline, obs, out) -> None:
+        from gamma.geometry.camera import depth_to_world_points
+
+        self.pipeline = pipeline
         if out.detected[0]:
             pts, _ = depth_to_world_points(obs["gripper_depth"], obs["gripper_intrinsics"],
                                            obs["gripper_camera_pose"])
             goal = pipeline.goals[0]
-            clouds.append(pts[np.linalg.norm(pts - goal, axis=1) < pipeline.config.roi_radius])
+            self.clouds.append(pts[np.linalg.norm(pts - goal, axis=1)
+                                   < pipeline.config.roi_radius])
 
-    run_episode(config, index, on_step)
-    pipe = last["pipeline"]
-    points = np.concatenate(clouds) if clouds else np.zeros((0, 3))
-    return points, pipe.maps.grasps(0), pipe.goals[0]
+    def result(self) -> tuple[np.ndarray, object, np.ndarray]:
+        """(RoI points (N, 3), the valid fused grasps (GraspSet), p_goal (3,))."""
+        points = np.concatenate(self.clouds) if self.clouds else np.zeros((0, 3))
+        return points, self.pipeline.maps.grasps(0), self.pipeline.goals[0]
+
+
+def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object, np.ndarray]:
+    """Run one episode and return what Fig. 5 draws (Fig5Snapshot.result)."""
+    from gamma.eval.runner import run_episode
+
+    snap = Fig5Snapshot()
+    run_episode(config, index, snap)
+    return snap.result()
 
 
 @dataclass
@@ -243,6 +255,9 @@ def run_request(args: EvalRequest) -> int:
     sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, start=lo) for c in blocks}
     records: list[dict] = []
     t0 = time.perf_counter()
+    fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
+    fig_key = (fig_method, args.robots[0], args.sets[-1])
+    snap = Fig5Snapshot()
     if args.ray is not None:
         from gamma.eval import cluster
 
@@ -258,8 +273,10 @@ def run_request(args: EvalRequest) -> int:
             for cfg, digest in zip(blocks, digests):
                 done = {r["episode"]: r for r in kept
                         if r["config_digest"] == digest and lo <= r["episode"] < hi}
+                # Fig. 5's episode runs in this process, its snapshot gathered as it runs
+                inline = {lo: snap} if (cfg.method, cfg.robot, cfg.kind) == fig_key else {}
                 recs = evaluate(cfg, progress=not args.no_progress, skip=done,
-                                on_record=append, ray=args.ray is not None)
+                                on_record=append, ray=args.ray is not None, inline=inline)
                 recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
                 resumed = f" ({len(done)} resumed)" if done else ""
                 print(f"  {cfg.method:<10} {cfg.robot:<6} {cfg.kind:<13} "
@@ -290,10 +307,13 @@ def run_request(args: EvalRequest) -> int:
             "minutes": elapsed / 60}
     _write_atomic(args.out / "run.json", json.dumps(meta, indent=2))
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
-    fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
-    snap_cfg = replace(shared, method=fig_method, robot=args.robots[0], kind=args.sets[-1],
-                       start=lo, n_episodes=1, checkpoint=paths.get((fig_method, args.robots[0])))
-    points, grasps, goal = episode_snapshot(snap_cfg, lo)
+    if snap.pipeline is not None:
+        points, grasps, goal = snap.result()
+    else:  # its record was resumed: run it again for the figure
+        snap_cfg = replace(shared, method=fig_method, robot=args.robots[0],
+                           kind=args.sets[-1], start=lo, n_episodes=1,
+                           checkpoint=paths.get((fig_method, args.robots[0])))
+        points, grasps, goal = episode_snapshot(snap_cfg, lo)
     fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
                      title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode {lo}: "
                            f"{len(grasps)} valid fused grasps")

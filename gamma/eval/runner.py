@@ -232,6 +232,19 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
     return record
 
 
+def _run_inline(config: EvalConfig, index: int, on_step: Callable) -> dict:
+    """``run_episode`` in this process with torch on one thread, as in a worker (so that the
+    record is the same)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return run_episode(config, index, on_step)
+    finally:
+        torch.set_num_threads(threads)
+
+
 def config_digest(config: EvalConfig) -> str:
     """16 hex digits naming what an episode's record depends on: the configuration (without
     the episode count and the worker count, which select and schedule episodes but do not
@@ -259,7 +272,8 @@ def _worker(args) -> dict:
 
 
 def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = (),
-             on_record: Callable[[dict], None] | None = None, ray: bool = False) -> list[dict]:
+             on_record: Callable[[dict], None] | None = None, ray: bool = False,
+             inline: dict[int, Callable] | None = None) -> list[dict]:
     """Run the episodes of the configured set; the new records in episode order.
 
     Episodes run in ``config.workers`` processes (0: all cores), or as Ray tasks
@@ -274,6 +288,9 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
             to append it to a file at once.
         ray: run the episodes on the Ray cluster of gamma.eval.cluster.connect (a local one
             is started if none is connected).
+        inline: episode index -> ``on_step`` hook (see ``run_episode``): these episodes run
+            in this process with the hook, before the others (e.g. to gather a figure's data
+            without running the episode twice); their records are the same.
     """
     if config.method not in METHODS:
         raise ValueError(f"method: expected one of {sorted(METHODS)}, got {config.method!r}")
@@ -301,6 +318,11 @@ def evaluate(config: EvalConfig, progress: bool = True, skip: Iterable[int] = ()
             on_record(rec)
         bar.update()
 
+    inline = {i: hook for i, hook in (inline or {}).items() if i not in skip}
+    for i, hook in sorted(inline.items()):
+        if config.start <= i < stop:
+            done(_run_inline(config, i, hook))
+    jobs = [job for job in jobs if job[1] not in inline]
     if ray:
         from gamma.eval import cluster
 
