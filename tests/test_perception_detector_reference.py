@@ -7,9 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import trimesh
+from test_perception_detector import _full_cloud, _single_view  # the same views as there
 
-from gamma.geometry.camera import roi_mask
 from gamma.perception import render, shapes
 from gamma.perception.detector import (
     FULL_CLOUD,
@@ -24,24 +23,6 @@ from gamma.perception.detector.config import FIELD_GROUP, GROUPS
 #: Grasps and per-grasp diagnostics the detector returned on the views of ``_views``,
 #: keyed "<view>/<array>" (positions, rotations, scores, widths, depths, mu, hidden, pair).
 REFERENCE = Path(__file__).parent / "data" / "detector_reference.npz"
-
-
-def _single_view(mesh, elevation, azimuth, size=(200, 150)):
-    centre = np.array([0, 0, mesh.bounds[1, 2] / 2])
-    pose = render.orbit_poses(centre, 0.45, elevation, azimuth)[0]
-    pts = render.render_points(mesh, pose, width=size[0], height=size[1])
-    inside = roi_mask(pts, centre, 0.10)
-    return pts[inside], pts[~inside], pose
-
-
-def _full_cloud(mesh, n=6000, seed=0):
-    obj, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
-    g = np.arange(-0.1, 0.1, 0.004)
-    a, b = np.meshgrid(g, g)
-    table = np.c_[a.ravel(), b.ravel(), np.zeros(a.size)]
-    centre = np.array([0, 0, mesh.bounds[1, 2] / 2])
-    pts = np.r_[np.asarray(obj), table]
-    return pts[roi_mask(pts, centre, 0.10)]
 
 
 def _views():
