@@ -42,6 +42,22 @@ def test_dropout_rate():
     assert reported / (len(st.truth) * cfg.n_frames) == pytest.approx(0.7, abs=0.05)
 
 
+def test_single_report_streams_report_each_grasp_once_in_its_true_pose():
+    st = generate_stream(StreamConfig.single_report(), seed=2)
+    flips = 0
+    for frame, src in zip(st.frames, st.source):
+        true_src = src[src >= 0]
+        assert len(np.unique(true_src)) == len(true_src)  # no second report
+        assert 1 <= (src < 0).sum() <= 3  # the outliers stay
+        rep, true = frame[src >= 0], st.truth[true_src]
+        plain = np.diag(grasp_angles(rep.quaternions, true.quaternions, symmetric=False))
+        flips += int((plain > math.radians(90)).sum())  # a half-turn would be ~180 degrees
+    assert flips == 0
+    # the project's streams do both
+    st = generate_stream(seed=2)
+    assert any(len(np.unique(s[s >= 0])) < (s >= 0).sum() for s in st.source)
+
+
 def test_quality_measure_analytic_cases():
     st = generate_stream(seed=0)
     truth = st.truth

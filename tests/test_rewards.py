@@ -104,17 +104,21 @@ def test_graspability_cap_and_gg_weight():
         RewardConfig(graspability_cap=0.0)
 
 
-def test_approach_term_only_while_nothing_is_fused():
-    cfg = RewardConfig(approach_weight=2.0)
+@pytest.mark.parametrize(("gate", "expected"), [("no_grasps", [0.4, 0.0, 0.0]),
+                                               ("always", [0.4, 0.4, 0.0])])
+def test_approach_term_and_its_gate(gate, expected):
+    cfg = RewardConfig(approach_weight=2.0, approach_gate=gate)
     t = observe_to_grasp_reward(
         graspability=[0.0, 5.0, 0.0], graspability_prev=[0.0, 5.0, 0.0],
         dgg=[np.inf, 0.2, np.inf], dgg_prev=[np.inf, 0.3, np.inf], step=[5, 5, 5],
         ee_to_goal=[0.8, 0.8, 0.8], ee_to_goal_prev=[1.0, 1.0, 1.0],
         grasp_called=[False, False, True], contact_force=[0, 0, 0],
         grasp_success=[False, False, False], config=cfg)
-    # 0.2 m closer with nothing fused pays 0.4; with fused grasps r_gg takes over; a call
-    # (no motion) pays no approach
-    np.testing.assert_allclose(t.approach, [0.4, 0.0, 0.0])
+    # 0.2 m closer with nothing fused pays 0.4; with fused grasps only ungated; a call (no
+    # motion) pays no approach
+    np.testing.assert_allclose(t.approach, expected)
+    with pytest.raises(ValueError, match="approach_gate"):
+        RewardConfig(approach_gate="sometimes")
     with pytest.raises(ValueError, match="ee_to_goal_prev"):
         observe_to_grasp_reward(graspability=[0.0], graspability_prev=[0.0], dgg=[np.inf],
                                 dgg_prev=[np.inf], step=[0], ee_to_goal=[1.0],

@@ -100,12 +100,13 @@ def test_truncation_gives_final_observation_and_time_out():
         env.close()
 
 
-def _tiny(out, steps=64):
+def _tiny(out, steps=64, arm_control="joint"):
     from gamma.rl.train import TrainConfig
 
     preset = TrainPreset(ppo=PPOConfig(rollouts=8), policy=PolicyConfig(
         pointnet=(8, 8, 8), state_features=8, trunk=(16,)), num_envs=2, num_workers=0,
-        n_grasps=4, use_depth=False, checkpoint_every=1)
+        n_grasps=4, use_depth=False, checkpoint_every=1, arm_control=arm_control,
+        nearest_grasp_state=arm_control == "ee")
     return TrainConfig(method="gamma", robot="fetch", steps=steps, preset=preset, seed=5,
                        out=str(out))
 
@@ -142,7 +143,8 @@ def test_ppo_updates_change_parameters_and_resume_exactly(tmp_path):
     assert len(lines) == 3
 
 
-def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path):
+@pytest.mark.parametrize("arm_control", ["joint", "ee"])
+def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path, arm_control):
     from gamma.pipeline import GraspabilityPipeline
     from gamma.rl.agent import LearnedPolicy
     from gamma.rl.train import POLICY, train
@@ -150,14 +152,16 @@ def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path):
     from gamma.sim.robots import get_robot
     from gamma.sim.tasks.pick import PickSim
 
-    train(_tiny(tmp_path), progress=False, max_updates=1)
+    train(_tiny(tmp_path, arm_control=arm_control), progress=False, max_updates=1)
     sim = PickSim(get_robot("fetch"))
     obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
     pipe = GraspabilityPipeline(_NoGrasps(), 1)
     pipe.reset([0], [sim.goal()])
     policy = LearnedPolicy(tmp_path / POLICY, pipe)
     a1 = policy.act(obs)
+    # PickSim's joint action either way (a twist policy's twist converted by its controller)
     assert a1.shape == (sim.action_dim,) and np.all(np.abs(a1) <= 1.0)
+    assert (policy.controller is not None) == (arm_control == "ee")
     np.testing.assert_array_equal(a1, policy.act(obs))  # deterministic
     with pytest.raises(FileNotFoundError):
         LearnedPolicy(tmp_path / "missing.pt", pipe)
@@ -185,3 +189,76 @@ def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys):
     assert cli.main(["eval", "--methods", "gamma", "--robots", "b1z1", "-n", "1",
                      "--out", str(out)]) == 2  # no B1Z1 checkpoint ships
     assert "no shipped checkpoint" in capsys.readouterr().out
+
+
+def test_nearest_grasp_takes_the_closer_twin_and_the_goal_without_grasps():
+    from scipy.spatial.transform import Rotation
+
+    from gamma.geometry.rot6d import matrix_to_rot6d, rot6d_to_matrix
+    from gamma.rl.env import nearest_grasp
+
+    def row(p, R, score=1.0):
+        return np.concatenate([p, matrix_to_rot6d(R), [score]])
+
+    # a grasp 3 cm ahead turned 170 degrees about the approach axis is 10 degrees from the
+    # gripper's pose through its twin; another 20 cm away at identity is farther by Eq. (7)'s
+    # weights (0.3 * 0.2 = 0.06 against 0.3 * 0.03 + 0.2 * 0.175 = 0.044)
+    turned = Rotation.from_rotvec([np.radians(170), 0, 0]).as_matrix()
+    rows = np.stack([row([0.20, 0, 0], np.eye(3)), row([0.03, 0, 0], turned)])
+    out = nearest_grasp(rows, reachability=False)
+    np.testing.assert_allclose(out[:3], [0.03, 0, 0])
+    R = rot6d_to_matrix(out[3:9])
+    np.testing.assert_allclose(np.degrees(Rotation.from_matrix(R).magnitude()), 10.0, atol=1e-6)
+    np.testing.assert_allclose(out[9:], [0.03, np.radians(10)], atol=1e-9)
+    # order of the rows does not matter
+    np.testing.assert_allclose(nearest_grasp(rows[::-1], False), out)
+    # reachability rows: p_goal, identity rotation, angle 0
+    reach = np.stack([row([0.4, 0.1, 0], turned), row([0.4, 0.1, 0], np.eye(3))])
+    out = nearest_grasp(reach, reachability=True)
+    np.testing.assert_allclose(out, np.concatenate([[0.4, 0.1, 0], matrix_to_rot6d(np.eye(3)),
+                                                    [np.hypot(0.4, 0.1), 0.0]]))
+
+
+def test_state_with_the_nearest_grasp_has_its_size():
+    env = _env(nearest_grasp_state=True, arm_control="ee")
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs["state"].shape == (2, state_size("fetch", True))
+        assert state_size("fetch", True) == state_size("fetch") + 11
+        # no grasps at the start: the nearest "grasp" is p_goal in the gripper frame
+        torch.testing.assert_close(obs["state"][:, -11:-8], obs["state"][:, 10:13])
+    finally:
+        env.close()
+
+
+def test_pooled_rate_pools_episodes_and_the_run_figures_are_written(tmp_path):
+    from gamma.rl.curves import plot_runs, plot_training, pooled_rate
+
+    rows = [{"env_steps": 100 * (i + 1), "episodes": n, "grasp_sr": sr, "return": 1.0,
+             "episode_length": 10.0, "term/r_gg": 0.0, "term/total": 0.0}
+            for i, (n, sr) in enumerate([(1, 1.0), (3, 0.0), (0, None), (4, 0.5)])]
+    # window 3 around row 1: rows 0-2, 1 success of 4 episodes (not the mean of the rates)
+    rate = pooled_rate(rows, window=3)
+    assert rate[1] == pytest.approx(25.0)
+    assert rate[3] == pytest.approx(100 * 2 / 4)  # rows 2-3 (the window's end)
+    assert plot_runs({"a": rows, "b": rows[:2]}, tmp_path / "runs.png").stat().st_size > 1000
+    assert plot_training(rows, tmp_path / "one.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="no rows"):
+        plot_runs({"empty": []}, tmp_path / "x.png")
+
+
+def test_a_checkpoint_from_before_the_arm_and_state_options_resumes(tmp_path):
+    from gamma.rl.train import CHECKPOINT, train
+
+    cfg = _tiny(tmp_path)
+    train(cfg, progress=False, max_updates=1)
+    path = tmp_path / CHECKPOINT
+    ckpt = torch.load(path, weights_only=False)
+    for key in ("arm_control", "nearest_grasp_state"):
+        del ckpt["config"]["train"]["preset"][key]
+    torch.save(ckpt, path)
+    train(cfg, resume=True, progress=False, max_updates=2)  # joint actions, no nearest grasp
+    assert torch.load(path, weights_only=False)["updates"] == 2
+    # the same checkpoint does not resume a run with twist actions
+    with pytest.raises(ValueError, match="another configuration"):
+        train(_tiny(tmp_path, arm_control="ee"), resume=True, progress=False, max_updates=3)

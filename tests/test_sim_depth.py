@@ -91,3 +91,21 @@ def test_camera_pose_matches_mujoco_convention():
     np.testing.assert_allclose(cam.pose(data), T_gl @ OPENGL_TO_OPENCV)
     with pytest.raises(ValueError, match="backend"):
         DepthConfig(backend="egl")
+
+
+def test_without_the_head_camera_its_image_is_zeros_and_the_gripper_image_unchanged():
+    from dataclasses import replace
+
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickConfig, PickSim
+
+    robot, episode = get_robot("fetch"), eval_episode("fetch", "noncluttered", 0)
+    both, grip = PickSim(robot), PickSim(robot, replace(PickConfig(), head_camera=False))
+    (a, _), (b, _) = both.reset(episode), grip.reset(episode)
+    action = np.zeros(both.action_dim)
+    action[0], action[3] = 0.5, 0.5
+    for _ in range(3):
+        np.testing.assert_array_equal(a["gripper_depth"], b["gripper_depth"])
+        assert a["head_depth"].max() > 0 and not b["head_depth"].any()
+        a, b = both.step(action)[0], grip.step(action)[0]

@@ -22,6 +22,7 @@ import numpy as np
 from gamma.fusion import kernels
 from gamma.fusion.config import FusionConfig
 from gamma.fusion.pool import BlockPool, block_rows
+from gamma.geometry.arrays import real_array
 from gamma.geometry.rotations import quat_normalize
 from gamma.grasps import GraspSet
 from gamma.grasps.grasp_set import MAX_SCORE
@@ -138,19 +139,7 @@ def check_env_ids(env_ids, n_envs: int, name: str = "env_ids", *, unique: bool =
 def check_centers(centers, n_envs: int | None = None, name: str = "centers") -> np.ndarray:
     """Validate grid centres: (n_envs, 3) (any E if None) finite reals, world frame, metres;
     returns a float64 copy. Raises ValueError / TypeError naming ``name``."""
-    want = f"({n_envs}, 3)" if n_envs is not None else "(E, 3)"
-    try:
-        c = np.asarray(centers)
-    except ValueError:
-        raise ValueError(f"{name}: expected shape {want}, got a ragged sequence") from None
-    if c.dtype.kind not in "fiu":
-        raise TypeError(f"{name}: expected real numbers, got dtype {c.dtype}")
-    c = np.array(c, dtype=np.float64)
-    if c.ndim != 2 or c.shape[1] != 3 or (n_envs is not None and c.shape[0] != n_envs):
-        raise ValueError(f"{name}: expected shape {want}, got {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise ValueError(f"{name}: must be finite")
-    return c
+    return real_array(centers, name, (n_envs, 3), finite=True)
 
 
 def check_gripper_poses(gripper_q, gripper_p, n: int | None
@@ -172,18 +161,7 @@ def check_gripper_poses(gripper_q, gripper_p, n: int | None
     """
     out = []
     for name, x, k in (("gripper_q", gripper_q, 4), ("gripper_p", gripper_p, 3)):
-        want = (k,) if n is None else (n, k)
-        try:
-            a = np.asarray(x)
-        except ValueError:
-            raise ValueError(f"{name}: expected shape {want}, got a ragged sequence") from None
-        if a.dtype.kind not in "fiu":
-            raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
-        a = np.array(a, dtype=np.float64)
-        if a.shape != want:
-            raise ValueError(f"{name}: expected shape {want}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"{name}: must be finite")
+        a = real_array(x, name, (k,) if n is None else (n, k), finite=True)
         out.append(a.reshape(-1, k))
     return quat_normalize(out[0], name="gripper_q"), out[1]
 

@@ -65,6 +65,13 @@ class StreamConfig:
     roi_radius: float = 0.10
     """Outliers are drawn uniformly in this sphere around the centre, metres."""
 
+    @classmethod
+    def single_report(cls, **overrides) -> StreamConfig:
+        """Streams whose detector reports each visible grasp at most once per frame, in its
+        true pose (no second report, no half-turn), with the same 1-3 outliers per frame: the
+        statistics of a detector unlike the one the defaults were measured on."""
+        return cls(**{"duplicate_prob": 0.0, "flip_prob": 0.0, **overrides})
+
 
 @dataclass(frozen=True)
 class GraspStream:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gamma.geometry.arrays import as_array, real_array
 from gamma.geometry.conventions import graspnet_rotation_to_quat, quat_to_graspnet_rotation
 from gamma.geometry.rotations import matrix_to_quat, quat_multiply, quat_norm, quat_to_matrix
 from gamma.geometry.transforms import check_pose, check_rotation
@@ -41,27 +42,9 @@ MAX_SCORE = 1e6
 MIN_QUATERNION_NORM = 1e-9
 
 
-def _asarray(x, name: str) -> np.ndarray:
-    """``np.asarray(x)``, with numpy's error for ragged nested sequences given a name."""
-    try:
-        return np.asarray(x)
-    except (ValueError, TypeError) as err:
-        raise ValueError(f"{name}: expected a rectangular array, got a ragged or mixed "
-                         f"sequence ({err})") from None
-
-
-def _real_array(x, name: str) -> np.ndarray:
-    """A new float64 array of ``x``; refuses strings, dates, complex, bool and objects rather
-    than coercing them."""
-    a = _asarray(x, name)
-    if a.dtype.kind not in "fiu":
-        raise TypeError(f"{name}: expected real numbers (float or int), got dtype {a.dtype}")
-    return np.array(a, dtype=np.float64)
-
-
 def _rows(x, width: int, name: str) -> np.ndarray:
-    """``_real_array`` of ``x``; an empty input becomes (0, width)."""
-    a = _real_array(x, name)
+    """``real_array`` of ``x``; an empty input becomes (0, width)."""
+    a = real_array(x, name)
     return a.reshape(0, width) if a.size == 0 else a
 
 
@@ -69,7 +52,7 @@ def _int_array(x, name: str) -> np.ndarray:
     """A new int64 array of ``x``: integers in the int64 range, or floats holding such integers
     (GraspNet arrays and files store ids as floats). NaN, inf, 1.5, 1e30 or 2**63 would
     otherwise become INT64_MIN, truncate or wrap."""
-    a = _asarray(x, name)
+    a = as_array(x, name)
     kind = a.dtype.kind
     if kind == "u" and a.size and a.max() > np.iinfo(np.int64).max:
         raise ValueError(f"{name}: must be in the int64 range, max is {a.max()}")
@@ -140,7 +123,7 @@ class GraspSet:
         p = _rows(self.positions, 3, "positions")
         if p.shape != (n, 3):
             raise ValueError(f"positions: expected shape ({n}, 3), got {p.shape}")
-        s = _real_array(self.scores, "scores")
+        s = real_array(self.scores, "scores")
         if s.shape != (n,):
             raise ValueError(f"scores: expected shape ({n},), got {s.shape}")
         for name, arr in (("quaternions", q), ("positions", p), ("scores", s)):
@@ -168,7 +151,7 @@ class GraspSet:
             value = getattr(self, name)
             if value is None:
                 continue
-            a = _int_array(value, name) if name in _INTEGER else _real_array(value, name)
+            a = _int_array(value, name) if name in _INTEGER else real_array(value, name)
             if a.shape != (n,):
                 raise ValueError(f"{name}: expected shape ({n},), got {a.shape}")
             if a.dtype == np.float64 and not np.all(np.isfinite(a)):
@@ -200,7 +183,7 @@ class GraspSet:
             scores: (N,) scores in [0, MAX_SCORE].
             **optional: the optional (N,) fields of ``GraspSet``.
         """
-        rotations = _real_array(rotations, "rotations")
+        rotations = real_array(rotations, "rotations")
         if rotations.size == 0:
             return cls(np.zeros((0, 4)), positions, scores, **optional)
         if rotations.ndim != 3:

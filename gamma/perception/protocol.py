@@ -6,6 +6,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from gamma.geometry.arrays import check_shape, real_array
 from gamma.grasps.grasp_set import GraspSet
 
 
@@ -45,16 +46,9 @@ def clean_points(points, name: str = "points") -> tuple[np.ndarray, int, int]:
         ValueError: for a ragged sequence or a shape other than (N, 3); TypeError: for
             strings, complex numbers, bools or objects (not coerced); both name ``name``.
     """
-    try:
-        a = np.asarray(points)
-    except ValueError:
-        raise ValueError(f"{name}: expected shape (N, 3), got a ragged sequence") from None
-    if a.dtype.kind not in "fiu":
-        raise TypeError(f"{name}: expected real numbers, got dtype {a.dtype}")
-    a = a.astype(np.float64, copy=False)
+    a = real_array(points, name)
     if a.size == 0:
         return np.zeros((0, 3)), 0, 0
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"{name}: expected shape (N, 3), got {a.shape}")
+    check_shape(a, (None, 3), name)
     finite = np.all(np.isfinite(a), axis=1)
     return a[finite], a.shape[0], int((~finite).sum())

@@ -43,12 +43,17 @@ class RewardConfig:
     """Factor of r_gg inside r_o2g (1 in the paper): closing 1 m on the fused grasps is worth
     half a success bonus."""
     approach_weight: float = 1.0
-    """r_approach = approach_weight * (D_ee(t-1) - D_ee(t)), paid only on steps that begin with
-    no valid fused grasp (D_gg(t-1) = inf), where r_gg is 0: it leads the gripper, and its
-    camera, towards p_goal until there is something to approach instead. Not in the paper (0
-    in ``paper()``): from 1-2.5 m away the gripper camera sees the target's RoI with the 30
+    """r_approach = approach_weight * (D_ee(t-1) - D_ee(t)), metres of approach of the grasp
+    point to p_goal (``approach_gate`` says on which steps). Not in the paper (0 in
+    ``paper()``): from 1-2.5 m away the gripper camera sees the target's RoI with the 30
     points the detector needs only once it is within about half a metre, and without this
     term nothing but the slack penalty rewards getting there."""
+    approach_gate: Literal["no_grasps", "always"] = "no_grasps"
+    """``"no_grasps"``: r_approach only on steps that begin with no valid fused grasp
+    (D_gg(t-1) = inf), where r_gg is 0; ``"always"``: on every step but the grasp call's.
+    Gated, the term pays more for approaching while the camera sees nothing than r_gg pays
+    for closing on fused grasps (~0.75 against 1 per metre); neither gate reached a useful
+    policy in the runs of docs/learning.md."""
     t_max: int = 300
     """t_max of the sigma schedule: the episode's step limit."""
     success_reward: float = 10.0
@@ -75,6 +80,8 @@ class RewardConfig:
     def __post_init__(self):
         if self.graspability not in ("mean_score_sum", "score_sum"):
             raise ValueError(f"RewardConfig.graspability: invalid {self.graspability!r}")
+        if self.approach_gate not in ("always", "no_grasps"):
+            raise ValueError(f"RewardConfig.approach_gate: invalid {self.approach_gate!r}")
         if self.success_on not in ("grasp", "distance"):
             raise ValueError(f"RewardConfig.success_on: invalid {self.success_on!r}")
         for f in fields(self):
@@ -257,8 +264,10 @@ def observe_to_grasp_reward(*, graspability, graspability_prev, dgg, dgg_prev, s
     if cfg.approach_weight > 0:
         if ee_to_goal_prev is None:
             raise ValueError("ee_to_goal_prev: required when approach_weight > 0")
-        no_grasp = ~np.isfinite(_f64(dgg_prev, "dgg_prev"))
-        approach = np.where(no_grasp & ~np.atleast_1d(np.asarray(grasp_called, dtype=bool)),
+        paid = ~np.atleast_1d(np.asarray(grasp_called, dtype=bool))
+        if cfg.approach_gate == "no_grasps":
+            paid = paid & ~np.isfinite(_f64(dgg_prev, "dgg_prev"))
+        approach = np.where(paid,
                             goal_distance_reward(ee_to_goal, ee_to_goal_prev,
                                                  cfg.approach_weight), 0.0)
     else:

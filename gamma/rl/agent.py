@@ -21,6 +21,7 @@ from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncode
 from gamma.grasps import GraspSet
 from gamma.rl.env import proprio_state, state_size
 from gamma.rl.policy import ActorCritic, PolicyConfig
+from gamma.sim.control import EndEffectorConfig, EndEffectorController, action_size
 from gamma.sim.robots import get_robot
 
 #: Where the shipped checkpoints live (package data): ``<method>-<robot>/policy.pt``.
@@ -66,9 +67,12 @@ def load_policy(path: str | Path, device: str = "cpu"):
     if env["use_depth"]:
         spaces["depth"] = gym.spaces.Box(0.0, depth["max_depth"],
                                          (2, depth["height"], depth["width"]), np.float32)
-    spaces["state"] = gym.spaces.Box(-np.inf, np.inf, (state_size(robot.name),), np.float32)
+    spaces["state"] = gym.spaces.Box(
+        -np.inf, np.inf, (state_size(robot.name, env.get("nearest_grasp_state", False)),),
+        np.float32)
     obs_space = gym.spaces.Dict(spaces)
-    act_space = gym.spaces.Box(-1.0, 1.0, (3 + robot.n_arm + 1,), np.float32)
+    act_space = gym.spaces.Box(-1.0, 1.0, (action_size(robot, env.get("arm_control", "joint")),),
+                               np.float32)
     policy_cfg = _dataclass_from(PolicyConfig, cfg["train"]["preset"]["policy"])
     model = ActorCritic(obs_space, act_space, device, policy_cfg)
     model.load_state_dict(blob["model"])
@@ -105,6 +109,7 @@ class LearnedPolicy:
         env = self.config["env"]
         self.grasp_state = env["grasp_state"]
         self.use_depth = env["use_depth"]
+        self.nearest = env.get("nearest_grasp_state", False)
         self.max_steps = env["pick"]["max_steps"] or get_robot(env["robot"]).episode_steps
         self.pipeline = pipeline
         state_cfg = _dataclass_from(GraspStateConfig, env["pipeline"]["state"])
@@ -114,6 +119,10 @@ class LearnedPolicy:
         self._noise = torch.Generator().manual_seed(seed)
         self._goal = None
         self._version = -1
+        self.controller = None
+        if env.get("arm_control", "joint") == "ee":
+            ee = _dataclass_from(EndEffectorConfig, env.get("end_effector", {}))
+            self.controller = EndEffectorController(get_robot(env["robot"]), ee)
 
     def _rows(self, obs) -> tuple[np.ndarray, bool]:
         goal = np.asarray(obs["goal_world"], dtype=np.float64)
@@ -131,7 +140,8 @@ class LearnedPolicy:
         """The policy's (1, ...) observation tensors of a PickSim observation."""
         rows, reach = self._rows(obs)
         step = int(np.asarray(obs["step"]).reshape(-1)[0])
-        out = {"state": proprio_state(obs, step, self.max_steps, reach)[None]}
+        near = rows if self.nearest else None
+        out = {"state": proprio_state(obs, step, self.max_steps, reach, near)[None]}
         if self.grasp_state != "none":
             out["grasps"] = rows[None]
         if self.use_depth:
@@ -140,7 +150,8 @@ class LearnedPolicy:
                 for k, v in out.items()}
 
     def act(self, obs, graspability=None) -> np.ndarray:
-        """(A,) action in [-1, 1]: the mean, or a sample when not deterministic."""
+        """PickSim's (3 + n_arm + 1,) action in [-1, 1]: the mean, or a sample when not
+        deterministic (an end-effector policy's twist turned into joint increments)."""
         x = self._flatten(self.observation(obs))
         if self.scaler is not None:
             x = self.scaler(x)
@@ -150,7 +161,10 @@ class LearnedPolicy:
             if not self.deterministic:
                 std = out["log_std"][0].clamp(-5.0, 1.0).exp()
                 a = a + std * torch.randn(a.shape, generator=self._noise)
-        return np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
+        a = np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
+        if self.controller is not None:  # the policy's twist -> joint increments
+            a = self.controller.joint_action(a, obs["arm_joints"])
+        return a
 
 
 __all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "default_checkpoint", "load_policy"]

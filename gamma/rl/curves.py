@@ -2,8 +2,9 @@
 
 ``plot_training(log, png)`` draws, against environment steps: the GraspSR and GazeSR of the
 training episodes that ended in each update (and a moving average), the mean episode return,
-the episode length, and the mean per-step value of every reward term. Training episodes are
-not the evaluation sets: the evaluation of a checkpoint is ``gamma eval``'s.
+the episode length, and the mean per-step value of every reward term. ``plot_runs({name:
+log}, png)`` draws several runs' GraspSR, return and r_gg in one figure. Training episodes
+are not the evaluation sets: the evaluation of a checkpoint is ``gamma eval``'s.
 """
 
 from __future__ import annotations
@@ -25,10 +26,56 @@ def _smooth(x: np.ndarray, w: int) -> np.ndarray:
     if not ok.any():
         return x
     xs = np.where(ok, x, 0.0)
-    k = np.ones(w)
+    k = np.ones(max(1, min(w, len(x))))  # "same" keeps the length only up to len(x)
     num = np.convolve(xs, k, mode="same")
     den = np.convolve(ok.astype(float), k, mode="same")
     return np.where(den > 0, num / np.maximum(den, 1), np.nan)
+
+
+def pooled_rate(rows: list[dict], key: str = "grasp_sr", window: int = 20) -> np.ndarray:
+    """(n_rows,) percentage of the training episodes ended over ``window`` updates around
+    each row for which ``key`` held (episodes pooled, not rates averaged)."""
+    n = np.array([r.get("episodes") or 0 for r in rows], dtype=float)
+    x = np.array([r.get(key) or 0.0 for r in rows], dtype=float)
+    k = np.ones(max(1, min(window, len(rows))))
+    hits, total = np.convolve(x * n, k, mode="same"), np.convolve(n, k, mode="same")
+    return np.where(total > 0, 100 * hits / np.maximum(total, 1), np.nan)
+
+
+def plot_runs(logs: dict, png: str | Path, title: str = "", window: int = 20) -> Path:
+    """Draw several runs (name -> log path or rows) into ``png``: GraspSR of the training
+    episodes (pooled over ``window`` updates), the episode return and r_gg per step, against
+    env steps; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
+    for i, (name, log) in enumerate(logs.items()):
+        rows = read_log(log) if not isinstance(log, list) else log
+        if not rows:
+            raise ValueError(f"logs[{name!r}]: no rows")
+        steps = np.array([r["env_steps"] for r in rows], dtype=float) / 1e6
+        color = f"C{i}"
+        axes[0].plot(steps, pooled_rate(rows, "grasp_sr", window), color=color, label=name)
+        for ax, key in ((axes[1], "return"), (axes[2], "term/r_gg")):
+            y = np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
+            ax.plot(steps, _smooth(y, window), color=color)
+    axes[0].set(xlabel="env steps (M)", ylabel="%", title=f"GraspSR of training episodes "
+                f"(pooled over {window} updates)")
+    axes[0].legend(fontsize=7)
+    axes[1].set(xlabel="env steps (M)", title="episode return")
+    axes[2].set(xlabel="env steps (M)", title="r_gg (mean per step, weighted)")
+    axes[2].axhline(0.0, color="k", lw=0.5)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    png = Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
 
 
 def plot_training(log: str | Path | list[dict], png: str | Path, title: str = "",
@@ -49,14 +96,9 @@ def plot_training(log: str | Path | list[dict], png: str | Path, title: str = ""
 
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.6))
     ax = axes[0]
-    n = np.nan_to_num(col("episodes"))
-    k = np.ones(window)
     for key, label, color in (("grasp_sr", "GraspSR", "C0"), ("gaze_sr", "GazeSR", "C1"),
                               ("called", "grasp called", "C7")):
-        hits = np.convolve(np.nan_to_num(col(key)) * n, k, mode="same")
-        total = np.convolve(n, k, mode="same")
-        rate = np.where(total > 0, 100 * hits / np.maximum(total, 1), np.nan)
-        ax.plot(steps, rate, color=color, label=label)
+        ax.plot(steps, pooled_rate(rows, key, window), color=color, label=label)
     ax.set(xlabel="env steps (M)", ylabel="% of ended training episodes",
            title=f"training episodes (pooled over {window} updates)")
     ax.legend(fontsize=8)
@@ -82,4 +124,4 @@ def plot_training(log: str | Path | list[dict], png: str | Path, title: str = ""
     return png
 
 
-__all__ = ["plot_training", "read_log"]
+__all__ = ["plot_runs", "plot_training", "pooled_rate", "read_log"]

@@ -21,7 +21,11 @@ Observation (one environment; ``single_observation_space``), float32:
   ``use_depth``;
 - ``"state"`` (n_arm + 17,): arm joints (rad), p_goal in the base frame (3) and in the grasp
   frame (3), the grasp frame's position (3) and 6D rotation (6) in the base frame, t / t_max,
-  and 1.0 when the grasp rows are reachability rows (no valid grasp).
+  and 1.0 when the grasp rows are reachability rows (no valid grasp); with
+  ``nearest_grasp_state`` 11 more: the grasp row nearest to the gripper (``nearest_grasp``:
+  position (3) and 6D rotation (6) in the gripper frame, of the twin pose closer to the
+  gripper's, its distance in m and angle in rad), p_goal with the identity rotation when the
+  rows are reachability rows.
 
 What a policy reads is what its robot observes (depth, joints, the target's known location,
 the perception pipeline's output); the oracle detector that stands in for a learned detector
@@ -39,10 +43,11 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from gamma.geometry.rot6d import matrix_to_rot6d
+from gamma.geometry.rot6d import matrix_to_rot6d, rot6d_to_matrix
 from gamma.grasps import GraspSet
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
+from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig, EndEffectorController, action_size
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.pick import PickConfig
 from gamma.sim.vector import BatchedPickEnv
@@ -73,6 +78,12 @@ class LearningEnvConfig:
             both add r_success and r_slack (gamma.rewards.task_reward).
         reward_config: weights of the terms.
         goal_distance_weight: factor of the ``goal_distance`` reward, per metre.
+        arm_control: what the arm part of the action is: ``"joint"`` (n_arm joint
+            increments, the paper's) or ``"ee"`` (a 6-D end-effector twist in the grasp frame,
+            turned into joint increments by gamma.sim.control.EndEffectorController on the
+            robot's own kinematics).
+        end_effector: scales of the ``"ee"`` twist.
+        nearest_grasp_state: append the nearest grasp row (``nearest_grasp``) to the state.
     """
 
     robot: str = "fetch"
@@ -87,9 +98,15 @@ class LearningEnvConfig:
     reward: Literal["observe_to_grasp", "goal_distance"] = "observe_to_grasp"
     reward_config: RewardConfig = field(default_factory=RewardConfig)
     goal_distance_weight: float = 5.0
+    arm_control: Literal["joint", "ee"] = "joint"
+    end_effector: EndEffectorConfig = field(default_factory=EndEffectorConfig)
+    nearest_grasp_state: bool = False
 
     def __post_init__(self):
         get_robot(self.robot)
+        if self.arm_control not in ARM_CONTROLS:
+            raise ValueError(f"arm_control: expected one of {ARM_CONTROLS}, got "
+                             f"{self.arm_control!r}")
         if self.grasp_state not in GRASP_STATES:
             raise ValueError(f"grasp_state: expected one of {GRASP_STATES}, got "
                              f"{self.grasp_state!r}")
@@ -113,21 +130,63 @@ class LearningEnvConfig:
         return replace(self.pipeline, use_fusion=self.grasp_state != "latest")
 
 
-def state_size(robot: str) -> int:
+#: Length of the nearest-grasp part of the state.
+NEAREST_SIZE = 11
+_TWIN = np.diag([1.0, -1.0, -1.0])  # half-turn about the approach (x) axis
+_IDENTITY_6D = matrix_to_rot6d(np.eye(3))
+
+
+def state_size(robot: str, nearest_grasp_state: bool = False) -> int:
     """Length of the ``"state"`` vector for a robot."""
-    return get_robot(robot).n_arm + 17
+    return get_robot(robot).n_arm + 17 + (NEAREST_SIZE if nearest_grasp_state else 0)
 
 
-def proprio_state(obs: dict, step: int, max_steps: int, reachability: bool) -> np.ndarray:
-    """The ``"state"`` vector (see the module docstring) of one PickSim observation."""
+def nearest_grasp(rows: np.ndarray, reachability: bool, beta1: float = 0.3,
+                  beta2: float = 0.2) -> np.ndarray:
+    """(11,) the grasp row nearest to the gripper: position (3, m) and 6D rotation (6) in the
+    gripper frame, distance (m) and angle (rad).
+
+    Args:
+        rows: (K, 10) grasp rows in the gripper frame (``"grasps"``).
+        reachability: the rows are reachability rows (p_goal with random orientations): the
+            result is p_goal with the identity rotation, angle 0.
+        beta1, beta2: weights of distance (per m) and angle (per rad) in "nearest"
+            (Eq. (7)'s, without its score factor).
+
+    Of a grasp's two equivalent parallel-jaw poses the one closer to the gripper's is given,
+    so that the rotation is the one to turn by.
+    """
+    rows = np.asarray(rows, dtype=np.float64)
+    p = rows[:, :3]
+    dist = np.linalg.norm(p, axis=1)
+    if reachability:
+        i = 0
+        return np.concatenate([p[i], _IDENTITY_6D, [dist[i], 0.0]])
+    R = rot6d_to_matrix(rows[:, 3:9])
+    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    c_twin = np.clip((R[:, 0, 0] - R[:, 1, 1] - R[:, 2, 2] - 1.0) / 2.0, -1.0, 1.0)
+    twin = c_twin > c
+    angle = np.arccos(np.maximum(c, c_twin))
+    i = int(np.argmin(beta1 * dist + beta2 * angle))
+    Ri = R[i] @ _TWIN if twin[i] else R[i]
+    return np.concatenate([p[i], matrix_to_rot6d(Ri), [dist[i], angle[i]]])
+
+
+def proprio_state(obs: dict, step: int, max_steps: int, reachability: bool,
+                  rows: np.ndarray | None = None) -> np.ndarray:
+    """The ``"state"`` vector (see the module docstring) of one PickSim observation; with
+    the grasp rows (K, 10) given, their ``nearest_grasp`` is appended."""
     T_grip = np.asarray(obs["gripper_pose"], dtype=np.float64)
     x, y, yaw = np.asarray(obs["base_pose"], dtype=np.float64)
     c, s = np.cos(yaw), np.sin(yaw)
     R_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     p = R_base.T @ (T_grip[:3, 3] - np.array([x, y, 0.0]))
     r6 = matrix_to_rot6d(R_base.T @ T_grip[:3, :3])
-    return np.concatenate([obs["arm_joints"], obs["goal_base"], obs["goal_gripper"], p, r6,
-                           [step / max_steps, float(reachability)]]).astype(np.float32)
+    parts = [obs["arm_joints"], obs["goal_base"], obs["goal_gripper"], p, r6,
+             [step / max_steps, float(reachability)]]
+    if rows is not None:
+        parts.append(nearest_grasp(rows, reachability))
+    return np.concatenate(parts).astype(np.float32)
 
 
 def _ee_to_goal(obs: dict) -> float:
@@ -142,7 +201,7 @@ class GraspabilityExtension:
         self.config = config
         c, K = config, config.pipeline.state.n_grasps
         h, w = c.pick.depth.height, c.pick.depth.width
-        n = state_size(c.robot)
+        n = state_size(c.robot, c.nearest_grasp_state)
         self.fields = {
             "x_grasps": ((K, 10), np.float32), "x_state": ((n,), np.float32),
             "x_final_grasps": ((K, 10), np.float32), "x_final_state": ((n,), np.float32),
@@ -153,6 +212,9 @@ class GraspabilityExtension:
             "x_ee": ((), np.float64), "x_ee_prev": ((), np.float64),
             "x_n_valid": ((), np.float64),
         }
+        # the batch's action width: a twist policy's actions are converted in the workers
+        self.action_dim = (action_size(get_robot(c.robot), "ee") if c.arm_control == "ee"
+                           else None)
 
     def start(self, lo, hi, sims, views, seed):
         return _ExtensionWorker(self.config, lo, hi, sims, views, seed)
@@ -172,6 +234,18 @@ class _ExtensionWorker:
         self.reach = [GraspStateEncoder(config.pipeline.state, 1, seed * 1_000_003 + lo + j)
                       for j in range(n)]
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
+        self.controller = (EndEffectorController(sims[0].robot, config.end_effector)
+                           if config.arm_control == "ee" else None)
+
+    def _near(self, rows):
+        return rows if self.c.nearest_grasp_state else None
+
+    def before_step(self, j: int, action: np.ndarray) -> np.ndarray:
+        """The PickSim action of environment lo + j: twists -> joint increments at its
+        measured joints (``arm_control="ee"``)."""
+        if self.controller is None:
+            return action
+        return self.controller.joint_action(action, self.sims[j].arm_joints())
 
     def _process(self, j: int, obs: dict):
         """Pipeline step on ``obs``: (rows (K, 10), reachability, G, D_gg, n_valid)."""
@@ -202,13 +276,13 @@ class _ExtensionWorker:
             self.reach[j].reset(0, goal, seed)
         rows, reach, g, dgg, _ = self._process(j, obs)
         self.v["x_grasps"][e] = rows
-        self.v["x_state"][e] = proprio_state(obs, 0, self.max_steps, reach)
+        self.v["x_state"][e] = proprio_state(obs, 0, self.max_steps, reach, self._near(rows))
         self.prev[j] = (g, dgg, _ee_to_goal(obs))
 
     def after_step(self, j: int, obs: dict, info: dict, done: bool) -> None:
         e, v = self.lo + j, self.v
         rows, reach, g, dgg, n_valid = self._process(j, obs)
-        state = proprio_state(obs, int(info["steps"]), self.max_steps, reach)
+        state = proprio_state(obs, int(info["steps"]), self.max_steps, reach, self._near(rows))
         ee = _ee_to_goal(obs)
         v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = self.prev[j]
         v["x_g"][e], v["x_dgg"][e], v["x_ee"][e], v["x_n_valid"][e] = g, dgg, ee, n_valid
@@ -257,9 +331,12 @@ class GammaVecEnv(gym.vector.VectorEnv):
             obs_spaces["grasps"] = spaces.Box(-np.inf, np.inf, (K, 10), np.float32)
         if c.use_depth:
             obs_spaces["depth"] = spaces.Box(0.0, c.pick.depth.max_depth, (2, h, w), np.float32)
-        obs_spaces["state"] = spaces.Box(-np.inf, np.inf, (state_size(c.robot),), np.float32)
+        obs_spaces["state"] = spaces.Box(-np.inf, np.inf,
+                                         (state_size(c.robot, c.nearest_grasp_state),),
+                                         np.float32)
         self.single_observation_space = spaces.Dict(obs_spaces)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (3 + robot.n_arm + 1,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (action_size(robot, c.arm_control),),
+                                              np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
                                                               c.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, c.num_envs)
@@ -285,7 +362,9 @@ class GammaVecEnv(gym.vector.VectorEnv):
         return self._obs(), {}
 
     def step(self, actions):
-        """Step all environments with (E, A) actions in [-1, 1] (tensor or array).
+        """Step all environments with (E, A) actions in [-1, 1] (tensor or array): base
+        velocity (3), the arm part (``arm_control``: n_arm joint increments or a 6-D twist),
+        the gripper switch.
 
         Returns:
             obs: dict of (E, ...) tensors (next episodes' first observations where done).
@@ -298,6 +377,7 @@ class GammaVecEnv(gym.vector.VectorEnv):
                 episodes: ``grasp_success``, ``gaze_success``, ``grasp_called``), ``n_valid``.
         """
         a = actions.detach().cpu().numpy() if torch.is_tensor(actions) else np.asarray(actions)
+        # (an end-effector twist becomes joint increments in the workers, beside each sim)
         _, _, term, trunc, info = self.env.step(a)
         terms = self.reward_terms(info, term)
         done = term | trunc

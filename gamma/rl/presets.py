@@ -100,6 +100,13 @@ class TrainPreset:
     there, oversubscribed)."""
     checkpoint_every: int = 10
     """Updates between checkpoints."""
+    arm_control: Literal["joint", "ee"] = "joint"
+    """The arm action: joint increments (the paper's) or an end-effector twist in the grasp
+    frame (gamma.sim.control), the frame the grasp rows are given in."""
+    nearest_grasp_state: bool = False
+    """Append the grasp row nearest to the gripper to the state (gamma.rl.env.nearest_grasp):
+    with twist actions, the arm command that reaches it is then a linear function of the
+    state."""
 
 
 PRESETS: dict[str, TrainPreset] = {

@@ -98,10 +98,18 @@ class TrainConfig:
         p, m = self.train_preset, METHODS[self.method]
         base = PipelineConfig()
         pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps))
+        use_depth = p.use_depth or m.needs_depth
         return LearningEnvConfig(
             robot=self.robot, cluttered=self.cluttered, num_envs=p.num_envs,
-            num_workers=p.num_workers, seed=self.seed, pick=PickConfig(), pipeline=pipeline,
-            grasp_state=m.grasp_state, use_depth=p.use_depth or m.needs_depth, reward=m.reward)
+            num_workers=p.num_workers, seed=self.seed, pick=PickConfig(head_camera=use_depth),
+            pipeline=pipeline,
+            grasp_state=m.grasp_state, use_depth=use_depth, reward=m.reward,
+            arm_control=p.arm_control, nearest_grasp_state=p.nearest_grasp_state)
+
+
+#: TrainPreset fields added after checkpoints were shipped, with the value such a
+#: checkpoint's run had.
+_PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False}
 
 
 def _atomic_save(obj, path: Path) -> None:
@@ -280,7 +288,10 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         if not ckpt_path.exists():
             raise FileNotFoundError(f"resume: no {ckpt_path}")
         ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=False)
-        if ckpt["config"]["train"] | {"steps": 0} != cfg_dict["train"] | {"steps": 0}:
+        saved = dict(ckpt["config"]["train"])
+        # preset fields a checkpoint written before they existed ran at these values
+        saved["preset"] = {**_PRESET_FIELDS_ADDED, **saved["preset"]}
+        if saved | {"steps": 0} != cfg_dict["train"] | {"steps": 0}:
             raise ValueError(f"resume: {ckpt_path} was written by another configuration")
         _truncate_log(out / LOG, ckpt["updates"])
     else:

@@ -46,11 +46,15 @@ class WorkerExtension:
     PickSims and the shared arrays (all E rows), and returns an object with
     ``after_reset(j, obs)`` (environment lo + j began an episode; ``obs`` its first
     observation) and ``after_step(j, obs, info, done)`` (it stepped; ``obs`` is the step's
-    observation, the ended episode's last one when ``done``, before the automatic reset).
-    It must be picklable.
+    observation, the ended episode's last one when ``done``, before the automatic reset),
+    and optionally ``before_step(j, action) -> action`` (turns the batch's action of
+    environment lo + j, ``action_dim`` wide, into its PickSim's action, e.g. an arm
+    controller's). It must be picklable.
     """
 
     fields: dict = {}  # noqa: RUF012 (an interface's documented attribute)
+    action_dim: int | None = None
+    """Width of the batch's actions when ``before_step`` converts them; None: PickSim's."""
 
     def start(self, lo, hi, sims, views, seed):  # pragma: no cover - interface
         raise NotImplementedError
@@ -62,10 +66,11 @@ class _Layout:
     nbytes: int
 
 
-def _layout(num_envs: int, robot_name: str, config: PickConfig, extra=None) -> _Layout:
+def _layout(num_envs: int, robot_name: str, config: PickConfig, extra=None,
+            action_dim: int | None = None) -> _Layout:
     r = get_robot(robot_name)
     h, w = config.depth.height, config.depth.width
-    a = 3 + r.n_arm + 1
+    a = action_dim or 3 + r.n_arm + 1
     spec = {
         "head_depth": ((h, w), np.float32), "gripper_depth": ((h, w), np.float32),
         "head_intrinsics": ((3, 3), np.float32), "gripper_intrinsics": ((3, 3), np.float32),
@@ -109,6 +114,7 @@ class _Worker:
         self.seed_limit = pool or TRAIN_SEED_LIMIT
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
+        self._convert = getattr(self.ext, "before_step", None)
 
     def _write_obs(self, i, obs):
         for k, val in obs.items():
@@ -134,7 +140,8 @@ class _Worker:
         v = self.v
         for j, sim in enumerate(self.sims):
             i = self.lo + j
-            obs, rew, term, trunc, info = sim.step(v["_action"][i])
+            a = v["_action"][i] if self._convert is None else self._convert(j, v["_action"][i])
+            obs, rew, term, trunc, info = sim.step(a)
             v["_reward"][i], v["_terminated"][i], v["_truncated"][i] = rew, term, trunc
             for k in INFO_KEYS:
                 val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
@@ -203,9 +210,10 @@ class BatchedPickEnv:
         if workers < 0:
             raise ValueError(f"num_workers: must be >= 0, got {num_workers}")
         self.num_envs, self.robot, self.config = num_envs, robot, config
-        self.action_dim = 3 + get_robot(robot).n_arm + 1
+        own = None if extension is None else extension.action_dim
+        self.action_dim = own or 3 + get_robot(robot).n_arm + 1
         self._layout = _layout(num_envs, robot, config,
-                               None if extension is None else extension.fields)
+                               None if extension is None else extension.fields, own)
         self._shm = shared_memory.SharedMemory(create=True, size=self._layout.nbytes)
         self._v = _views(self._shm.buf, self._layout)
         extra = () if extension is None else tuple(extension.fields)

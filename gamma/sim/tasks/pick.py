@@ -103,6 +103,9 @@ class PickConfig:
         grasps_in_info: put the target's world-frame annotated grasps in ``info`` at reset.
         grasp_call_max_distance: a grasp call farther than this from p_goal (grasp point to
             target origin, m) is ignored; None lets every call end the episode.
+        head_camera: render the head camera; False where nothing reads its image (a policy
+            without depth input), which is then all zeros: the rasteriser's cost per step
+            halves.
     """
 
     mode: str = "kinematic"
@@ -123,6 +126,7 @@ class PickConfig:
     lift_min_gain: float = success.LIFT_MIN_GAIN
     grasps_in_info: bool = False
     grasp_call_max_distance: float | None = 0.15
+    head_camera: bool = True
 
     def __post_init__(self):
         if self.mode not in MODES:
@@ -498,10 +502,15 @@ class PickSim:
         goal_base = T_base[:3, :3].T @ (goal - T_base[:3, 3])
         goal_grip = T_grip[:3, :3].T @ (goal - T_grip[:3, 3])
         f32 = np.float32
+        if self.config.head_camera:
+            head = self.head.render(d)
+            grip = self.gripper.render(d, update=False) if self._raster else self.gripper.render(d)
+        else:
+            head = np.zeros((self.config.depth.height, self.config.depth.width), np.float32)
+            grip = self.gripper.render(d)
         return {
-            "head_depth": self.head.render(d),
-            "gripper_depth": (self.gripper.render(d, update=False) if self._raster
-                              else self.gripper.render(d)),
+            "head_depth": head,
+            "gripper_depth": grip,
             "head_intrinsics": self.head.K.astype(f32),
             "gripper_intrinsics": self.gripper.K.astype(f32),
             "head_camera_pose": self.head.pose(d).astype(f32),
