@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from gamma.grasps import GraspSet
+from gamma.plotting import save_figure
 
 
 def mean_traces(records: list[dict], key: str, max_steps: int | None = None
@@ -60,11 +61,7 @@ def plot_fig6(records: list[dict], path, methods: list[str] | None = None) -> Pa
         if ax.get_lines():
             ax.legend(fontsize=8)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_fig5(points: np.ndarray, grasps: GraspSet, goal, path, title: str = "",
@@ -99,8 +96,4 @@ def plot_fig5(points: np.ndarray, grasps: GraspSet, goal, path, title: str = "",
     ax.set(xlim=(goal[0] - r, goal[0] + r), ylim=(goal[1] - r, goal[1] + r),
            zlim=(goal[2] - r, goal[2] + r), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
     ax.set_title(title or f"{len(grasps)} valid fused grasps", fontsize=10)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -13,6 +13,7 @@ from gamma.fusion.config import FusionConfig
 from gamma.fusion.fusion import GraspFusion
 from gamma.fusion.quality import fusion_quality, match_matrix
 from gamma.fusion.synthetic import StreamConfig, generate_stream
+from gamma.plotting import save_figure
 
 PRESETS = {"paper": FusionConfig.paper(), "default": FusionConfig()}
 
@@ -83,10 +84,7 @@ def draw(stream, results: dict, path: Path) -> Path:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.subplots_adjust(left=0.02, right=0.98)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def run(args: argparse.Namespace) -> int:

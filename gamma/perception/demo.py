@@ -19,6 +19,7 @@ from gamma.grasps.gripper import GripperModel
 from gamma.perception import render, shapes
 from gamma.perception.detector import FULL_CLOUD, AntipodalDetector
 from gamma.perception.quality import MeshTruth
+from gamma.plotting import save_figure
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -99,8 +100,6 @@ def run(args) -> int:
              args.top)
     sm = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(0, 1))
     fig.colorbar(sm, ax=fig.axes, shrink=0.6, label="score (1.1 - mu)")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, args.out)
     print(f"wrote {args.out}")
     return 0

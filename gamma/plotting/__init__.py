@@ -1,5 +1,7 @@
-"""Figures shared by the demos and the evaluation: grasps drawn as gripper outlines."""
+"""Figures shared by the demos and the evaluation: grasps drawn as gripper outlines, and
+writing a figure to a file."""
 
+from gamma.plotting.figures import save_figure
 from gamma.plotting.grasps import draw_grasps, gripper_outlines
 
-__all__ = ["draw_grasps", "gripper_outlines"]
+__all__ = ["draw_grasps", "gripper_outlines", "save_figure"]

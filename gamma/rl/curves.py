@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gamma.plotting import save_figure
+
 
 def read_log(path: str | Path) -> list[dict]:
     """The rows of a ``train_log.jsonl``."""
@@ -71,11 +73,7 @@ def plot_runs(logs: dict, png: str | Path, title: str = "", window: int = 20) ->
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)
 
 
 def plot_training(log: str | Path | list[dict], png: str | Path, title: str = "",
@@ -117,11 +115,7 @@ def plot_training(log: str | Path | list[dict], png: str | Path, title: str = ""
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)
 
 
 __all__ = ["plot_runs", "plot_training", "pooled_rate", "read_log"]

@@ -45,6 +45,7 @@ from gymnasium.vector import AutoresetMode
 
 from gamma.geometry.rot6d import matrix_to_rot6d, rot6d_to_matrix
 from gamma.grasps import GraspSet
+from gamma.grasps.symmetry import HALF_TURN_MATRIX, symmetric_trace
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
 from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig, EndEffectorController, action_size
@@ -132,7 +133,6 @@ class LearningEnvConfig:
 
 #: Length of the nearest-grasp part of the state.
 NEAREST_SIZE = 11
-_TWIN = np.diag([1.0, -1.0, -1.0])  # half-turn about the approach (x) axis
 _IDENTITY_6D = matrix_to_rot6d(np.eye(3))
 
 
@@ -163,12 +163,10 @@ def nearest_grasp(rows: np.ndarray, reachability: bool, beta1: float = 0.3,
         i = 0
         return np.concatenate([p[i], _IDENTITY_6D, [dist[i], 0.0]])
     R = rot6d_to_matrix(rows[:, 3:9])
-    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    c_twin = np.clip((R[:, 0, 0] - R[:, 1, 1] - R[:, 2, 2] - 1.0) / 2.0, -1.0, 1.0)
-    twin = c_twin > c
-    angle = np.arccos(np.maximum(c, c_twin))
+    d0, d1, d2 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]  # column dots with the gripper's axes
+    angle = np.arccos(np.clip((symmetric_trace(d0, d1, d2) - 1.0) / 2.0, -1.0, 1.0))
     i = int(np.argmin(beta1 * dist + beta2 * angle))
-    Ri = R[i] @ _TWIN if twin[i] else R[i]
+    Ri = R[i] @ HALF_TURN_MATRIX if d1[i] + d2[i] < 0 else R[i]  # the twin is nearer
     return np.concatenate([p[i], matrix_to_rot6d(Ri), [dist[i], angle[i]]])
 
 

@@ -26,6 +26,7 @@ import mujoco
 import numpy as np
 
 from gamma.geometry.rotations import rotation_log
+from gamma.sim.ik import dls_twist
 from gamma.sim.robots.base import RobotSpec
 
 ARM_CONTROLS = ("joint", "ee")
@@ -83,8 +84,6 @@ class EndEffectorController:
         self.model, self.index = build_robot_model(robot)
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = robot_qpos(self.model, self.index, robot)
-        self._jacp = np.zeros((3, self.model.nv))
-        self._jacr = np.zeros((3, self.model.nv))
 
     def joint_increments(self, arm_joints, twist) -> np.ndarray:
         """(n_arm,) joint increments, rad, realising the twist (6,) in [-1, 1] from joints
@@ -94,12 +93,9 @@ class EndEffectorController:
         d.qpos[ix.arm_qpos] = np.asarray(arm_joints, dtype=np.float64)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        mujoco.mj_jacSite(m, d, self._jacp, self._jacr, ix.ee_site)
         R = d.site_xmat[ix.ee_site].reshape(3, 3)  # grasp frame in the robot's base frame
-        e = np.concatenate([R @ (c.max_translation * tw[:3]),
-                            c.rot_weight * (R @ (c.max_rotation * tw[3:]))])
-        J = np.vstack([self._jacp[:, ix.arm_dof], c.rot_weight * self._jacr[:, ix.arm_dof]])
-        dq = J.T @ np.linalg.solve(J @ J.T + c.damping**2 * np.eye(6), e)
+        dq = dls_twist(m, d, ix.ee_site, ix.arm_dof, R @ (c.max_translation * tw[:3]),
+                       R @ (c.max_rotation * tw[3:]), c.damping, c.rot_weight)
         peak = np.abs(dq).max() / self.robot.max_joint_step
         return dq / peak if peak > 1.0 else dq
 

@@ -1,6 +1,7 @@
 """Damped least-squares inverse kinematics on MuJoCo's site Jacobians.
 
-Used by the physics-mode lift check and the scripted policy. ``mink`` (PyPI) solves the same
+Used by the physics-mode lift check, the scripted policy and the end-effector controller
+(gamma.sim.control). ``mink`` (PyPI) solves the same
 problem as a QP; one damped step per control step is all these uses need, and it keeps the
 project free of a QP-solver dependency.
 """
@@ -18,6 +19,35 @@ def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
     return rotation_log(R_target @ R_current.T)
 
 
+def dls_twist(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,
+              dp: np.ndarray, drot: np.ndarray | None = None, damping: float = 0.05,
+              rot_weight: float = 0.3) -> np.ndarray:
+    """Joint increments of one damped least-squares step moving a site by a small twist.
+
+    Args:
+        model, data: MuJoCo model and data after mj_kinematics and mj_comPos.
+        site_id: the controlled site.
+        dof: (n,) dof addresses of the joints that may move.
+        dp: (3,) translation of the site, world frame, m.
+        drot: (3,) rotation vector of the site, world frame, rad; None for position only.
+        damping: lambda of ``J^T (J J^T + lambda^2 I)^-1 e``.
+        rot_weight: metres per radian weighting rotation against translation.
+
+    Returns:
+        (n,) joint increments, rad (or m), not clipped.
+    """
+    jacp = np.zeros((3, model.nv))
+    jacr = np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
+    err = [np.asarray(dp, dtype=np.float64)]
+    rows = [jacp[:, dof]]
+    if drot is not None:
+        err.append(rot_weight * np.asarray(drot, dtype=np.float64))
+        rows.append(rot_weight * jacr[:, dof])
+    J, e = np.vstack(rows), np.concatenate(err)
+    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(J.shape[0]), e)
+
+
 def dls_step(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,
              target_pos: np.ndarray, target_rot: np.ndarray | None = None,
              damping: float = 0.05, rot_weight: float = 0.3) -> np.ndarray:
@@ -29,19 +59,12 @@ def dls_step(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.n
         dof: (n,) dof addresses of the joints that may move.
         target_pos: (3,) world position, m.
         target_rot: (3, 3) world orientation, or None for position only.
-        damping: lambda of ``J^T (J J^T + lambda^2 I)^-1 e``.
-        rot_weight: metres per radian weighting orientation error against position error.
+        damping, rot_weight: as ``dls_twist``.
 
     Returns:
         (n,) joint increments, rad (or m), not clipped.
     """
-    jacp = np.zeros((3, model.nv))
-    jacr = np.zeros((3, model.nv))
-    mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
-    err = [np.asarray(target_pos) - data.site_xpos[site_id]]
-    rows = [jacp[:, dof]]
-    if target_rot is not None:
-        err.append(rot_weight * rotation_error(target_rot, data.site_xmat[site_id].reshape(3, 3)))
-        rows.append(rot_weight * jacr[:, dof])
-    J, e = np.vstack(rows), np.concatenate(err)
-    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(J.shape[0]), e)
+    dp = np.asarray(target_pos) - data.site_xpos[site_id]
+    drot = (None if target_rot is None
+            else rotation_error(target_rot, data.site_xmat[site_id].reshape(3, 3)))
+    return dls_twist(model, data, site_id, dof, dp, drot, damping, rot_weight)
