@@ -243,6 +243,9 @@ def test_pooled_rate_pools_episodes_and_the_run_figures_are_written(tmp_path):
     assert rate[3] == pytest.approx(100 * 2 / 4)  # rows 2-3 (the window's end)
     assert plot_runs({"a": rows, "b": rows[:2]}, tmp_path / "runs.png").stat().st_size > 1000
     assert plot_training(rows, tmp_path / "one.png").stat().st_size > 1000
+    warm = [{"round": i, "actor": "student", "samples": 50 * (i + 1), "episodes": 3,
+             "grasp_sr": 0.5} for i in range(2)] + [{"value_fit_r2": 0.5}]
+    assert plot_training(rows, tmp_path / "w.png", warm_start=warm).stat().st_size > 1000
     with pytest.raises(ValueError, match="no rows"):
         plot_runs({"empty": []}, tmp_path / "x.png")
 
@@ -254,7 +257,7 @@ def test_a_checkpoint_from_before_the_arm_and_state_options_resumes(tmp_path):
     train(cfg, progress=False, max_updates=1)
     path = tmp_path / CHECKPOINT
     ckpt = torch.load(path, weights_only=False)
-    for key in ("arm_control", "nearest_grasp_state"):
+    for key in ("arm_control", "nearest_grasp_state", "warm_start"):
         del ckpt["config"]["train"]["preset"][key]
     torch.save(ckpt, path)
     train(cfg, resume=True, progress=False, max_updates=2)  # joint actions, no nearest grasp

@@ -12,6 +12,9 @@ its observations, its pipeline and its own robot.
 - ``spa-frame``: the same on the latest detector call's grasps (the paper's "without fusion").
 - ``spa-reach``: the same with no grasps, approaching p_goal along the camera's view
   (reachability only).
+- ``servo``: an observation-only servo controller on the learning state (the nearest valid
+  fused grasp, p_goal): base towards p_goal, look, align, approach, call
+  (gamma.rl.teacher; the demonstrator of the learned policy's warm start).
 - ``gamma``, ``gamma-nofusion``, ``reachmm``, ``hb``: the learned policies (gamma.rl), from
   ``EvalConfig.checkpoint`` or the checkpoint shipped for the method and robot, acting
   deterministically on their observations and the pipeline's map.
@@ -59,6 +62,12 @@ def _spa(grasps: str):
     return make
 
 
+def _servo(robot, pipeline, config, sim=None):
+    from gamma.rl.teacher import ServoPolicy
+
+    return ServoPolicy(robot, pipeline, seed=config.seed)
+
+
 def _learned(name: str):
     def make(robot, pipeline, config, sim=None):
         from gamma.rl.agent import LearnedPolicy, default_checkpoint
@@ -85,6 +94,7 @@ METHODS: dict[str, Method] = {
     "spa-fused": Method(_spa("fused"), True, "sense-plan-act on the valid fused grasps"),
     "spa-frame": Method(_spa("frame"), False, "sense-plan-act on the latest frame's grasps"),
     "spa-reach": Method(_spa("none"), True, "sense-plan-act with no grasps (reachability)"),
+    "servo": Method(_servo, True, "servo controller on the nearest valid fused grasp"),
     **_learned_methods(),
 }
 

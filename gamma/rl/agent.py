@@ -87,6 +87,56 @@ def load_policy(path: str | Path, device: str = "cpu"):
     return model, scaler, cfg
 
 
+class PolicyObservation:
+    """The learning environment's observation (gamma.rl.env) rebuilt from one PickSim
+    observation and an evaluation pipeline's map (E = 1).
+
+    Args:
+        pipeline: the episode's GraspabilityPipeline (E = 1), reset; None for methods
+            without a grasp state.
+        grasp_state: ``"fused"``, ``"latest"``, ``"reach"`` or ``"none"`` (as in training).
+        state_config: the grasp rows' GraspStateConfig (K rows, reachability rows).
+        use_depth: include the (2, H, W) head and gripper depth.
+        nearest_grasp_state: append the nearest grasp row to the state.
+        max_steps: the episode step limit (the state's t / t_max).
+        seed: seed of the row sampling.
+    """
+
+    def __init__(self, pipeline, grasp_state: str, state_config: GraspStateConfig,
+                 use_depth: bool, nearest_grasp_state: bool, max_steps: int, seed: int = 0):
+        self.pipeline = pipeline
+        self.grasp_state = grasp_state
+        self.use_depth = use_depth
+        self.nearest = nearest_grasp_state
+        self.max_steps = max_steps
+        self.encoder = GraspStateEncoder(state_config, 1, seed)
+        self._goal = None
+
+    def _rows(self, obs) -> tuple[np.ndarray, bool]:
+        goal = np.asarray(obs["goal_world"], dtype=np.float64)
+        if self._goal is None or not np.array_equal(goal, self._goal):
+            self.encoder.reset(0, goal)
+            self._goal = goal
+        if self.grasp_state in ("fused", "latest") and self.pipeline is not None:
+            version = int(self.pipeline.maps.frames[0])
+            valid = None if self.encoder.is_current(0, version) else self.pipeline.maps.grasps(0)
+        else:
+            version, valid = 0, (None if self.encoder.is_current(0, 0) else GraspSet.empty())
+        return self.encoder.encode(0, valid, version, gripper_pose=obs["gripper_pose"])
+
+    def __call__(self, obs) -> dict[str, np.ndarray]:
+        """(1, ...) float32 arrays: ``"state"``, and ``"grasps"`` / ``"depth"`` as trained."""
+        rows, reach = self._rows(obs)
+        step = int(np.asarray(obs["step"]).reshape(-1)[0])
+        near = rows if self.nearest else None
+        out = {"state": proprio_state(obs, step, self.max_steps, reach, near)[None]}
+        if self.grasp_state != "none":
+            out["grasps"] = rows[None]
+        if self.use_depth:
+            out["depth"] = np.stack([obs["head_depth"], obs["gripper_depth"]])[None]
+        return {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}
+
+
 class LearnedPolicy:
     """A trained policy acting in one evaluation episode.
 
@@ -108,46 +158,23 @@ class LearnedPolicy:
         self.model, self.scaler, self.config = load_policy(checkpoint, device)
         env = self.config["env"]
         self.grasp_state = env["grasp_state"]
-        self.use_depth = env["use_depth"]
-        self.nearest = env.get("nearest_grasp_state", False)
-        self.max_steps = env["pick"]["max_steps"] or get_robot(env["robot"]).episode_steps
         self.pipeline = pipeline
-        state_cfg = _dataclass_from(GraspStateConfig, env["pipeline"]["state"])
-        self.encoder = GraspStateEncoder(state_cfg, 1, seed)
+        self.observe = PolicyObservation(
+            pipeline, env["grasp_state"],
+            _dataclass_from(GraspStateConfig, env["pipeline"]["state"]), env["use_depth"],
+            env.get("nearest_grasp_state", False),
+            env["pick"]["max_steps"] or get_robot(env["robot"]).episode_steps, seed)
         self.device = device
         self.deterministic = deterministic
         self._noise = torch.Generator().manual_seed(seed)
-        self._goal = None
-        self._version = -1
         self.controller = None
         if env.get("arm_control", "joint") == "ee":
             ee = _dataclass_from(EndEffectorConfig, env.get("end_effector", {}))
             self.controller = EndEffectorController(get_robot(env["robot"]), ee)
 
-    def _rows(self, obs) -> tuple[np.ndarray, bool]:
-        goal = np.asarray(obs["goal_world"], dtype=np.float64)
-        if self._goal is None or not np.array_equal(goal, self._goal):
-            self.encoder.reset(0, goal)
-            self._goal, self._version = goal, -1
-        if self.grasp_state in ("fused", "latest") and self.pipeline is not None:
-            version = int(self.pipeline.maps.frames[0])
-            valid = None if self.encoder.is_current(0, version) else self.pipeline.maps.grasps(0)
-        else:
-            version, valid = 0, (None if self.encoder.is_current(0, 0) else GraspSet.empty())
-        return self.encoder.encode(0, valid, version, gripper_pose=obs["gripper_pose"])
-
     def observation(self, obs) -> dict[str, torch.Tensor]:
         """The policy's (1, ...) observation tensors of a PickSim observation."""
-        rows, reach = self._rows(obs)
-        step = int(np.asarray(obs["step"]).reshape(-1)[0])
-        near = rows if self.nearest else None
-        out = {"state": proprio_state(obs, step, self.max_steps, reach, near)[None]}
-        if self.grasp_state != "none":
-            out["grasps"] = rows[None]
-        if self.use_depth:
-            out["depth"] = np.stack([obs["head_depth"], obs["gripper_depth"]])[None]
-        return {k: torch.as_tensor(np.asarray(v, dtype=np.float32), device=self.device)
-                for k, v in out.items()}
+        return {k: torch.as_tensor(v, device=self.device) for k, v in self.observe(obs).items()}
 
     def act(self, obs, graspability=None) -> np.ndarray:
         """PickSim's (3 + n_arm + 1,) action in [-1, 1]: the mean, or a sample when not
@@ -167,4 +194,5 @@ class LearnedPolicy:
         return a
 
 
-__all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "default_checkpoint", "load_policy"]
+__all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "PolicyObservation", "default_checkpoint",
+           "load_policy"]

@@ -1,12 +1,13 @@
 """``gamma train``: train a learned method with PPO (gamma.rl.train), resumable.
 
-    gamma train --method gamma --robot fetch --set noncluttered --steps 2000000 \\
-        --preset cpu --out runs/gamma-fetch
+    gamma train --method gamma --robot fetch --set noncluttered --steps 600000 \\
+        --preset cpu-dagger --out runs/gamma-fetch
 
 writes ``config.json``, ``checkpoint.pt`` (every ``checkpoint_every`` updates, atomically),
 ``policy.pt`` (for ``gamma eval --methods gamma --checkpoint runs/gamma-fetch/policy.pt``),
-``train_log.jsonl`` and TensorBoard scalars under ``tb/``; ``--resume`` continues a run from
-its checkpoint (a larger ``--steps`` extends it).
+``train_log.jsonl`` and TensorBoard scalars under ``tb/``, and with a warm start
+(``cpu-dagger``) ``warm_start_log.jsonl`` and ``policy_warm_start.pt`` (the policy before
+PPO); ``--resume`` continues a run from its checkpoint (a larger ``--steps`` extends it).
 """
 
 from __future__ import annotations
@@ -23,7 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", default="noncluttered", choices=["noncluttered", "cluttered"],
                         help="kind of training episodes")
     parser.add_argument("--steps", type=int, default=1_000_000, help="environment steps")
-    parser.add_argument("--preset", default="cpu", choices=sorted(PRESETS))
+    parser.add_argument("--preset", default="cpu", choices=sorted(PRESETS),
+                        help="training preset (gamma.rl.presets): cpu (PPO from scratch on "
+                             "this machine), cpu-dagger (DAgger warm start from the servo "
+                             "teacher, then PPO), paper (the paper's PPO values)")
     parser.add_argument("--envs", type=int, default=None, help="E (default: the preset's)")
     parser.add_argument("--workers", type=int, default=None,
                         help="env worker processes (default: the preset's; 0: in-process)")

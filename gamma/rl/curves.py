@@ -77,8 +77,12 @@ def plot_runs(logs: dict, png: str | Path, title: str = "", window: int = 20) ->
 
 
 def plot_training(log: str | Path | list[dict], png: str | Path, title: str = "",
-                  window: int = 20) -> Path:
-    """Draw the learning curves of a run into ``png``; returns its path."""
+                  window: int = 20, warm_start: str | Path | list[dict] | None = None) -> Path:
+    """Draw the learning curves of a run into ``png``; returns its path.
+
+    ``warm_start``: the run's ``warm_start_log.jsonl`` (or its rows): each DAgger round's
+    GraspSR of its training episodes is drawn as a point at the env steps it ended at, before
+    the PPO curve."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -97,6 +101,16 @@ def plot_training(log: str | Path | list[dict], png: str | Path, title: str = ""
     for key, label, color in (("grasp_sr", "GraspSR", "C0"), ("gaze_sr", "GazeSR", "C1"),
                               ("called", "grasp called", "C7")):
         ax.plot(steps, pooled_rate(rows, key, window), color=color, label=label)
+    if warm_start is not None:
+        rounds = [r for r in (read_log(warm_start) if not isinstance(warm_start, list)
+                              else warm_start) if "round" in r]
+        if rounds:
+            per_round = rounds[0]["samples"]  # every round adds as many labelled states
+            x = np.array([(i + 1) * per_round for i in range(len(rounds))]) / 1e6
+            y = [100 * (r["grasp_sr"] or 0.0) for r in rounds]
+            ax.plot(x, y, "o--", color="C0", ms=4, lw=0.8,
+                    label="GraspSR, DAgger rounds (teacher, then student)")
+            ax.axvline(x[-1], color="k", lw=0.5)
     ax.set(xlabel="env steps (M)", ylabel="% of ended training episodes",
            title=f"training episodes (pooled over {window} updates)")
     ax.legend(fontsize=8)

@@ -22,13 +22,18 @@ Training presets:
   KL of 0.05, torch on one thread; the paper's other PPO values. These are choices for this
   machine, not tuned by learning curves; docs/learning.md gives what a run with them
   measured.
+- ``cpu-dagger``: ``cpu`` with end-effector twist actions, the nearest grasp in the state, a
+  warm start by DAgger from the observation-only servo teacher (gamma.rl.bc,
+  gamma.rl.teacher; 5 rounds of 16,384 steps) and then PPO at a learning rate of 1e-4 (the
+  warm-started policy is not to be thrown away by the first updates).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
+from gamma.rl.bc import WarmStartConfig
 from gamma.rl.policy import PolicyConfig
 
 
@@ -107,6 +112,9 @@ class TrainPreset:
     """Append the grasp row nearest to the gripper to the state (gamma.rl.env.nearest_grasp):
     with twist actions, the arm command that reaches it is then a linear function of the
     state."""
+    warm_start: WarmStartConfig | None = None
+    """DAgger from the observation-only servo teacher before PPO (gamma.rl.bc); needs
+    ``arm_control="ee"``, ``nearest_grasp_state`` and a method with grasp rows."""
 
 
 PRESETS: dict[str, TrainPreset] = {
@@ -116,6 +124,9 @@ PRESETS: dict[str, TrainPreset] = {
                        policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
                        num_envs=32, num_workers=2, n_grasps=32, use_depth=False),
 }
+PRESETS["cpu-dagger"] = replace(
+    PRESETS["cpu"], ppo=replace(PRESETS["cpu"].ppo, learning_rate=1e-4), arm_control="ee",
+    nearest_grasp_state=True, warm_start=WarmStartConfig())
 
 
 __all__ = ["METHODS", "PRESETS", "MethodPreset", "PPOConfig", "TrainPreset"]

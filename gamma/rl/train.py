@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from gamma.pipeline import PipelineConfig
+from gamma.rl.bc import warm_start
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
 from gamma.rl.presets import METHODS, PRESETS, TrainPreset
@@ -43,6 +44,8 @@ from gamma.sim.tasks.pick import PickConfig
 CHECKPOINT = "checkpoint.pt"
 POLICY = "policy.pt"
 LOG = "train_log.jsonl"
+WARM_START_LOG = "warm_start_log.jsonl"
+WARM_START_POLICY = "policy_warm_start.pt"
 
 
 @dataclass(frozen=True)
@@ -82,6 +85,12 @@ class TrainConfig:
             raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {self.preset!r}")
         if self.steps < 1:
             raise ValueError(f"steps: must be >= 1, got {self.steps}")
+        p = self.train_preset
+        if p.warm_start is not None and (
+                p.arm_control != "ee" or not p.nearest_grasp_state
+                or METHODS[self.method].grasp_state not in ("fused", "latest")):
+            raise ValueError("preset: a warm start needs arm_control='ee', nearest_grasp_state "
+                             f"and a method with grasp rows (not {self.method!r})")
 
     @property
     def train_preset(self) -> TrainPreset:
@@ -109,7 +118,8 @@ class TrainConfig:
 
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
 #: checkpoint's run had.
-_PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False}
+_PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False,
+                        "warm_start": None}
 
 
 def _atomic_save(obj, path: Path) -> None:
@@ -301,6 +311,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         ckpt = None
         (out / "config.json").write_text(json.dumps(cfg_dict, indent=2) + "\n")
         (out / LOG).write_text("")
+        (out / WARM_START_LOG).unlink(missing_ok=True)
     prepare(progress, workers=max(1, preset.num_workers))
     torch.manual_seed(config.seed)
     env = GammaVecEnv(config.env_config(), config.device)
@@ -308,18 +319,30 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     rollouts, E = preset.ppo.rollouts, env.num_envs
     updates = env_steps = 0
     wall = 0.0
+    warm = preset.warm_start
+    warm_steps = warm.env_steps(E) if warm is not None else 0
     if ckpt is not None:
         _load_state(agent, ckpt["modules"])
         updates, env_steps, wall = ckpt["updates"], ckpt["env_steps"], ckpt["wall_seconds"]
         torch.set_rng_state(ckpt["torch_rng"])
+    elif warm is not None:
+        t0 = time.perf_counter()
+        warm_start(env, agent, model, warm, seed=config.seed, log_path=out / WARM_START_LOG,
+                   progress=progress)
+        env_steps, wall = warm_steps, time.perf_counter() - t0
+        _atomic_save({"modules": _state(agent), "updates": 0, "env_steps": env_steps,
+                      "wall_seconds": wall, "torch_rng": torch.get_rng_state(),
+                      "config": cfg_dict}, ckpt_path)
+        save_policy(agent, model, cfg_dict, out / POLICY)
+        save_policy(agent, model, cfg_dict, out / WARM_START_POLICY)  # kept, to compare
     # skrl counts rollout steps itself; every run starts at an update boundary
     agent._rollout = 0
-    total_updates = math.ceil(config.steps / (rollouts * E))
+    total_updates = math.ceil(max(config.steps - warm_steps, 0) / (rollouts * E))
     if max_updates is not None:
         total_updates = min(total_updates, max_updates)
     stats = _EpisodeStats(E)
     obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
-    bar = tqdm(total=total_updates * rollouts * E, initial=env_steps, unit="step",
+    bar = tqdm(total=warm_steps + total_updates * rollouts * E, initial=env_steps, unit="step",
                disable=not progress, desc=f"train {config.method} {config.robot}")
     log = open(out / LOG, "a")
     row: dict = {}

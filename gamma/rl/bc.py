@@ -1,0 +1,251 @@
+"""A warm start for PPO: DAgger from the servo teacher (gamma.rl.teacher).
+
+PPO from a random policy has to find, by its action noise, a 10 cm / 10 degree grasp pose
+reached through a base drive of 1-2.5 m and a 7-joint arm; at this project's CPU budget
+(a few million steps; the paper trained 3e7) it does not (docs/learning.md). The warm start
+gives it a policy that already reaches grasps, then PPO improves that policy on the task's
+reward.
+
+``warm_start`` runs ``rounds`` rounds of DAgger (Ross et al., 2011) in the training
+environments: round 0 acts with the teacher, later rounds with the student (its mean plus
+Gaussian noise of ``student_noise``); every visited state is labelled with the teacher's
+action, the labels are aggregated, and after each round the policy's mean (the tanh output of
+gamma.rl.policy.ActorCritic) is fitted to them by mean squared error on the observation
+scaler's normalised inputs, which are fitted to the same states. The teacher reads only the
+policy's own state vector, so nothing privileged enters the student. Last, the value head
+(linear on the trunk's features) is fitted by least squares to the discounted returns of the
+rounds' episodes, so that PPO's first advantages are not those of a random critic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gamma.rl.teacher import ServoConfig, ServoTeacher
+
+
+@dataclass(frozen=True)
+class WarmStartConfig:
+    """DAgger rounds before PPO.
+
+    Attributes:
+        rounds: DAgger rounds (round 0 acts with the teacher).
+        steps_per_round: environment steps per round, all environments together (rounded up
+            to a multiple of E).
+        epochs: passes over the aggregated labels after each round.
+        batch_size: samples per gradient step.
+        learning_rate: Adam's step size for the fit.
+        student_noise: standard deviation of the Gaussian noise on the student's actions in
+            rounds >= 1 (visits the states a noisy policy reaches, as PPO's will).
+        log_std: the policy's log standard deviation after the warm start (PPO's exploration
+            starts there).
+        target_clip: teacher actions are clipped to +-this before the fit (tanh reaches +-1
+            only at infinite inputs).
+        call_share: share of the gripper switch's loss weight held by the states the teacher
+            calls the grasp in (one in about 150 steps: unweighted, the student learns never
+            to call).
+        teacher: the servo teacher's gains and thresholds.
+    """
+
+    rounds: int = 5
+    steps_per_round: int = 16_384
+    epochs: int = 8
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    student_noise: float = 0.1
+    log_std: float = -1.6
+    target_clip: float = 0.97
+    call_share: float = 0.25
+    teacher: ServoConfig = field(default_factory=ServoConfig)
+
+    def __post_init__(self):
+        if self.rounds < 1 or self.steps_per_round < 1 or self.epochs < 1:
+            raise ValueError("WarmStartConfig: rounds, steps_per_round and epochs must be >= 1")
+        if not 0 < self.call_share < 1:
+            raise ValueError(f"WarmStartConfig.call_share: must be in (0, 1), got "
+                             f"{self.call_share}")
+        if not 0 < self.target_clip <= 1:
+            raise ValueError(f"WarmStartConfig.target_clip: must be in (0, 1], got "
+                             f"{self.target_clip}")
+
+    def env_steps(self, num_envs: int) -> int:
+        """Environment steps the warm start takes with E = ``num_envs``."""
+        return self.rounds * math.ceil(self.steps_per_round / num_envs) * num_envs
+
+
+def _fit(model, scaler, x: torch.Tensor, y: torch.Tensor, config: WarmStartConfig,
+         generator: torch.Generator) -> float:
+    """Fit the policy mean to labels y (N, A) on raw flat observations x (N, D); returns the
+    last epoch's mean loss."""
+    params = [p for n, p in model.named_parameters() if not n.startswith(("value_head",
+                                                                            "log_std"))]
+    opt = torch.optim.Adam(params, lr=config.learning_rate)
+    n, loss_sum, batches = x.shape[0], 0.0, 0
+    # per-sample weights of the switch dimension: calls hold call_share of it
+    calls = y[:, -1] > 0
+    n_call = int(calls.sum())
+    w_switch = torch.ones(n)
+    if 0 < n_call < n:
+        w_switch[calls] = config.call_share * n / n_call
+        w_switch[~calls] = (1 - config.call_share) * n / (n - n_call)
+    for _ in range(config.epochs):
+        loss_sum, batches = 0.0, 0
+        order = torch.randperm(n, generator=generator)
+        for i in range(0, n, config.batch_size):
+            idx = order[i:i + config.batch_size]
+            xb = scaler(x[idx]) if scaler is not None else x[idx]
+            mean, _ = model.compute({"observations": xb}, role="policy")
+            model._cache = None
+            err = (mean - y[idx]) ** 2
+            loss = (err[:, :-1].sum(dim=1) + w_switch[idx] * err[:, -1]).mean() / err.shape[1]
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            loss_sum += loss.item()
+            batches += 1
+    return loss_sum / max(batches, 1)
+
+
+def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
+               log_path: Path | None = None, progress: bool = True) -> dict:
+    """Run the DAgger rounds in ``env`` (a gamma.rl.env.GammaVecEnv with twist actions and the
+    nearest-grasp state) on ``model``, the agent's ActorCritic; fits the agent's observation
+    scaler too. Returns the last round's row (also appended to ``log_path`` per round).
+
+    Raises:
+        ValueError: the environment's state has no nearest-grasp part, or its arm action is
+            not a twist (the teacher reads and commands those).
+    """
+    from skrl.utils.spaces.torch import flatten_tensorized_space
+    from tqdm import tqdm
+
+    ec = env.config
+    if ec.arm_control != "ee" or not ec.nearest_grasp_state:
+        raise ValueError("warm_start: the servo teacher needs arm_control='ee' and "
+                         "nearest_grasp_state=True in the learning environment")
+    teacher = ServoTeacher(ec.robot, ec.end_effector, config.teacher)
+    scaler = agent.checkpoint_modules.get("observation_preprocessor")
+    E = env.num_envs
+    per_round = math.ceil(config.steps_per_round / E)
+    gen = torch.Generator().manual_seed(seed)
+    xs, ys, rewards, dones = [], [], [], []
+    row: dict = {}
+    bar = tqdm(total=config.env_steps(E), unit="step", disable=not progress,
+               desc="warm start (DAgger)")
+    obs, _ = env.reset(seed=seed)
+    log = open(log_path, "a") if log_path is not None else None
+    try:
+        for r in range(config.rounds):
+            t0 = time.perf_counter()
+            ended, success, called = 0, 0, 0
+            for _ in range(per_round):
+                flat = flatten_tensorized_space(obs)
+                label = teacher.act(obs["state"].numpy())
+                if r == 0:
+                    action = label
+                else:
+                    with torch.no_grad():
+                        x = scaler(flat) if scaler is not None else flat
+                        mean, _ = model.compute({"observations": x}, role="policy")
+                        model._cache = None
+                    noise = config.student_noise * torch.randn(mean.shape, generator=gen)
+                    action = (mean + noise).clamp(-1.0, 1.0).numpy()
+                xs.append(flat.clone())
+                ys.append(torch.as_tensor(label, dtype=torch.float32))
+                obs, reward, term, trunc, info = env.step(action)
+                done = (term | trunc).numpy()
+                rewards.append(reward.numpy().astype(np.float64))
+                dones.append(done)
+                ended += int(done.sum())
+                success += int((info["grasp_success"][done] > 0.5).sum())
+                called += int((info["grasp_called"][done] > 0.5).sum())
+                bar.update(E)
+            if scaler is not None:  # running mean / var: every state once
+                new = torch.cat(xs[-per_round:])
+                for i in range(0, new.shape[0], 4096):
+                    scaler(new[i:i + 4096], train=True)
+            x, y = torch.cat(xs), torch.cat(ys).clamp(-config.target_clip, config.target_clip)
+            loss = _fit(model, scaler, x, y, config, gen)
+            row = {"round": r, "actor": "teacher" if r == 0 else "student",
+                   "samples": int(x.shape[0]), "episodes": ended,
+                   "grasp_sr": success / ended if ended else None,
+                   "called": called / ended if ended else None, "bc_loss": loss,
+                   "seconds": time.perf_counter() - t0}
+            bar.set_postfix(round=r, grasp_sr=row["grasp_sr"], loss=f"{loss:.4f}")
+            if log is not None:
+                log.write(json.dumps(row) + "\n")
+                log.flush()
+    finally:
+        bar.close()
+        if log is not None:
+            log.close()
+    with torch.no_grad():
+        model.log_std.fill_(config.log_std)
+    r2 = _fit_value(agent, model, scaler, torch.cat(xs), np.array(rewards), np.array(dones),
+                    per_round)
+    if log_path is not None:
+        with open(log_path, "a") as f:
+            f.write(json.dumps({"value_fit_r2": r2}) + "\n")
+    return row | {"value_fit_r2": r2}
+
+
+def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+    """Discounted returns (T, E) of reward / done sequences (T, E), and where they are known
+    (an episode end follows within the sequence)."""
+    G, known = np.zeros_like(rewards), np.zeros(rewards.shape, dtype=bool)
+    g, k = np.zeros(rewards.shape[1]), np.zeros(rewards.shape[1], dtype=bool)
+    for t in range(rewards.shape[0] - 1, -1, -1):
+        g = rewards[t] + gamma * np.where(dones[t], 0.0, g)
+        k = dones[t] | k
+        G[t], known[t] = g, k
+    return G, known
+
+
+def _fit_value(agent, model, scaler, x: torch.Tensor, rewards: np.ndarray, dones: np.ndarray,
+               per_round: int) -> float | None:
+    """Least-squares fit of the value head (a linear map of the trunk's features, which the
+    policy shares and which stay as they are) to the discounted returns of the warm start's
+    episodes, in the agent's value normalisation; returns the fit's R^2."""
+    gamma = agent.cfg.discount_factor
+    G, known = [], []
+    for r in range(0, rewards.shape[0], per_round):  # episodes in flight end with a round
+        g, k = _returns(rewards[r:r + per_round], dones[r:r + per_round], gamma)
+        G.append(g)
+        known.append(k)
+    G, known = np.concatenate(G).reshape(-1), np.concatenate(known).reshape(-1)
+    if known.sum() < 2:
+        return None
+    target = torch.as_tensor(G[known], dtype=torch.float32).reshape(-1, 1)
+    vs = agent.checkpoint_modules.get("value_preprocessor")
+    if vs is not None:
+        vs(target, train=True)
+        target = vs(target)
+    with torch.no_grad():
+        xk = x[torch.as_tensor(known)]
+        h = torch.cat([model.features(_unflatten(model, scaler(xk[i:i + 4096])
+                                                 if scaler is not None else xk[i:i + 4096]))
+                       for i in range(0, xk.shape[0], 4096)])
+        A = torch.cat([h, torch.ones(h.shape[0], 1)], dim=1).double()
+        # gelsd: A is rank-deficient (dead ReLU features), where the default driver fails
+        sol = torch.linalg.lstsq(A, target.double(), driver="gelsd").solution
+        model.value_head.weight.copy_(sol[:-1].T.float())
+        model.value_head.bias.copy_(sol[-1].float())
+        resid = target.double() - A @ sol
+        return float(1.0 - resid.pow(2).mean() / target.double().var())
+
+
+def _unflatten(model, x: torch.Tensor) -> dict[str, torch.Tensor]:
+    from skrl.utils.spaces.torch import unflatten_tensorized_space
+
+    return unflatten_tensorized_space(model.observation_space, x)
+
+
+__all__ = ["WarmStartConfig", "warm_start"]

@@ -1,0 +1,158 @@
+"""An observation-only servo controller on the learning state: a teacher for the policy.
+
+``ServoTeacher`` maps the learning environment's ``"state"`` vector (twist actions,
+``nearest_grasp_state``; gamma.rl.env) to actions by a few fixed rules:
+
+1. **Base.** Turn towards p_goal (base frame) and drive until it is ``reach`` metres ahead.
+2. **Look.** While the rows are reachability rows (nothing fused yet), move the gripper to
+   ``look_distance`` from p_goal with its approach axis (x) pointing at it, so that the gripper
+   camera sees the region of interest.
+3. **Align, then approach.** With fused grasps, servo onto the nearest one (the state's
+   nearest-grasp part: its position and rotation in the gripper frame): turn by the rotation's
+   log; move to a pre-grasp point ``pregrasp`` metres back along the grasp's approach axis
+   until aligned (lateral offset and angle below ``align_*``), then along that axis onto it.
+4. **Call** the grasp once within ``call_distance`` and ``call_angle`` of it.
+
+It reads only the state (joints, p_goal in base and gripper frames, the nearest fused grasp),
+which is what the learned policy reads, and serves as a demonstrator for behaviour cloning
+(gamma.rl.bc) and as a reference of what the state makes possible.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gamma.geometry.rot6d import rot6d_to_matrix
+from gamma.geometry.rotations import rotation_log
+from gamma.sim.control import EndEffectorConfig
+from gamma.sim.robots import get_robot
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """Gains and thresholds of the servo teacher (metres, radians).
+
+    Attributes:
+        reach: distance of p_goal ahead of the base (xy) at which the base stops.
+        heading_gain: yaw-rate action per radian of bearing to p_goal.
+        drive_gain: forward action per metre beyond ``reach``.
+        drive_bearing: bearing beyond which the base only turns.
+        look_distance: gripper-to-p_goal distance held while nothing is fused.
+        pregrasp: back-off along the grasp's approach axis before the final approach.
+        align_lateral: lateral offset to the approach line below which the approach starts.
+        align_angle: angle to the grasp below which the approach starts.
+        call_distance: distance to the grasp below which the grasp is called.
+        call_angle: angle to the grasp below which the grasp is called.
+        gain: twist action per unit of the remaining error, in steps (1: cover the error in
+            one step when the action limit allows).
+    """
+
+    reach: float = 0.75
+    heading_gain: float = 2.0
+    drive_gain: float = 3.0
+    drive_bearing: float = 0.6
+    look_distance: float = 0.3
+    pregrasp: float = 0.08
+    align_lateral: float = 0.015
+    align_angle: float = 0.12
+    call_distance: float = 0.03
+    call_angle: float = 0.1
+    gain: float = 1.0
+
+
+class ServoTeacher:
+    """Actions (E, 10) in [-1, 1] (base 3, twist 6, switch 1) from states (E, D).
+
+    Args:
+        robot: robot name (the state's layout depends on its arm's joint count).
+        end_effector: the twist scales the environment uses.
+        config: ServoConfig.
+    """
+
+    def __init__(self, robot: str, end_effector: EndEffectorConfig | None = None,
+                 config: ServoConfig | None = None):
+        self.robot = get_robot(robot)
+        self.ee = end_effector or EndEffectorConfig()
+        self.config = config or ServoConfig()
+
+    def act(self, state: np.ndarray) -> np.ndarray:
+        s = np.asarray(state, dtype=np.float64)
+        if s.ndim != 2 or s.shape[1] != self.robot.n_arm + 28:
+            raise ValueError(f"state: expected shape (E, {self.robot.n_arm + 28}) (with the "
+                             f"nearest-grasp part), got {s.shape}")
+        return np.stack([self._act_one(row) for row in s])
+
+    def _act_one(self, s: np.ndarray) -> np.ndarray:
+        c, n = self.config, self.robot.n_arm
+        goal_base, goal_grip = s[n:n + 3], s[n + 3:n + 6]
+        reach_rows = s[n + 16] > 0.5
+        near_p, near_R = s[n + 17:n + 20], rot6d_to_matrix(s[n + 20:n + 26])
+        near_dist, near_angle = s[n + 26], s[n + 27]
+        a = np.zeros(10)
+        # base
+        bearing = np.arctan2(goal_base[1], goal_base[0])
+        ahead = np.hypot(goal_base[0], goal_base[1]) - c.reach
+        a[2] = np.clip(c.heading_gain * bearing, -1, 1)
+        if abs(bearing) < c.drive_bearing:
+            a[0] = np.clip(c.drive_gain * ahead, -1, 1)
+        # arm
+        if reach_rows:
+            d = np.linalg.norm(goal_grip)
+            u = goal_grip / max(d, 1e-9)
+            trans = (d - c.look_distance) * u
+            axis = np.cross([1.0, 0.0, 0.0], u)
+            sin = np.linalg.norm(axis)
+            rot = axis / max(sin, 1e-9) * np.arctan2(sin, u[0])
+        else:
+            rot = rotation_log(near_R)
+            approach = near_R[:, 0]
+            along = float(near_p @ approach)
+            lateral = np.linalg.norm(near_p - along * approach)
+            aligned = lateral < c.align_lateral and near_angle < c.align_angle
+            trans = near_p if aligned else near_p - c.pregrasp * approach
+            if near_dist < c.call_distance and near_angle < c.call_angle:
+                a[9] = 1.0
+        t = c.gain * trans / self.ee.max_translation
+        r = c.gain * rot / self.ee.max_rotation
+        a[3:6] = t / max(1.0, np.abs(t).max())
+        a[6:9] = r / max(1.0, np.abs(r).max())
+        if a[9] <= 0:
+            a[9] = -1.0
+        return a
+
+
+class ServoPolicy:
+    """The servo teacher as an evaluation method: ``act(obs, graspability)`` on one PickSim
+    observation and the episode's pipeline map (E = 1), PickSim's joint action out.
+
+    Args:
+        robot: RobotSpec or name.
+        pipeline: the episode's GraspabilityPipeline (E = 1), reset.
+        seed: seed of the grasp-row sampling.
+        n_grasps: K, rows the nearest grasp is chosen from (as in a learning environment).
+        config: ServoConfig.
+        end_effector: twist scales.
+    """
+
+    def __init__(self, robot, pipeline, seed: int = 0, n_grasps: int = 128,
+                 config: ServoConfig | None = None,
+                 end_effector: EndEffectorConfig | None = None):
+        from gamma.encoding.graspability_state import GraspStateConfig
+        from gamma.rl.agent import PolicyObservation
+        from gamma.sim.control import EndEffectorController
+
+        spec = get_robot(robot) if isinstance(robot, str) else robot
+        self.teacher = ServoTeacher(spec.name, end_effector, config)
+        self.observe = PolicyObservation(pipeline, "fused", GraspStateConfig(n_grasps=n_grasps),
+                                         False, True, spec.episode_steps, seed)
+        self.controller = EndEffectorController(spec, end_effector)
+
+    def act(self, obs, graspability=None) -> np.ndarray:
+        """PickSim's (3 + n_arm + 1,) action in [-1, 1]."""
+        twist = self.teacher.act(self.observe(obs)["state"])[0]
+        return self.controller.joint_action(twist, obs["arm_joints"])
+
+
+__all__ = ["ServoConfig", "ServoPolicy", "ServoTeacher"]

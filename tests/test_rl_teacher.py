@@ -1,0 +1,185 @@
+"""The servo teacher (analytic cases, closed loop) and the DAgger warm start."""
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from gamma.geometry.rot6d import matrix_to_rot6d
+from gamma.rl.bc import WarmStartConfig, _returns
+from gamma.rl.teacher import ServoConfig, ServoTeacher
+
+N_ARM = 7  # Fetch
+EE = ServoTeacher("fetch").ee
+
+
+def _state(goal_base=(0.7, 0.0, 0.8), goal_grip=(0.3, 0.0, 0.0), reach=False,
+           near_p=(0.0, 0.0, 0.0), near_R=None):
+    s = np.zeros(N_ARM + 28)
+    n = N_ARM
+    s[n:n + 3], s[n + 3:n + 6], s[n + 16] = goal_base, goal_grip, float(reach)
+    near_R = np.eye(3) if near_R is None else np.asarray(near_R)
+    angle = np.arccos(np.clip((np.trace(near_R) - 1) / 2, -1, 1))
+    s[n + 17:n + 20], s[n + 20:n + 26] = near_p, matrix_to_rot6d(near_R)
+    s[n + 26], s[n + 27] = np.linalg.norm(near_p), angle
+    return s[None]
+
+
+def test_base_turns_towards_the_goal_and_drives_only_when_facing_it():
+    t = ServoTeacher("fetch")
+    left = t.act(_state(goal_base=(0.0, 2.0, 0.8)))[0]
+    assert left[2] > 0 and left[0] == 0  # turn counter-clockwise, no drive at 90 degrees
+    right = t.act(_state(goal_base=(0.0, -2.0, 0.8)))[0]
+    assert right[2] < 0
+    ahead = t.act(_state(goal_base=(2.0, 0.0, 0.8)))[0]
+    assert ahead[0] == 1.0 and ahead[2] == 0.0
+    there = t.act(_state(goal_base=(ServoConfig().reach, 0.0, 0.8)))[0]
+    assert there[0] == 0.0
+
+
+def test_looks_at_the_goal_while_nothing_is_fused():
+    t = ServoTeacher("fetch")
+    far = t.act(_state(reach=True, goal_grip=(0.8, 0.0, 0.0)))[0]
+    np.testing.assert_allclose(far[3:9], [1, 0, 0, 0, 0, 0])  # forward, no turn
+    near = t.act(_state(reach=True, goal_grip=(0.1, 0.0, 0.0)))[0]
+    assert near[3] == -1.0  # backs off to the look distance
+    side = t.act(_state(reach=True, goal_grip=(0.0, 0.3, 0.0)))[0]
+    # the approach axis x turns towards +y: a rotation about +z
+    assert side[8] == 1.0 and abs(side[6]) < 1e-9 and abs(side[7]) < 1e-9
+    assert side[9] == -1.0  # no grasp call without grasps
+
+
+def test_aligns_behind_the_grasp_then_approaches_and_calls_within_the_thresholds():
+    t, c = ServoTeacher("fetch"), ServoConfig()
+    # offset sideways: the target is the pre-grasp point 8 cm back along the approach axis
+    a = t.act(_state(near_p=(0.05, 0.03, 0.0)))[0]
+    expect = np.array([0.05 - c.pregrasp, 0.03, 0.0]) / EE.max_translation
+    np.testing.assert_allclose(a[3:6], expect / np.abs(expect).max())
+    # on the approach line: straight onto the grasp
+    a = t.act(_state(near_p=(0.05, 0.002, 0.0)))[0]
+    assert a[3] == 1.0 and abs(a[4]) < 0.5 and a[9] == -1.0
+    # turned about z by 0.3 rad: turns back by the rotation's log, no call
+    R = Rotation.from_rotvec([0, 0, 0.3]).as_matrix()
+    a = t.act(_state(near_p=(0.01, 0.0, 0.0), near_R=R))[0]
+    np.testing.assert_allclose(a[6:9], [0, 0, 1], atol=1e-9)
+    assert a[9] == -1.0
+    # within 3 cm and 0.1 rad: call
+    R = Rotation.from_rotvec([0.05, 0, 0]).as_matrix()
+    assert t.act(_state(near_p=(0.02, 0.0, 0.0), near_R=R))[0][9] == 1.0
+    with pytest.raises(ValueError, match="nearest-grasp"):
+        t.act(np.zeros((1, N_ARM + 17)))
+
+
+def test_the_teacher_grasps_in_the_learning_environment():
+    """Closed loop on training episodes, observation only: it must reach and call grasps
+    that the environment's GraspSR test accepts."""
+    from gamma.rl.env import GammaVecEnv, LearningEnvConfig
+    from gamma.sim.tasks.pick import PickConfig
+
+    env = GammaVecEnv(LearningEnvConfig(num_envs=2, num_workers=0, seed=1, use_depth=False,
+                                        arm_control="ee", nearest_grasp_state=True,
+                                        pick=PickConfig(head_camera=False)))
+    t = ServoTeacher("fetch")
+    try:
+        obs, _ = env.reset()
+        ended = success = 0
+        for _ in range(env.max_steps):
+            obs, _, term, trunc, info = env.step(t.act(obs["state"].numpy()))
+            done = (term | trunc).numpy()
+            ended += int(done.sum())
+            success += int((info["grasp_success"][done] > 0.5).sum())
+            if ended >= 2:
+                break
+    finally:
+        env.close()
+    assert ended >= 2 and success >= 1
+
+
+def test_discounted_returns_stop_at_episode_ends_and_mark_unfinished_ones():
+    r = np.array([[1.0], [1.0], [1.0], [1.0]])
+    d = np.array([[False], [True], [False], [False]])
+    G, known = _returns(r, d, 0.5)
+    np.testing.assert_allclose(G[:, 0], [1.5, 1.0, 1.5, 1.0])
+    np.testing.assert_array_equal(known[:, 0], [True, True, False, False])
+
+
+def test_the_fit_learns_rare_calls_with_their_loss_share():
+    """Calls are rare (one state in ~150): with their share of the switch's loss weight the
+    fitted mean calls on them, and the other action dimensions follow their labels."""
+    import gymnasium as gym
+
+    from gamma.rl.bc import _fit
+    from gamma.rl.policy import ActorCritic, PolicyConfig
+
+    obs_space = gym.spaces.Dict({"state": gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)})
+    act_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    torch.manual_seed(0)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randn(2000, 4, generator=gen)
+    calls = x[:, 0] > 2.4  # 22 of 2,000 states
+    y = torch.stack([torch.tanh(x[:, 1]), -torch.tanh(x[:, 2]),
+                     torch.where(calls, 1.0, -1.0)], dim=1).clamp(-0.97, 0.97)
+
+    def fitted(share):
+        model = ActorCritic(obs_space, act_space, config=PolicyConfig(state_features=32,
+                                                                      trunk=(64,)))
+        cfg = WarmStartConfig(epochs=10, call_share=share)
+        _fit(model, None, x, y, cfg, torch.Generator().manual_seed(1))
+        with torch.no_grad():
+            return model.compute({"observations": x}, role="policy")[0]
+
+    mean = fitted(0.25)
+    assert (mean[calls, 2] > 0).float().mean() > 0.8  # it calls where the teacher did
+    assert (mean[~calls, 2] > 0).float().mean() < 0.05  # and rarely elsewhere
+    assert ((mean[:, :2] - y[:, :2]) ** 2).mean() < 0.02
+    with pytest.raises(ValueError, match="call_share"):
+        WarmStartConfig(call_share=1.0)
+
+
+def test_warm_start_fits_the_teacher_and_checkpoints_before_ppo(tmp_path):
+    from test_rl import _tiny
+
+    from gamma.rl.agent import LearnedPolicy
+    from gamma.rl.train import CHECKPOINT, WARM_START_LOG, WARM_START_POLICY, train
+
+    cfg = _tiny(tmp_path, arm_control="ee", steps=10_000)
+    warm = WarmStartConfig(rounds=2, steps_per_round=60, epochs=1)
+    cfg = replace(cfg, preset=replace(cfg.preset, warm_start=warm))
+    train(cfg, progress=False, max_updates=0)
+    ckpt = torch.load(tmp_path / CHECKPOINT, weights_only=False)
+    assert ckpt["updates"] == 0 and ckpt["env_steps"] == warm.env_steps(2) == 120
+    rows = [json.loads(x) for x in (tmp_path / WARM_START_LOG).read_text().splitlines()]
+    assert [r.get("actor") for r in rows[:2]] == ["teacher", "student"]
+    assert [r.get("samples") for r in rows[:2]] == [60, 120] and "value_fit_r2" in rows[2]
+    pol = LearnedPolicy(tmp_path / WARM_START_POLICY)
+    assert float(pol.model.log_std[0]) == pytest.approx(warm.log_std)
+    # PPO continues from the warm start's checkpoint
+    train(cfg, resume=True, progress=False, max_updates=1)
+    assert torch.load(tmp_path / CHECKPOINT, weights_only=False)["updates"] == 1
+    # a preset that the teacher cannot drive is refused
+    with pytest.raises(ValueError, match="warm start"):
+        replace(cfg, preset=replace(cfg.preset, arm_control="joint"))
+
+
+def test_servo_method_acts_on_pick_observations_without_the_simulator():
+    from test_rl import _NoGrasps
+
+    from gamma.eval.methods import METHODS
+    from gamma.pipeline import GraspabilityPipeline
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickSim
+
+    make = METHODS["servo"].make
+    assert not getattr(make, "privileged", False)
+    sim = PickSim(get_robot("fetch"))
+    obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
+    pipe = GraspabilityPipeline(_NoGrasps(), 1)
+    pipe.reset([0], [sim.goal()])
+    policy = make(get_robot("fetch"), pipe, type("C", (), {"seed": 0})())
+    a = policy.act(obs)
+    assert a.shape == (sim.action_dim,) and np.all(np.abs(a) <= 1.0)
+    assert a[-1] == -1.0  # nothing fused: no grasp call
