@@ -84,7 +84,9 @@ def main() -> None:
     print(f"2. learning env (+ pipeline):     {learn_rate:7.0f} env steps/s")
 
     with tempfile.TemporaryDirectory() as out:
-        run = replace(cfg, out=out, checkpoint_every=1000)
+        # the PPO loop alone: a warm start (cpu-dagger) would first run its DAgger rounds
+        run = replace(cfg, out=out, checkpoint_every=1000,
+                      preset=replace(cfg.train_preset, warm_start=None))
         train(run, progress=False, max_updates=args.updates + 1)
         rows = [json.loads(line) for line in open(os.path.join(out, "train_log.jsonl"))][1:]
     wall = sum(steps * E / r["steps_per_second"] for r in rows)

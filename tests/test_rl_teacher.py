@@ -155,7 +155,7 @@ def test_warm_start_fits_the_teacher_and_checkpoints_before_ppo(tmp_path):
     assert [r.get("actor") for r in rows[:2]] == ["teacher", "student"]
     assert [r.get("samples") for r in rows[:2]] == [60, 120] and "value_fit_r2" in rows[2]
     pol = LearnedPolicy(tmp_path / WARM_START_POLICY)
-    assert float(pol.model.log_std[0]) == pytest.approx(warm.log_std)
+    assert float(pol.model.log_std.detach()[0]) == pytest.approx(warm.log_std)
     # PPO continues from the warm start's checkpoint
     train(cfg, resume=True, progress=False, max_updates=1)
     assert torch.load(tmp_path / CHECKPOINT, weights_only=False)["updates"] == 1
