@@ -1,13 +1,15 @@
 """``gamma demo``: the README's first command.
 
 1. The fusion demo on the embedded synthetic multi-view stream (``gamma fusion-demo``).
-2. The shipped GAMMA policy (trained with ``gamma train``, gamma.rl): its warm start's
-   rounds and its training curves, drawn from the shipped logs.
-3. A small end-to-end evaluation in the simulator (``gamma eval``): the shipped policy
-   (deterministic: the Gaussian's mean) beside the servo teacher it was warm-started from,
-   the sense-plan-act baseline on fused grasps and the privileged scripted ceiling, on the
-   first episodes of Fetch's v1 non-cluttered and cluttered sets, with the oracle detector;
-   it prints the table and writes the figures.
+2. The shipped learned policies on Fetch (trained with ``gamma train``, gamma.rl): GAMMA, its
+   ablation without fusion and the reachability-only baseline, each a DAgger warm start and
+   PPO with the same budget; their warm starts' rounds and training curves, drawn from the
+   shipped logs.
+3. A small end-to-end evaluation in the simulator (``gamma eval``): the three policies
+   (deterministic: the Gaussian's mean) beside the servo teacher GAMMA was warm-started from,
+   on the first episodes of Fetch's v1 non-cluttered and cluttered sets, with the oracle
+   detector; it prints the table with paired comparisons and writes the figures. The
+   sense-plan-act and privileged rows (10-20 s an episode) are left to ``gamma eval``.
 """
 
 from __future__ import annotations
@@ -18,45 +20,54 @@ from pathlib import Path
 from gamma.eval import command as eval_command
 from gamma.fusion import demo as fusion_demo
 
-DEMO_METHODS = ["gamma", "servo", "spa-fused", "scripted"]
+#: The learned rows of the demo, each with a checkpoint shipped for Fetch.
+DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm"]
+DEMO_METHODS = [*DEMO_LEARNED, "servo"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
-    parser.add_argument("--episodes", type=int, default=24,
+    parser.add_argument("--episodes", type=int, default=30,
                         help="episodes per set in the evaluation")
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
-    parser.add_argument("--skip-eval", action="store_true", help="only the fusion demo")
+    parser.add_argument("--skip-eval", action="store_true",
+                        help="only the fusion demo and the shipped policies' training")
 
 
 def run(args: argparse.Namespace) -> int:
     print("== 1. online grasp fusion on a synthetic multi-view stream ==")
     fusion_demo.fusion_demo(args.out, seed=0, frames=30, seeds=20)
-    if args.skip_eval:
-        return 0
     from gamma.rl.agent import default_checkpoint
-    from gamma.rl.curves import plot_training, read_log
+    from gamma.rl.curves import plot_runs, plot_training, read_log
     from gamma.rl.train import LOG, WARM_START_LOG
 
-    print("\n== 2. the shipped GAMMA policy (Fetch): training ==")
-    ckpt = default_checkpoint("gamma", "fetch")
-    warm = ckpt.parent / WARM_START_LOG
-    if warm.exists():
-        for r in read_log(warm):
-            if "round" in r:
-                print(f"warm start, DAgger round {r['round']} ({r['actor']} acting): GraspSR "
-                      f"{100 * (r['grasp_sr'] or 0):.1f}% of {r['episodes']} training "
-                      f"episodes; fit on {r['samples']:,} labelled states")
-    rows = read_log(ckpt.parent / LOG)
-    png = plot_training(rows, args.out / "training_curves.png",
-                        warm_start=warm if warm.exists() else None,
-                        title=f"gamma, fetch non-cluttered training episodes ({ckpt.parent})")
-    last = rows[-20:]
-    n = sum(r["episodes"] for r in last)
-    sr = sum((r["grasp_sr"] or 0) * r["episodes"] for r in last) / max(n, 1)
-    print(f"{ckpt}: {rows[-1]['env_steps']:,} env steps in "
-          f"{rows[-1]['wall_seconds'] / 60:.0f} min; GraspSR of the last {n} training "
-          f"episodes {100 * sr:.1f}%; curves: {png}")
+    print("\n== 2. the shipped learned policies (Fetch): training ==")
+    logs = {}
+    for method in DEMO_LEARNED:
+        ckpt = default_checkpoint(method, "fetch")
+        warm = ckpt.parent / WARM_START_LOG
+        rounds = [r for r in read_log(warm) if "round" in r] if warm.exists() else []
+        rows = logs[method] = read_log(ckpt.parent / LOG)
+        last = rows[-20:]
+        n = sum(r["episodes"] for r in last)
+        sr = sum((r["grasp_sr"] or 0) * r["episodes"] for r in last) / max(n, 1)
+        dagger = ", ".join(f"{100 * (r['grasp_sr'] or 0):.0f}%" for r in rounds)
+        print(f"{method}: {rows[-1]['env_steps']:,} env steps in "
+              f"{rows[-1]['wall_seconds'] / 60:.0f} min ({ckpt.parent}); GraspSR of the "
+              f"training episodes: DAgger rounds {dagger or '-'} (round 0: the teacher "
+              f"acting), last {n} PPO episodes {100 * sr:.1f}%")
+        if method == "gamma":
+            png = plot_training(rows, args.out / "training_curves.png",
+                                warm_start=warm if warm.exists() else None,
+                                title=f"gamma, fetch non-cluttered training episodes "
+                                      f"({ckpt.parent})")
+            print(f"  curves: {png}")
+    png = plot_runs(logs, args.out / "training_methods.png",
+                    title="the shipped Fetch policies after their warm starts (PPO updates; "
+                          "each return is of its method's own reward)")
+    print(f"the three runs side by side: {png}")
+    if args.skip_eval:
+        return 0
     print("\n== 3. end-to-end evaluation in the simulator ==")
     return eval_command.run_request(eval_command.EvalRequest(
         methods=list(DEMO_METHODS), robots=["fetch"], episodes=(0, args.episodes),

@@ -16,8 +16,15 @@ def test_help_lists_every_command(capsys):
 
 
 @pytest.mark.parametrize("name", sorted(cli.COMMANDS))
-def test_every_command_has_help(name):
-    result = subprocess.run([sys.executable, "-m", "gamma.cli", name, "--help"],
+def test_every_command_has_help(name, capsys):
+    with pytest.raises(SystemExit) as done:
+        cli.main([name, "--help"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.startswith(f"usage: gamma {name}")
+
+
+def test_the_module_runs_as_the_gamma_command():
+    result = subprocess.run([sys.executable, "-m", "gamma.cli", "sets", "--help"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "usage" in result.stdout
@@ -34,11 +41,19 @@ def test_fusion_demo_writes_its_figure(tmp_path, capsys):
 
 def test_eval_writes_table_records_and_figures(tmp_path, capsys):
     out = tmp_path / "eval"
-    assert cli.main(["eval", "--methods", "spa-fused", "scripted", "--robots", "b1z1",
-                     "--sets", "cluttered", "-n", "1", "--workers", "1", "--no-progress",
-                     "--out", str(out)]) == 0
+    assert cli.main(["eval", "--methods", "servo", "--robots", "b1z1", "--sets", "cluttered",
+                     "-n", "2", "--workers", "1", "--no-progress", "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
-    assert "| spa-fused |" in text and "| scripted |" in text and "b1z1/cluttered@v1[0:1]@" in text
+    assert "| servo |" in text and "b1z1/cluttered@v1[0:2]@" in text
     assert len((out / "records.jsonl").read_text().splitlines()) == 2
     for name in ("fig6_graspability.png", "fig5_fused_grasps.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_demo_reports_the_shipped_policies_training(tmp_path, capsys):
+    assert cli.main(["demo", "--skip-eval", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for method in ("gamma", "gamma-nofusion", "reachmm"):
+        assert f"{method}: 600,064 env steps" in out  # the shipped runs, read from their logs
+    for name in ("fusion_demo.png", "training_curves.png", "training_methods.png"):
+        assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"

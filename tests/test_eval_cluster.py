@@ -11,12 +11,11 @@ def _episode(rec):
     return {k: v for k, v in rec.items() if k not in TIMING}
 
 
-@pytest.mark.slow
 def test_ray_runner_gives_the_local_records():
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'gamma-mm[cluster]'")
     from gamma.eval import cluster
 
-    cfg = EvalConfig(method="scripted", robot="b1z1", kind="cluttered", start=3, n_episodes=4,
+    cfg = EvalConfig(method="servo", robot="b1z1", kind="cluttered", start=3, n_episodes=4,
                      workers=1)
     local = evaluate(cfg, progress=False)
     streamed = []

@@ -13,7 +13,7 @@ from gamma.eval.runner import EvalConfig, config_digest, evaluate
 
 #: Fields that measure the machine, not the episode.
 TIMING = ("seconds", "pipeline_seconds_per_step")
-ARGS = ["--robots", "b1z1", "--sets", "noncluttered", "--methods", "scripted", "-n", "3",
+ARGS = ["--robots", "b1z1", "--sets", "noncluttered", "--methods", "servo", "-n", "3",
         "--workers", "1", "--no-progress"]
 
 
@@ -30,7 +30,6 @@ def _episode(rec):
     return {k: v for k, v in rec.items() if k not in TIMING}
 
 
-@pytest.mark.slow
 def test_kill_then_resume_gives_the_uninterrupted_records(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(_gamma(*ARGS, "--out", str(out)), stdout=subprocess.DEVNULL,
@@ -49,8 +48,9 @@ def test_kill_then_resume_gives_the_uninterrupted_records(tmp_path):
                           text=True)
     assert done.returncode == 0, done.stdout + done.stderr
     assert f"({len(first)} resumed)" in done.stdout
+    assert f"3 episodes, {3 - len(first)} run in" in done.stdout  # the header counts both
     resumed = sorted(_read(path), key=lambda r: r["episode"])
-    cfg = EvalConfig(method="scripted", robot="b1z1", kind="noncluttered", n_episodes=3,
+    cfg = EvalConfig(method="servo", robot="b1z1", kind="noncluttered", n_episodes=3,
                      workers=1)
     reference = evaluate(cfg, progress=False)
     assert [_episode(r) for r in resumed] == [_episode(r) for r in reference]
@@ -101,13 +101,13 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
     assert episode_range("7") == (0, 7) and episode_range("200:400") == (200, 400)
     out = tmp_path / "slice"
     assert main(["eval", "--robots", "b1z1", "--sets", "noncluttered", "--methods",
-                 "spa-reach", "-n", "5:7", "--workers", "1", "--no-progress", "--out",
+                 "servo", "-n", "5:7", "--workers", "1", "--no-progress", "--out",
                  str(out)]) == 0
     recs = sorted(_read(out / "records.jsonl"), key=lambda r: r["episode"])
     assert [r["episode"] for r in recs] == [5, 6]
     assert "b1z1/noncluttered@v1[5:7]@" in (out / "table.md").read_text()
     # the same episode as when it is run on its own
-    cfg = EvalConfig(method="spa-reach", robot="b1z1", kind="noncluttered", start=6,
+    cfg = EvalConfig(method="servo", robot="b1z1", kind="noncluttered", start=6,
                      n_episodes=1, workers=1)
     assert _episode(evaluate(cfg, progress=False)[0]) == _episode(recs[1])
     assert main(["eval", "--robots", "b1z1", "-n", "7:5", "--out", str(out / "bad")]) == 2
@@ -126,7 +126,7 @@ def test_a_folder_in_place_of_the_records_file_is_refused_before_any_work(tmp_pa
 
 def test_an_inline_episode_gives_the_same_record_and_feeds_its_hook():
     calls = []
-    cfg = EvalConfig(method="spa-fused", robot="b1z1", kind="noncluttered", n_episodes=2,
+    cfg = EvalConfig(method="servo", robot="b1z1", kind="noncluttered", n_episodes=2,
                      workers=1)
     plain = evaluate(cfg, progress=False)
     hooked = evaluate(cfg, progress=False, inline={1: lambda *a: calls.append(a)})

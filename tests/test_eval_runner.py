@@ -13,7 +13,7 @@ from gamma.sim.robots import get_robot
 @pytest.fixture(scope="module")
 def records():
     return [run_episode(EvalConfig(method=m, robot="b1z1", kind="noncluttered"), 0)
-            for m in ("spa-fused", "spa-reach")]
+            for m in ("servo", "spa-reach")]
 
 
 def test_records_are_consistent(records):
@@ -29,7 +29,7 @@ def test_records_are_consistent(records):
         # a cause exactly for a failed episode, and one of the documented causes
         assert (r["failure_cause"] is None) == r["grasp_success"]
         assert r["failure_cause"] in (None, *FAILURE_CAUSES)
-    assert "spa-fused" in format_table(records)
+    assert "| servo |" in format_table(records)
 
 
 def test_failure_cause_of_a_policy_without_outcome():
@@ -84,3 +84,25 @@ def test_depth_size_sets_both_cameras():
     # The principal point sits at the image centre of the requested size.
     assert obs["gripper_intrinsics"][0, 2] == pytest.approx(48.0)
     assert obs["gripper_intrinsics"][1, 2] == pytest.approx(36.0)
+
+
+def test_only_a_privileged_method_is_given_the_simulator(monkeypatch):
+    from gamma.eval import runner
+    from gamma.eval.methods import Method, privileged
+
+    seen = {}
+
+    def plain(robot, pipeline, config, sim=None):
+        seen["plain"] = sim
+        return object()
+
+    @privileged
+    def ceiling(robot, pipeline, config, sim=None):
+        seen["ceiling"] = sim
+        return object()
+
+    monkeypatch.setitem(runner.METHODS, "plain", Method(plain))
+    monkeypatch.setitem(runner.METHODS, "ceiling", Method(ceiling))
+    sim, *_ = runner.start_episode(EvalConfig(method="ceiling", robot="b1z1"), 0)
+    runner.start_episode(EvalConfig(method="plain", robot="b1z1"), 0)
+    assert seen["ceiling"] is sim and seen["plain"] is None

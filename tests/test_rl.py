@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from gamma.rl.env import GammaVecEnv, LearningEnvConfig, state_size
+from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import DepthEncoder, GraspEncoder, PolicyConfig
 from gamma.rl.presets import PPOConfig, TrainPreset
+from gamma.rl.state import state_size
 from gamma.sim.tasks.pick import PickConfig
 
 
@@ -178,11 +179,13 @@ def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys):
     from gamma import cli
 
     out = tmp_path / "eval"
-    assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "--sets",
-                     "noncluttered", "-n", "1", "--workers", "1", "--no-progress", "--out",
-                     str(out)]) == 0
+    # every method with a shipped Fetch checkpoint, on an episode past the first 500
+    assert cli.main(["eval", "--methods", "gamma", "gamma-nofusion", "reachmm", "--robots",
+                     "fetch", "--sets", "noncluttered", "--episodes", "519:520", "--workers",
+                     "1", "--no-progress", "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
-    assert "| gamma |" in text and "fetch/noncluttered@v1[0:1]@" in text
+    assert "fetch/noncluttered@v1[519:520]@" in text
+    assert all(f"| {m} |" in text for m in ("gamma", "gamma-nofusion", "reachmm"))
     # a checkpoint that does not exist, or one for a method not in the run: one-line error
     assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "-n", "1",
                      "--checkpoint", str(tmp_path / "none.pt"), "--out", str(out)]) == 2
@@ -195,7 +198,7 @@ def test_nearest_grasp_takes_the_closer_twin_and_the_goal_without_grasps():
     from scipy.spatial.transform import Rotation
 
     from gamma.geometry.rot6d import matrix_to_rot6d, rot6d_to_matrix
-    from gamma.rl.env import nearest_grasp
+    from gamma.rl.state import nearest_grasp
 
     def row(p, R, score=1.0):
         return np.concatenate([p, matrix_to_rot6d(R), [score]])

@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from gamma.geometry.rot6d import matrix_to_rot6d
 from gamma.rl.bc import WarmStartConfig, _returns
+from gamma.rl.state import proprio_state, state_layout, state_size
 from gamma.rl.teacher import ServoConfig, ServoTeacher
 
 N_ARM = 7  # Fetch
@@ -17,15 +18,41 @@ EE = ServoTeacher("fetch").ee
 
 
 def _state(goal_base=(0.7, 0.0, 0.8), goal_grip=(0.3, 0.0, 0.0), reach=False,
-           near_p=(0.0, 0.0, 0.0), near_R=None):
-    s = np.zeros(N_ARM + 28)
-    n = N_ARM
-    s[n:n + 3], s[n + 3:n + 6], s[n + 16] = goal_base, goal_grip, float(reach)
+           near_p=(0.0, 0.0, 0.0), near_R=None, grip_p=(0.4, 0.0, 0.9), grip_R=None):
+    s, at = np.zeros(N_ARM + 28), state_layout(N_ARM)
+    s[at["goal_base"]], s[at["goal_gripper"]] = goal_base, goal_grip
+    s[at["gripper_position"]] = grip_p
+    s[at["gripper_rotation"]] = matrix_to_rot6d(np.eye(3) if grip_R is None else grip_R)
+    s[at["reachability"]] = float(reach)
     near_R = np.eye(3) if near_R is None else np.asarray(near_R)
     angle = np.arccos(np.clip((np.trace(near_R) - 1) / 2, -1, 1))
-    s[n + 17:n + 20], s[n + 20:n + 26] = near_p, matrix_to_rot6d(near_R)
-    s[n + 26], s[n + 27] = np.linalg.norm(near_p), angle
+    s[at["nearest_position"]], s[at["nearest_rotation"]] = near_p, matrix_to_rot6d(near_R)
+    s[at["nearest_distance"]], s[at["nearest_angle"]] = np.linalg.norm(near_p), angle
     return s[None]
+
+
+def test_state_layout_names_the_parts_proprio_state_writes():
+    rng = np.random.default_rng(0)
+    R = Rotation.random(2, random_state=1).as_matrix()
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R[0], [0.9, 0.2, 0.7]
+    obs = {"gripper_pose": T, "base_pose": np.array([0.3, -0.1, 0.4]),
+           "arm_joints": rng.normal(size=N_ARM), "goal_base": rng.normal(size=3),
+           "goal_gripper": rng.normal(size=3)}
+    rows = np.zeros((1, 10))
+    rows[0, :3], rows[0, 3:9] = [0.1, 0.02, 0.0], matrix_to_rot6d(np.eye(3))
+    s = proprio_state(obs, step=5, max_steps=20, reachability=False, rows=rows)
+    at = state_layout(N_ARM)
+    assert s.shape == (max(v.stop for v in at.values()),) == (state_size("fetch", True),)
+    np.testing.assert_allclose(s[at["arm_joints"]], obs["arm_joints"], rtol=1e-6)
+    np.testing.assert_allclose(s[at["goal_gripper"]], obs["goal_gripper"], rtol=1e-6)
+    c, si = np.cos(0.4), np.sin(0.4)
+    R_base = np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(s[at["gripper_position"]],
+                               R_base.T @ (T[:3, 3] - [0.3, -0.1, 0.0]), atol=1e-6)
+    assert s[at["time"]][0] == pytest.approx(0.25) and s[at["reachability"]][0] == 0.0
+    np.testing.assert_allclose(s[at["nearest_position"]], [0.1, 0.02, 0.0], atol=1e-7)
+    assert s[at["nearest_distance"]][0] == pytest.approx(np.hypot(0.1, 0.02), rel=1e-6)
 
 
 def test_base_turns_towards_the_goal_and_drives_only_when_facing_it():
@@ -50,6 +77,30 @@ def test_looks_at_the_goal_while_nothing_is_fused():
     # the approach axis x turns towards +y: a rotation about +z
     assert side[8] == 1.0 and abs(side[6]) < 1e-9 and abs(side[7]) < 1e-9
     assert side[9] == -1.0  # no grasp call without grasps
+
+
+def test_goal_approach_descends_onto_the_goal_at_45_degrees_and_calls_there():
+    t = ServoTeacher("fetch", config=ServoConfig(goal_approach=True))
+    goal = np.array([0.8, 0.0, 0.7])
+    x = np.array([np.cos(0.785), 0.0, -np.sin(0.785)])  # descending along +x of the base
+    R = np.stack([x, [0.0, 1.0, 0.0], np.cross(x, [0.0, 1.0, 0.0])], axis=1)
+    def act(back, grip_R=R):
+        return t.act(_state(goal_base=goal, reach=True, grip_p=goal - back * x,
+                            grip_R=grip_R))[0]
+    on_line = act(0.3)
+    np.testing.assert_allclose(on_line[3:9], [1, 0, 0, 0, 0, 0], atol=1e-6)
+    assert on_line[9] == -1.0  # onwards along the approach axis, no call yet
+    assert act(0.02)[9] == 1.0  # within call_distance, aligned: call
+    # rolled by 0.3 rad about the approach axis: rolls back, holds the pre-grasp point
+    rolled = act(0.1, R @ Rotation.from_rotvec([0.3, 0, 0]).as_matrix())
+    assert rolled[6] < -0.9 and rolled[9] == -1.0
+    assert rolled[3] < 0  # backs off to look_distance before p_goal
+    # the closing axis's twin is as good: a half turn about the approach axis needs no turn
+    twin = act(0.3, R @ np.diag([1.0, -1.0, -1.0]))
+    np.testing.assert_allclose(twin[6:9], 0, atol=1e-6)
+    # with fused grasps the rule is the grasp servo's, whatever goal_approach says
+    grasp = _state(near_p=(0.05, 0.002, 0.0))
+    np.testing.assert_array_equal(t.act(grasp), ServoTeacher("fetch").act(grasp))
 
 
 def test_aligns_behind_the_grasp_then_approaches_and_calls_within_the_thresholds():
@@ -159,9 +210,12 @@ def test_warm_start_fits_the_teacher_and_checkpoints_before_ppo(tmp_path):
     # PPO continues from the warm start's checkpoint
     train(cfg, resume=True, progress=False, max_updates=1)
     assert torch.load(tmp_path / CHECKPOINT, weights_only=False)["updates"] == 1
-    # a preset that the teacher cannot drive is refused
+    # a preset that the teacher cannot drive is refused, and so is a method without rows
     with pytest.raises(ValueError, match="warm start"):
         replace(cfg, preset=replace(cfg.preset, arm_control="joint"))
+    with pytest.raises(ValueError, match="warm start"):
+        replace(cfg, method="hb")
+    assert replace(cfg, method="reachmm").env_config().grasp_state == "reach"
 
 
 def test_servo_method_acts_on_pick_observations_without_the_simulator():

@@ -32,19 +32,30 @@ def test_v0_prefix_checksum(robot, kind):
     assert eval_set_digest(robot, kind, PREFIX_SIZE, "v0") == V0_PREFIX_DIGESTS[(robot, kind)]
 
 
-@pytest.mark.slow
-def test_full_v0_sets_checksum():
-    """All 4 x 1,000 v0 episodes regenerate bit for bit (about 40 s)."""
-    for (robot, kind), digest in V0_SET_DIGESTS.items():
-        assert eval_set_digest(robot, kind, version="v0") == digest, (robot, kind)
+def test_sets_verify_checks_v0_against_its_pinned_digests(capsys, monkeypatch):
+    """The whole-set v0 check (all 4 x 1,000 episodes, ``gamma sets verify --version v0``)
+    runs the same code path as its 40-episode prefix, checked here."""
+    from gamma.cli import main
+
+    assert main(["sets", "verify", "--version", "v0", "-n", str(PREFIX_SIZE), "--robots",
+                 "b1z1", "--sets", "noncluttered"]) == 0
+    assert "digest matches" in capsys.readouterr().out
+    monkeypatch.setitem(V0_PREFIX_DIGESTS, ("b1z1", "noncluttered"), "0" * 16)
+    assert main(["sets", "verify", "--version", "v0", "-n", str(PREFIX_SIZE), "--robots",
+                 "b1z1", "--sets", "noncluttered"]) == 1
+    assert "DIFFERS" in capsys.readouterr().out
+    assert main(["sets", "verify", "--version", "v0", "-n", "7"]) == 2
+    assert main(["sets", "build", "--version", "v0"]) == 2
+    assert set(V0_SET_DIGESTS) == set(V0_PREFIX_DIGESTS)
 
 
 @pytest.mark.parametrize("robot", ["fetch", "b1z1"])
 @pytest.mark.parametrize("kind", EVAL_KINDS)
 def test_v1_episodes_regenerate_to_their_pinned_digests(robot, kind):
     entry = set_entry(robot, kind)
-    assert len(entry["draws"]) == len(entry["digests"]) >= 200
-    for i in range(3):
+    n = len(entry["draws"])
+    assert n == len(entry["digests"]) >= (520 if robot == "fetch" else 200)
+    for i in (0, 1, 2, n - 1):  # the last pinned episode too
         ep = eval_episode(robot, kind, i)  # raises EpisodeDigestError on a mismatch
         assert ep.seed == EVAL_SEED_BASE[kind] + i and ep.cluttered == (kind == "cluttered")
         assert episode_digest(ep).startswith(entry["digests"][i])

@@ -80,8 +80,15 @@ def test_paired_comparison_counts_discordant_episodes():
     records.append(rec("A", 9, True))  # no partner episode: not paired
     records.append(rec("C", 0, True))  # another method: ignored
     lines = paired_comparison(records, "A", "B").splitlines()
-    assert lines[2] == "| fetch cluttered | 5 | 2 | 1 | 1.00 |"
+    assert lines[2] == "| fetch cluttered | 5 | 2 | 1 | 1.000 |"
     assert len(lines) == 3
+
+
+def test_p_values_keep_three_decimals():
+    from gamma.eval.tables import format_p, mcnemar_exact
+
+    assert format_p(mcnemar_exact(43, 18)) == "0.002"  # 2 * P(X <= 18), X ~ B(61, 1/2)
+    assert format_p(mcnemar_exact(30, 0)) == "< 0.001"
 
 
 def test_failures_table_counts_each_failed_episode_once():

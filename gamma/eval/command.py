@@ -7,7 +7,7 @@ import importlib.util
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -104,13 +104,31 @@ class Fig5Snapshot:
         return points, self.pipeline.maps.grasps(0), self.pipeline.goals[0]
 
 
-def episode_snapshot(config: EvalConfig, index: int) -> tuple[np.ndarray, object, np.ndarray]:
-    """Run one episode and return what Fig. 5 draws (Fig5Snapshot.result)."""
-    from gamma.eval.runner import run_episode
+FIG5_SNAPSHOT = "fig5_snapshot.npz"
 
-    snap = Fig5Snapshot()
-    run_episode(config, index, snap)
-    return snap.result()
+
+def save_snapshot(path: Path, key: tuple, points, grasps, goal) -> Path:
+    """Write what Fig. 5 draws of the episode ``key`` = (method, robot, kind, episode) to a
+    ``.npz`` file, so that a resumed run draws it without running the episode again."""
+    arrays = {f"grasp_{f.name}": getattr(grasps, f.name) for f in fields(grasps)
+              if getattr(grasps, f.name) is not None}
+    np.savez(path, key=np.array([str(x) for x in key]), points=points, goal=goal, **arrays)
+    return path
+
+
+def load_snapshot(path: Path, key: tuple):
+    """(points, grasps, goal) saved by ``save_snapshot`` for ``key``, or None when the file
+    is missing or holds another episode."""
+    from gamma.grasps import GraspSet
+
+    if not path.exists():
+        return None
+    with np.load(path) as data:
+        if list(data["key"]) != [str(x) for x in key]:
+            return None
+        grasps = GraspSet(**{k[len("grasp_"):]: data[k] for k in data.files
+                             if k.startswith("grasp_")})
+        return data["points"], grasps, data["goal"]
 
 
 @dataclass
@@ -254,6 +272,7 @@ def run_request(args: EvalRequest) -> int:
     _write_atomic(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
     sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, start=lo) for c in blocks}
     records: list[dict] = []
+    ran = 0
     t0 = time.perf_counter()
     fig_method = "spa-fused" if "spa-fused" in args.methods else args.methods[0]
     fig_key = (fig_method, args.robots[0], args.sets[-1])
@@ -277,6 +296,7 @@ def run_request(args: EvalRequest) -> int:
                 inline = {lo: snap} if (cfg.method, cfg.robot, cfg.kind) == fig_key else {}
                 recs = evaluate(cfg, progress=not args.no_progress, skip=done,
                                 on_record=append, ray=args.ray is not None, inline=inline)
+                ran += len(recs)
                 recs = sorted([*done.values(), *recs], key=lambda r: r["episode"])
                 resumed = f" ({len(done)} resumed)" if done else ""
                 print(f"  {cfg.method:<10} {cfg.robot:<6} {cfg.kind:<13} "
@@ -297,9 +317,12 @@ def run_request(args: EvalRequest) -> int:
             table += (f"\n\nGraspSR of gamma vs {other} on the same episodes:\n\n"
                       + paired_comparison(records, "gamma", other))
     sampled = "; learned policies sample their actions" if args.stochastic else ""
+    resumed = len(records) - ran
+    counted = (f"{len(records)} episodes, {ran} run in {elapsed / 60:.1f} min and {resumed} "
+               f"resumed" if resumed else f"{len(records)} episodes in {elapsed / 60:.1f} min")
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}{sampled}, "
               f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
-              f"{len(records)} episodes in {elapsed / 60:.1f} min.")
+              f"{counted}.")
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: str(v) for k, v in asdict(args).items()},
             "config": config_dict(shared), "config_digests": dict(zip(
@@ -307,19 +330,27 @@ def run_request(args: EvalRequest) -> int:
             "minutes": elapsed / 60}
     _write_atomic(args.out / "run.json", json.dumps(meta, indent=2))
     fig6 = plot_fig6(records, args.out / "fig6_graspability.png", methods=args.methods)
+    snap_key = (*fig_key, lo)
     if snap.pipeline is not None:
-        points, grasps, goal = snap.result()
-    else:  # its record was resumed: run it again for the figure
-        snap_cfg = replace(shared, method=fig_method, robot=args.robots[0],
-                           kind=args.sets[-1], start=lo, n_episodes=1,
-                           checkpoint=paths.get((fig_method, args.robots[0])))
-        points, grasps, goal = episode_snapshot(snap_cfg, lo)
-    fig5 = plot_fig5(points, grasps, goal, args.out / "fig5_fused_grasps.png",
-                     title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} episode {lo}: "
-                           f"{len(grasps)} valid fused grasps")
+        shot = snap.result()
+        save_snapshot(args.out / FIG5_SNAPSHOT, snap_key, *shot)
+    else:  # its record was resumed: the snapshot saved when it ran
+        shot = load_snapshot(args.out / FIG5_SNAPSHOT, snap_key)
+    figures = [str(fig6)]
+    if shot is not None:
+        from gamma.eval.methods import METHODS
+
+        label = ("valid fused grasps" if METHODS[fig_method].use_fusion
+                 else "grasps of the latest detector call")
+        figures.append(str(plot_fig5(*shot, args.out / "fig5_fused_grasps.png",
+                                     title=f"{fig_method}, {args.robots[0]} {args.sets[-1]} "
+                                           f"episode {lo}", label=label)))
+    else:
+        figures.append(f"no Fig. 5 (episode {lo}'s record was resumed and "
+                       f"{args.out / FIG5_SNAPSHOT} does not hold its snapshot)")
     print()
     print(header)
     print(table)
     print(f"\nrecords: {args.out / 'records.jsonl'}\ntable: {args.out / 'table.md'}\n"
-          f"figures: {fig6}, {fig5}")
+          f"figures: {', '.join(figures)}")
     return 0

@@ -65,14 +65,22 @@ def plot_fig6(records: list[dict], path, methods: list[str] | None = None) -> Pa
 
 
 def plot_fig5(points: np.ndarray, grasps: GraspSet, goal, path, title: str = "",
-              max_points: int = 4000, seed: int = 0) -> Path:
-    """Write Fig. 5: fused grasps (gripper outlines, red is better) over the point cloud.
+              top: int = 12, max_points: int = 4000, radius: float = 0.12,
+              seed: int = 0, label: str = "valid fused grasps") -> Path:
+    """Write Fig. 5: an episode's best fused grasps (gripper outlines coloured by fused score,
+    red is better) over the points seen around the target, from above (x-y) and from the side
+    (x-z), orthographic, world axes.
 
     Args:
-        points: (N, 3) world-frame points gathered over the episode (e.g. the RoI clouds).
-        grasps: fused grasps, world frame.
-        goal: (3,) p_goal.
+        points: (N, 3) world-frame points gathered over the episode (e.g. the RoI clouds), m.
+        grasps: valid fused grasps, world frame.
+        goal: (3,) p_goal, world frame (the panels are centred on it).
         path: output PNG.
+        title: heading before the count of grasps.
+        top: grasps drawn, the highest-scored (all when fewer).
+        radius: half-width of each panel, m.
+        label: what the grasps are (the map of a pipeline without fusion holds the latest
+            detector call's grasps).
     """
     import matplotlib
 
@@ -82,18 +90,26 @@ def plot_fig5(points: np.ndarray, grasps: GraspSet, goal, path, title: str = "",
     from gamma.plotting import draw_grasps
 
     goal = np.asarray(goal, dtype=float)
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
     rng = np.random.default_rng(seed)
     if len(points) > max_points:
         points = points[rng.choice(len(points), max_points, replace=False)]
-    fig = plt.figure(figsize=(6, 5.5))
-    ax = fig.add_subplot(projection="3d")
-    if len(points):
-        ax.scatter(points[:, 0], points[:, 1], points[:, 2], s=1, c="0.6", alpha=0.5)
-    lines = draw_grasps(ax, grasps, vmin=0.0)
+    best = grasps[np.argsort(grasps.scores)[-top:]] if len(grasps) else grasps  # best last
+    vmin = float(grasps.scores.min()) if len(grasps) else 0.0
+    fig, axes = plt.subplots(1, 2, figsize=(10.5, 4.8), constrained_layout=True)
+    lines = None
+    for ax, (i, j), name in zip(axes, ((0, 1), (0, 2)), ("from above", "from the side")):
+        if len(points):
+            ax.scatter(points[:, i], points[:, j], s=2, c="0.65", linewidths=0)
+        lines = draw_grasps(ax, best, vmin=vmin, plane=(i, j), linewidth=1.6)
+        ax.plot(goal[i], goal[j], "k+", markersize=12, label="p_goal")
+        ax.set(xlim=(goal[i] - radius, goal[i] + radius), ylim=(goal[j] - radius, goal[j] + radius),
+               xlabel="xyz"[i] + " (m)", ylabel="xyz"[j] + " (m)", title=name, aspect="equal")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8)
     if lines is not None:
-        fig.colorbar(lines, ax=ax, shrink=0.6, label="fused score (red is better)")
-    r = 0.12
-    ax.set(xlim=(goal[0] - r, goal[0] + r), ylim=(goal[1] - r, goal[1] + r),
-           zlim=(goal[2] - r, goal[2] + r), xlabel="x (m)", ylabel="y (m)", zlabel="z (m)")
-    ax.set_title(title or f"{len(grasps)} valid fused grasps", fontsize=10)
+        fig.colorbar(lines, ax=list(axes), shrink=0.85, label="fused score (red is better)")
+    shown = f"the {len(best)} best of " if len(best) < len(grasps) else ""
+    count = f"{shown}{len(grasps)} {label}"
+    fig.suptitle(f"{title}: {count}" if title else count, fontsize=10)
     return save_figure(fig, path)

@@ -148,6 +148,11 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
     return float(stats.binomtest(only_a, only_a + only_b, 0.5).pvalue)
 
 
+def format_p(p: float) -> str:
+    """A p-value to three decimals, ``< 0.001`` below that."""
+    return "< 0.001" if p < 0.001 else f"{p:.3f}"
+
+
 def paired_comparison(records: Iterable[dict], a: str, b: str,
                       metric: str = "grasp_success") -> str:
     """Markdown table comparing methods ``a`` and ``b`` on the same episodes, per robot and
@@ -166,7 +171,7 @@ def paired_comparison(records: Iterable[dict], a: str, b: str,
         only_a = sum(e[a] and not e[b] for e in both)
         only_b = sum(e[b] and not e[a] for e in both)
         lines.append(f"| {robot} {clutter} | {len(both)} | {only_a} | {only_b} | "
-                     f"{mcnemar_exact(only_a, only_b):.2f} |")
+                     f"{format_p(mcnemar_exact(only_a, only_b))} |")
     return "\n".join(lines)
 
 

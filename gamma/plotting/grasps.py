@@ -1,4 +1,5 @@
-"""Grasps drawn as parallel-jaw gripper outlines in 3-D matplotlib axes (as the paper's Fig. 5)."""
+"""Grasps drawn as parallel-jaw gripper outlines in matplotlib axes, 3-D or projected onto a
+plane (as the paper's Fig. 5)."""
 
 from __future__ import annotations
 
@@ -45,19 +46,24 @@ def gripper_outlines(grasps: GraspSet, default_width: float = DEFAULT_WIDTH) -> 
 
 
 def draw_grasps(ax, grasps: GraspSet, values=None, *, cmap: str = "jet", vmin=None, vmax=None,
-                linewidth: float = 1.2, default_width: float = DEFAULT_WIDTH):
-    """Draw grasps on a 3-D axes, coloured by ``values`` (default: score; red is better).
+                linewidth: float = 1.2, default_width: float = DEFAULT_WIDTH, plane=None):
+    """Draw grasps coloured by ``values`` (default: score; red is better) on a 3-D axes, or
+    projected onto a plane of a 2-D axes.
 
     Args:
-        ax: a matplotlib ``Axes3D``.
+        ax: a matplotlib ``Axes3D`` (``plane`` None) or a 2-D ``Axes``.
         grasps: N grasps in the axes' frame, metres.
         values: (N,) colour values, or None for ``grasps.scores``.
         cmap, vmin, vmax: colour map and its range (default: the values' range).
+        plane: two coordinate indices drawn on a 2-D axes' x and y, e.g. (0, 2) for the
+            x-z side view (an orthographic projection).
 
     Returns:
-        The ``Line3DCollection`` (pass it to ``fig.colorbar``), or None for an empty set.
+        The ``Line3DCollection`` or ``LineCollection`` (pass it to ``fig.colorbar``), or None
+        for an empty set.
     """
     import matplotlib as mpl
+    from matplotlib.collections import LineCollection
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     if len(grasps) == 0:
@@ -69,9 +75,18 @@ def draw_grasps(ax, grasps: GraspSet, values=None, *, cmap: str = "jet", vmin=No
                                 values.max() if vmax is None else vmax)
     segments = gripper_outlines(grasps, default_width).reshape(-1, 2, 3)
     colors = mpl.colormaps[cmap](norm(np.repeat(values, 4)))
-    lines = Line3DCollection(segments, colors=colors, linewidths=linewidth)
+    if plane is None:
+        lines = Line3DCollection(segments, colors=colors, linewidths=linewidth)
+    else:
+        plane = list(plane)
+        if len(plane) != 2 or not set(plane) <= {0, 1, 2}:
+            raise ValueError(f"plane: expected two of the indices 0, 1, 2, got {plane}")
+        lines = LineCollection(segments[..., plane], colors=colors, linewidths=linewidth)
     lines.set_array(np.repeat(values, 4))
     lines.set_cmap(cmap)
     lines.set_norm(norm)
-    ax.add_collection3d(lines)
+    if plane is None:
+        ax.add_collection3d(lines)
+    else:
+        ax.add_collection(lines)
     return lines

@@ -5,7 +5,7 @@
 [-1, 1]) on one PickSim observation and the evaluation pipeline's map: it encodes the valid
 fused (or latest) grasps into its own K rows with the same encoder as in training
 (gamma.encoding.GraspStateEncoder, gripper frame), reachability rows when there are none,
-and builds the same state vector (gamma.rl.env.proprio_state). It reads nothing privileged.
+and builds the same state vector (gamma.rl.state.proprio_state). It reads nothing privileged.
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import torch
+from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
 from gamma.grasps import GraspSet
-from gamma.rl.env import proprio_state, state_size
 from gamma.rl.policy import ActorCritic, PolicyConfig
+from gamma.rl.state import proprio_state, state_size
 from gamma.sim.control import EndEffectorConfig, EndEffectorController, action_size
 from gamma.sim.robots import get_robot
 
@@ -152,13 +153,8 @@ class LearnedPolicy:
 
     def __init__(self, checkpoint, pipeline=None, seed: int = 0, device: str = "cpu",
                  deterministic: bool = True):
-        from skrl.utils.spaces.torch import flatten_tensorized_space
-
-        self._flatten = flatten_tensorized_space
         self.model, self.scaler, self.config = load_policy(checkpoint, device)
         env = self.config["env"]
-        self.grasp_state = env["grasp_state"]
-        self.pipeline = pipeline
         self.observe = PolicyObservation(
             pipeline, env["grasp_state"],
             _dataclass_from(GraspStateConfig, env["pipeline"]["state"]), env["use_depth"],
@@ -179,14 +175,13 @@ class LearnedPolicy:
     def act(self, obs, graspability=None) -> np.ndarray:
         """PickSim's (3 + n_arm + 1,) action in [-1, 1]: the mean, or a sample when not
         deterministic (an end-effector policy's twist turned into joint increments)."""
-        x = self._flatten(self.observation(obs))
+        x = flatten_tensorized_space(self.observation(obs))
         if self.scaler is not None:
             x = self.scaler(x)
         with torch.no_grad():
-            mean, out = self.model.compute({"observations": x}, role="policy")
-            a = mean[0]
+            a = self.model.policy_mean(x)[0]
             if not self.deterministic:
-                std = out["log_std"][0].clamp(-5.0, 1.0).exp()
+                std = self.model.log_std.clamp(-5.0, 1.0).exp()
                 a = a + std * torch.randn(a.shape, generator=self._noise)
         a = np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
         if self.controller is not None:  # the policy's twist -> joint increments

@@ -22,11 +22,12 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
+from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.rl.teacher import ServoConfig, ServoTeacher
 
@@ -101,8 +102,7 @@ def _fit(model, scaler, x: torch.Tensor, y: torch.Tensor, config: WarmStartConfi
         for i in range(0, n, config.batch_size):
             idx = order[i:i + config.batch_size]
             xb = scaler(x[idx]) if scaler is not None else x[idx]
-            mean, _ = model.compute({"observations": xb}, role="policy")
-            model._cache = None
+            mean = model.policy_mean(xb)
             err = (mean - y[idx]) ** 2
             loss = (err[:, :-1].sum(dim=1) + w_switch[idx] * err[:, -1]).mean() / err.shape[1]
             opt.zero_grad()
@@ -123,14 +123,15 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
         ValueError: the environment's state has no nearest-grasp part, or its arm action is
             not a twist (the teacher reads and commands those).
     """
-    from skrl.utils.spaces.torch import flatten_tensorized_space
     from tqdm import tqdm
 
     ec = env.config
     if ec.arm_control != "ee" or not ec.nearest_grasp_state:
         raise ValueError("warm_start: the servo teacher needs arm_control='ee' and "
                          "nearest_grasp_state=True in the learning environment")
-    teacher = ServoTeacher(ec.robot, ec.end_effector, config.teacher)
+    # a state that never holds grasps (reachability rows only): the teacher approaches p_goal
+    teacher_config = replace(config.teacher, goal_approach=ec.grasp_state == "reach")
+    teacher = ServoTeacher(ec.robot, ec.end_effector, teacher_config)
     scaler = agent.checkpoint_modules.get("observation_preprocessor")
     E = env.num_envs
     per_round = math.ceil(config.steps_per_round / E)
@@ -153,8 +154,7 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
                 else:
                     with torch.no_grad():
                         x = scaler(flat) if scaler is not None else flat
-                        mean, _ = model.compute({"observations": x}, role="policy")
-                        model._cache = None
+                        mean = model.policy_mean(x)
                     noise = config.student_noise * torch.randn(mean.shape, generator=gen)
                     action = (mean + noise).clamp(-1.0, 1.0).numpy()
                 xs.append(flat.clone())
@@ -230,9 +230,9 @@ def _fit_value(agent, model, scaler, x: torch.Tensor, rewards: np.ndarray, dones
         target = vs(target)
     with torch.no_grad():
         xk = x[torch.as_tensor(known)]
-        h = torch.cat([model.features(_unflatten(model, scaler(xk[i:i + 4096])
-                                                 if scaler is not None else xk[i:i + 4096]))
-                       for i in range(0, xk.shape[0], 4096)])
+        chunks = [xk[i:i + 4096] for i in range(0, xk.shape[0], 4096)]
+        h = torch.cat([model.flat_features(scaler(c) if scaler is not None else c)
+                       for c in chunks])
         A = torch.cat([h, torch.ones(h.shape[0], 1)], dim=1).double()
         # gelsd: A is rank-deficient (dead ReLU features), where the default driver fails
         sol = torch.linalg.lstsq(A, target.double(), driver="gelsd").solution
@@ -240,12 +240,6 @@ def _fit_value(agent, model, scaler, x: torch.Tensor, rewards: np.ndarray, dones
         model.value_head.bias.copy_(sol[-1].float())
         resid = target.double() - A @ sol
         return float(1.0 - resid.pow(2).mean() / target.double().var())
-
-
-def _unflatten(model, x: torch.Tensor) -> dict[str, torch.Tensor]:
-    from skrl.utils.spaces.torch import unflatten_tensorized_space
-
-    return unflatten_tensorized_space(model.observation_space, x)
 
 
 __all__ = ["WarmStartConfig", "warm_start"]

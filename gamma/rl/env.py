@@ -19,13 +19,13 @@ Observation (one environment; ``single_observation_space``), float32:
   without a grasp state (``LearningEnvConfig.grasp_state == "none"``);
 - ``"depth"`` (2, H, W): head and gripper z-depth, metres (0: no return); only when
   ``use_depth``;
-- ``"state"`` (n_arm + 17,): arm joints (rad), p_goal in the base frame (3) and in the grasp
-  frame (3), the grasp frame's position (3) and 6D rotation (6) in the base frame, t / t_max,
-  and 1.0 when the grasp rows are reachability rows (no valid grasp); with
-  ``nearest_grasp_state`` 11 more: the grasp row nearest to the gripper (``nearest_grasp``:
-  position (3) and 6D rotation (6) in the gripper frame, of the twin pose closer to the
-  gripper's, its distance in m and angle in rad), p_goal with the identity rotation when the
-  rows are reachability rows.
+- ``"state"`` (n_arm + 17,), gamma.rl.state: arm joints (rad), p_goal in the base frame (3)
+  and in the grasp frame (3), the grasp frame's position (3) and 6D rotation (6) in the base
+  frame, t / t_max, and 1.0 when the grasp rows are reachability rows (no valid grasp); with
+  ``nearest_grasp_state`` 11 more: the grasp row nearest to the gripper
+  (gamma.rl.state.nearest_grasp: position (3) and 6D rotation (6) in the gripper frame, of the
+  twin pose closer to the gripper's, its distance in m and angle in rad), p_goal with the
+  identity rotation when the rows are reachability rows.
 
 What a policy reads is what its robot observes (depth, joints, the target's known location,
 the perception pipeline's output); the oracle detector that stands in for a learned detector
@@ -43,11 +43,10 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
-from gamma.geometry.rot6d import matrix_to_rot6d, rot6d_to_matrix
 from gamma.grasps import GraspSet
-from gamma.grasps.symmetry import HALF_TURN_MATRIX, symmetric_trace
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
+from gamma.rl.state import proprio_state, state_size
 from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig, EndEffectorController, action_size
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.pick import PickConfig
@@ -84,7 +83,8 @@ class LearningEnvConfig:
             turned into joint increments by gamma.sim.control.EndEffectorController on the
             robot's own kinematics).
         end_effector: scales of the ``"ee"`` twist.
-        nearest_grasp_state: append the nearest grasp row (``nearest_grasp``) to the state.
+        nearest_grasp_state: append the nearest grasp row (gamma.rl.state.nearest_grasp) to
+            the state.
     """
 
     robot: str = "fetch"
@@ -129,62 +129,6 @@ class LearningEnvConfig:
     def pipeline_config(self) -> PipelineConfig:
         """The pipeline with fusion on or off as ``grasp_state`` says."""
         return replace(self.pipeline, use_fusion=self.grasp_state != "latest")
-
-
-#: Length of the nearest-grasp part of the state.
-NEAREST_SIZE = 11
-_IDENTITY_6D = matrix_to_rot6d(np.eye(3))
-
-
-def state_size(robot: str, nearest_grasp_state: bool = False) -> int:
-    """Length of the ``"state"`` vector for a robot."""
-    return get_robot(robot).n_arm + 17 + (NEAREST_SIZE if nearest_grasp_state else 0)
-
-
-def nearest_grasp(rows: np.ndarray, reachability: bool, beta1: float = 0.3,
-                  beta2: float = 0.2) -> np.ndarray:
-    """(11,) the grasp row nearest to the gripper: position (3, m) and 6D rotation (6) in the
-    gripper frame, distance (m) and angle (rad).
-
-    Args:
-        rows: (K, 10) grasp rows in the gripper frame (``"grasps"``).
-        reachability: the rows are reachability rows (p_goal with random orientations): the
-            result is p_goal with the identity rotation, angle 0.
-        beta1, beta2: weights of distance (per m) and angle (per rad) in "nearest"
-            (Eq. (7)'s, without its score factor).
-
-    Of a grasp's two equivalent parallel-jaw poses the one closer to the gripper's is given,
-    so that the rotation is the one to turn by.
-    """
-    rows = np.asarray(rows, dtype=np.float64)
-    p = rows[:, :3]
-    dist = np.linalg.norm(p, axis=1)
-    if reachability:
-        i = 0
-        return np.concatenate([p[i], _IDENTITY_6D, [dist[i], 0.0]])
-    R = rot6d_to_matrix(rows[:, 3:9])
-    d0, d1, d2 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]  # column dots with the gripper's axes
-    angle = np.arccos(np.clip((symmetric_trace(d0, d1, d2) - 1.0) / 2.0, -1.0, 1.0))
-    i = int(np.argmin(beta1 * dist + beta2 * angle))
-    Ri = R[i] @ HALF_TURN_MATRIX if d1[i] + d2[i] < 0 else R[i]  # the twin is nearer
-    return np.concatenate([p[i], matrix_to_rot6d(Ri), [dist[i], angle[i]]])
-
-
-def proprio_state(obs: dict, step: int, max_steps: int, reachability: bool,
-                  rows: np.ndarray | None = None) -> np.ndarray:
-    """The ``"state"`` vector (see the module docstring) of one PickSim observation; with
-    the grasp rows (K, 10) given, their ``nearest_grasp`` is appended."""
-    T_grip = np.asarray(obs["gripper_pose"], dtype=np.float64)
-    x, y, yaw = np.asarray(obs["base_pose"], dtype=np.float64)
-    c, s = np.cos(yaw), np.sin(yaw)
-    R_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    p = R_base.T @ (T_grip[:3, 3] - np.array([x, y, 0.0]))
-    r6 = matrix_to_rot6d(R_base.T @ T_grip[:3, :3])
-    parts = [obs["arm_joints"], obs["goal_base"], obs["goal_gripper"], p, r6,
-             [step / max_steps, float(reachability)]]
-    if rows is not None:
-        parts.append(nearest_grasp(rows, reachability))
-    return np.concatenate(parts).astype(np.float32)
 
 
 def _ee_to_goal(obs: dict) -> float:

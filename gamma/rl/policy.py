@@ -145,6 +145,17 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
             parts.append(self.depth(obs["depth"]))
         return self.trunk(torch.cat(parts, dim=-1))
 
+    def flat_features(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, trunk[-1]) trunk features of flat (normalised) observations ``x`` (B, D)."""
+        return self.features(unflatten_tensorized_space(self.observation_space, x))
+
+    def policy_mean(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, A) the policy's mean action in [-1, 1] for flat (normalised) observations
+        ``x`` (B, D); keeps no features for a following value call."""
+        mean, _ = self.compute({"observations": x}, role="policy")
+        self._cache = None
+        return mean
+
     def act(self, inputs, *, role: str = ""):
         if role == "policy":
             return GaussianMixin.act(self, inputs, role=role)
@@ -153,7 +164,7 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
     def compute(self, inputs, role: str = ""):
         x = inputs["observations"]
         if role == "policy":
-            h = self.features(unflatten_tensorized_space(self.observation_space, x))
+            h = self.flat_features(x)
             self._cache = (x, h)
             # tanh keeps the mean inside the action box: with clipped samples and an unbounded
             # mean, the mean drifted outside [-1, 1], where the density of the clipped
@@ -162,6 +173,6 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
         if self._cache is not None and self._cache[0] is x:
             h = self._cache[1]
         else:
-            h = self.features(unflatten_tensorized_space(self.observation_space, x))
+            h = self.flat_features(x)
         self._cache = None
         return self.value_head(h), {}

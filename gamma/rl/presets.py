@@ -109,12 +109,13 @@ class TrainPreset:
     """The arm action: joint increments (the paper's) or an end-effector twist in the grasp
     frame (gamma.sim.control), the frame the grasp rows are given in."""
     nearest_grasp_state: bool = False
-    """Append the grasp row nearest to the gripper to the state (gamma.rl.env.nearest_grasp):
+    """Append the grasp row nearest to the gripper to the state (gamma.rl.state.nearest_grasp):
     with twist actions, the arm command that reaches it is then a linear function of the
     state."""
     warm_start: WarmStartConfig | None = None
     """DAgger from the observation-only servo teacher before PPO (gamma.rl.bc); needs
-    ``arm_control="ee"``, ``nearest_grasp_state`` and a method with grasp rows."""
+    ``arm_control="ee"``, ``nearest_grasp_state`` and a method with grasp or reachability
+    rows (for ``reachmm`` the teacher approaches p_goal: ServoConfig.goal_approach)."""
 
 
 PRESETS: dict[str, TrainPreset] = {

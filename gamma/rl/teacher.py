@@ -13,6 +13,13 @@
    until aligned (lateral offset and angle below ``align_*``), then along that axis onto it.
 4. **Call** the grasp once within ``call_distance`` and ``call_angle`` of it.
 
+With ``goal_approach`` (for a state that never holds grasps, the reachability-only method),
+rule 2 becomes an approach to a grasp guessed at p_goal: descending at ``goal_elevation``
+along the horizontal bearing from the gripper, closing axis horizontal, first to
+``look_distance`` before it along that axis (the gripper camera sees p_goal on the way),
+then onto it, calling within ``call_distance``; as the sense-plan-act baseline without
+grasps guesses along its camera's view.
+
 It reads only the state (joints, p_goal in base and gripper frames, the nearest fused grasp),
 which is what the learned policy reads, and serves as a demonstrator for behaviour cloning
 (gamma.rl.bc) and as a reference of what the state makes possible.
@@ -26,6 +33,7 @@ import numpy as np
 
 from gamma.geometry.rot6d import rot6d_to_matrix
 from gamma.geometry.rotations import rotation_log
+from gamma.rl.state import state_layout
 from gamma.sim.control import EndEffectorConfig
 from gamma.sim.robots import get_robot
 
@@ -47,6 +55,10 @@ class ServoConfig:
         call_angle: angle to the grasp below which the grasp is called.
         gain: twist action per unit of the remaining error, in steps (1: cover the error in
             one step when the action limit allows).
+        goal_approach: with reachability rows, approach and call at p_goal instead of
+            holding ``look_distance`` (for states without grasps).
+        goal_elevation: descent of that approach below the horizontal, rad (0.785: 45
+            degrees, the sense-plan-act baseline's first viewing elevation).
     """
 
     reach: float = 0.75
@@ -60,6 +72,8 @@ class ServoConfig:
     call_distance: float = 0.03
     call_angle: float = 0.1
     gain: float = 1.0
+    goal_approach: bool = False
+    goal_elevation: float = 0.785
 
 
 class ServoTeacher:
@@ -76,6 +90,7 @@ class ServoTeacher:
         self.robot = get_robot(robot)
         self.ee = end_effector or EndEffectorConfig()
         self.config = config or ServoConfig()
+        self._at = state_layout(self.robot.n_arm)
 
     def act(self, state: np.ndarray) -> np.ndarray:
         s = np.asarray(state, dtype=np.float64)
@@ -85,11 +100,12 @@ class ServoTeacher:
         return np.stack([self._act_one(row) for row in s])
 
     def _act_one(self, s: np.ndarray) -> np.ndarray:
-        c, n = self.config, self.robot.n_arm
-        goal_base, goal_grip = s[n:n + 3], s[n + 3:n + 6]
-        reach_rows = s[n + 16] > 0.5
-        near_p, near_R = s[n + 17:n + 20], rot6d_to_matrix(s[n + 20:n + 26])
-        near_dist, near_angle = s[n + 26], s[n + 27]
+        c, at = self.config, self._at
+        goal_base, goal_grip = s[at["goal_base"]], s[at["goal_gripper"]]
+        reach_rows = s[at["reachability"]][0] > 0.5
+        near_p = s[at["nearest_position"]]
+        near_R = rot6d_to_matrix(s[at["nearest_rotation"]])
+        near_dist, near_angle = s[at["nearest_distance"]][0], s[at["nearest_angle"]][0]
         a = np.zeros(10)
         # base
         bearing = np.arctan2(goal_base[1], goal_base[0])
@@ -98,7 +114,9 @@ class ServoTeacher:
         if abs(bearing) < c.drive_bearing:
             a[0] = np.clip(c.drive_gain * ahead, -1, 1)
         # arm
-        if reach_rows:
+        if reach_rows and c.goal_approach:
+            trans, rot, a[9] = self._goal_approach(s)
+        elif reach_rows:
             d = np.linalg.norm(goal_grip)
             u = goal_grip / max(d, 1e-9)
             trans = (d - c.look_distance) * u
@@ -121,6 +139,32 @@ class ServoTeacher:
         if a[9] <= 0:
             a[9] = -1.0
         return a
+
+
+    def _goal_approach(self, s: np.ndarray):
+        """(translation (3,), rotation vector (3,), switch) in the gripper frame towards the
+        goal grasp: at p_goal, approach axis descending at ``goal_elevation`` along the
+        horizontal bearing from the gripper, closing axis horizontal (the twin nearer the
+        gripper's)."""
+        c, at = self.config, self._at
+        goal, grip = s[at["goal_base"]], s[at["gripper_position"]]
+        R_bg = rot6d_to_matrix(s[at["gripper_rotation"]])
+        flat = np.array([goal[0] - grip[0], goal[1] - grip[1], 0.0])
+        flat = flat / max(np.linalg.norm(flat), 1e-9)
+        x = np.cos(c.goal_elevation) * flat - np.array([0.0, 0.0, np.sin(c.goal_elevation)])
+        y = np.cross([0.0, 0.0, 1.0], x)
+        y /= max(np.linalg.norm(y), 1e-9)
+        if y @ R_bg[:, 1] < 0:
+            y = -y
+        R_bd = np.stack([x, y, np.cross(x, y)], axis=1)
+        rot = rotation_log(R_bg.T @ R_bd)
+        to_goal = goal - grip
+        along = float(to_goal @ x)
+        lateral = np.linalg.norm(to_goal - along * x)
+        aligned = lateral < c.align_lateral and np.linalg.norm(rot) < c.align_angle
+        target = goal if aligned else goal - c.look_distance * x
+        call = 1.0 if np.linalg.norm(to_goal) < c.call_distance and aligned else -1.0
+        return R_bg.T @ (target - grip), rot, call
 
 
 class ServoPolicy:

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.pipeline import PipelineConfig
 from gamma.rl.bc import warm_start
@@ -88,9 +89,10 @@ class TrainConfig:
         p = self.train_preset
         if p.warm_start is not None and (
                 p.arm_control != "ee" or not p.nearest_grasp_state
-                or METHODS[self.method].grasp_state not in ("fused", "latest")):
+                or METHODS[self.method].grasp_state == "none"):
             raise ValueError("preset: a warm start needs arm_control='ee', nearest_grasp_state "
-                             f"and a method with grasp rows (not {self.method!r})")
+                             f"and a method with grasp or reachability rows (not "
+                             f"{self.method!r})")
 
     @property
     def train_preset(self) -> TrainPreset:
@@ -180,12 +182,6 @@ def make_agent(env: GammaVecEnv, preset: TrainPreset, device: str, total_steps: 
 
     agent.track_data = track_data
     return agent, model
-
-
-def _flat(obs: dict[str, torch.Tensor]) -> torch.Tensor:
-    from skrl.utils.spaces.torch import flatten_tensorized_space
-
-    return flatten_tensorized_space(obs)
 
 
 class _EpisodeStats:
@@ -353,7 +349,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
             for k in range(rollouts):
                 t = updates * rollouts + k
                 T = total_updates * rollouts
-                flat = _flat(obs)
+                flat = flatten_tensorized_space(obs)
                 with torch.no_grad():
                     actions, _ = agent.act(flat, None, timestep=t, timesteps=T)
                 te = time.perf_counter()
@@ -366,7 +362,8 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                 with torch.no_grad():
                     agent.record_transition(
                         observations=flat, states=None, actions=actions,
-                        rewards=reward.reshape(-1, 1), next_observations=_flat(boot),
+                        rewards=reward.reshape(-1, 1),
+                        next_observations=flatten_tensorized_space(boot),
                         next_states=None, terminated=term.reshape(-1, 1),
                         truncated=trunc.reshape(-1, 1), infos=info, timestep=t, timesteps=T)
                 stats.add(reward.numpy().astype(np.float64), done, info)

@@ -1,7 +1,8 @@
 """Gymnasium environment around PickSim (ids ``gamma/Pick-Fetch-v0``, ``gamma/Pick-B1Z1-v0``).
 
 ``reset(seed=...)`` seeds the environment's generator, from which each episode draws a
-training seed in [0, TRAIN_SEED_LIMIT); ``options={"episode": Episode}`` or
+training seed (gamma.sim.episodes.training_seed_limit: the pinned training pool's seeds);
+``options={"episode": Episode}`` or
 ``options={"eval": (kind, i)}`` runs a given episode (e.g. one of the evaluation sets).
 Observation and action layout: gamma.sim.tasks.pick.
 """
@@ -13,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from gamma.sim.depth import DepthConfig
-from gamma.sim.episodes import TRAIN_SEED_LIMIT, eval_episode, training_episode
+from gamma.sim.episodes import eval_episode, training_episode, training_seed_limit
 from gamma.sim.robots import get_robot
 from gamma.sim.scenes.types import Episode
 from gamma.sim.tasks.grasps import mesh_annotation_source
@@ -87,7 +88,8 @@ class PickEnv(gym.Env):
             kind, i = options["eval"]
             episode = eval_episode(self.robot_name, kind, int(i))
         else:
-            ep_seed = int(self.np_random.integers(TRAIN_SEED_LIMIT))
+            ep_seed = int(self.np_random.integers(
+                training_seed_limit(self.robot_name, self.cluttered)))
             episode = training_episode(self.robot_name, ep_seed, self.cluttered)
         obs, info = self.sim.reset(episode)
         self._last_obs = obs

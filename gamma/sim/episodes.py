@@ -140,7 +140,8 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
     ``version="v1"`` (default) gives the seed's first solvable draw with the robot's scene
     settings (``scene_config``; ``config`` replaces the default SceneConfig under it). Seeds
     below ``training_pool_size`` (with the default config) read which draw that is from the
-    set file, as evaluation episodes do; other seeds run the solvability test (0.01-3 s).
+    set file, as evaluation episodes do; other seeds run the solvability test (0.01 s to a
+    minute: B1Z1 in clutter rejects most draws).
     ``"v0"`` gives the first draw of ``config``."""
     if not 0 <= seed < TRAIN_SEED_LIMIT:
         raise ValueError(f"seed: training seeds lie in [0, {TRAIN_SEED_LIMIT}), got {seed}")
@@ -152,6 +153,15 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
     if config is None and seed < training_pool_size(robot, kind, version):
         return _pinned_episode(robot, kind, "train", seed, version)
     return first_solvable_draw(robot, seed, cluttered, scene_config(robot, config))[1]
+
+
+def training_seed_limit(robot: str, cluttered: bool) -> int:
+    """Training seeds the environments draw from, [0, limit): the pinned training pool when
+    the set file has one (a reset then loads a pinned draw), else all training seeds (a reset
+    then runs the solvability test, up to a minute for B1Z1 in clutter, where most draws are
+    rejected)."""
+    pool = training_pool_size(robot, "cluttered" if cluttered else "noncluttered")
+    return pool or TRAIN_SEED_LIMIT
 
 
 def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION) -> int:

@@ -3,7 +3,9 @@
 - ``gamma sets build --robots fetch b1z1 --sets noncluttered cluttered -n 1000``: run the
   solvability test over each set's seeds and write the episodes' draws and digests to the
   package's set file (resumable: an interrupted build continues where it stopped);
-- ``gamma sets verify -n 40``: regenerate episodes and check them against the pinned digests;
+- ``gamma sets verify -n 40``: regenerate episodes and check them against the pinned digests
+  (``--version v0``: the first 40 or all 1,000 episodes of each v0 set against its pinned set
+  digest, about 40 s for all four full sets);
 - ``gamma sets show``: per set, its size, digest and the share of drawn episodes the
   solvability test rejected, by reason.
 """
@@ -16,10 +18,14 @@ from gamma.sim.episodes import (
     DEFAULT_VERSION,
     EVAL_KINDS,
     EVAL_SET_SIZE,
+    PREFIX_SIZE,
+    V0_PREFIX_DIGESTS,
+    V0_SET_DIGESTS,
     EpisodeDigestError,
     available_size,
     build_set,
     eval_episode,
+    eval_set_digest,
     eval_set_name,
     set_entry,
 )
@@ -33,7 +39,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("-n", type=int, default=None,
                         help="episodes per set (build: target size, default 1000; verify: "
                              "first n, default all)")
-    parser.add_argument("--version", default=DEFAULT_VERSION, choices=["v1"])
+    parser.add_argument("--version", default=DEFAULT_VERSION, choices=["v1", "v0"],
+                        help="set version (v0: verify only)")
     parser.add_argument("--workers", type=int, default=1, help="build: processes")
     parser.add_argument("--train", action="store_true",
                         help="build: the training pool (seeds 0 .. n-1) instead of the "
@@ -66,6 +73,8 @@ def run(args) -> int:
     if args.n is not None and not 1 <= args.n <= (100_000 if args.train else EVAL_SET_SIZE):
         print(f"gamma sets: -n must lie in [1, {EVAL_SET_SIZE}], got {args.n}")
         return 2
+    if args.version == "v0":
+        return _verify_v0(args) if args.action == "verify" else _refuse_v0(args.action)
     if args.action == "build":
         for robot in args.robots:
             for kind in args.sets:
@@ -90,4 +99,30 @@ def run(args) -> int:
             print(f"{eval_set_name(robot, kind, n, args.version)}: {n} episodes regenerated "
                   f"in {time.perf_counter() - t0:.1f} s")
     print("all digests match" if bad == 0 else f"{bad} episodes differ")
+    return 1 if bad else 0
+
+
+def _refuse_v0(action: str) -> int:
+    print(f"gamma sets: {action} --version v0: v0 sets are first draws, not built; only "
+          "verify applies")
+    return 2
+
+
+def _verify_v0(args) -> int:
+    """v0 pins one digest per whole set and per first PREFIX_SIZE episodes."""
+    n = args.n or EVAL_SET_SIZE
+    pinned = {EVAL_SET_SIZE: V0_SET_DIGESTS, PREFIX_SIZE: V0_PREFIX_DIGESTS}
+    if n not in pinned:
+        print(f"gamma sets: -n with --version v0 must be {PREFIX_SIZE} or {EVAL_SET_SIZE} "
+              f"(the pinned digests), got {n}")
+        return 2
+    bad = 0
+    for robot in args.robots:
+        for kind in args.sets:
+            t0 = time.perf_counter()
+            ok = eval_set_digest(robot, kind, n, "v0") == pinned[n][(robot, kind)]
+            bad += not ok
+            print(f"{eval_set_name(robot, kind, n, 'v0')}: {n} episodes regenerated in "
+                  f"{time.perf_counter() - t0:.1f} s, digest {'matches' if ok else 'DIFFERS'}")
+    print("all digests match" if bad == 0 else f"{bad} sets differ")
     return 1 if bad else 0

@@ -27,7 +27,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
-from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_episode, training_pool_size
+from gamma.sim.episodes import training_episode, training_seed_limit
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.grasps import mesh_annotation_source
 from gamma.sim.tasks.pick import PickConfig, PickSim
@@ -110,8 +110,7 @@ class _Worker:
         self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
         self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
                      for i in range(lo, hi)]
-        pool = training_pool_size(robot_name, "cluttered" if cluttered else "noncluttered")
-        self.seed_limit = pool or TRAIN_SEED_LIMIT
+        self.seed_limit = training_seed_limit(robot_name, cluttered)
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
         self._convert = getattr(self.ext, "before_step", None)
