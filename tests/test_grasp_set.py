@@ -387,12 +387,12 @@ def test_npz_round_trip_is_lossless(tmp_path):
     for g in (_grasps(9, seed=14), _grasps(3, seed=15, full=False), GraspSet.empty()):
         path = g.save(tmp_path / "grasps.npz")
         assert path.exists()
-        back = GraspSet.load(path)
-        for name in ("quaternions", "positions", "scores", *gs_module._OPTIONAL):
-            va, vb = getattr(g, name), getattr(back, name)
-            assert (va is None) == (vb is None)
-            if va is not None:
-                np.testing.assert_array_equal(vb, va)  # bit-exact, not just close
+        for back in (GraspSet.load(path), GraspSet(**g.arrays())):
+            for name in ("quaternions", "positions", "scores", *gs_module._OPTIONAL):
+                va, vb = getattr(g, name), getattr(back, name)
+                assert (va is None) == (vb is None)
+                if va is not None:
+                    np.testing.assert_array_equal(vb, va)  # bit-exact, not just close
 
 
 def test_graspnet_npy_round_trip(tmp_path):

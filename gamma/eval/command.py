@@ -7,11 +7,12 @@ import importlib.util
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from gamma.eval.methods import METHODS
 from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
 from gamma.eval.tables import format_failures, format_table, paired_comparison
 
@@ -110,8 +111,7 @@ FIG5_SNAPSHOT = "fig5_snapshot.npz"
 def save_snapshot(path: Path, key: tuple, points, grasps, goal) -> Path:
     """Write what Fig. 5 draws of the episode ``key`` = (method, robot, kind, episode) to a
     ``.npz`` file, so that a resumed run draws it without running the episode again."""
-    arrays = {f"grasp_{f.name}": getattr(grasps, f.name) for f in fields(grasps)
-              if getattr(grasps, f.name) is not None}
+    arrays = {f"grasp_{k}": v for k, v in grasps.arrays().items()}
     np.savez(path, key=np.array([str(x) for x in key]), points=points, goal=goal, **arrays)
     return path
 
@@ -157,7 +157,6 @@ class EvalRequest:
 
 def _check_arguments(args) -> str | None:
     """The first problem with the command line, as one line; None when it is usable."""
-    from gamma.eval.methods import METHODS
     from gamma.sim.episodes import EVAL_KINDS, available_size
     from gamma.sim.robots import ROBOTS
 
@@ -338,8 +337,6 @@ def run_request(args: EvalRequest) -> int:
         shot = load_snapshot(args.out / FIG5_SNAPSHOT, snap_key)
     figures = [str(fig6)]
     if shot is not None:
-        from gamma.eval.methods import METHODS
-
         label = ("valid fused grasps" if METHODS[fig_method].use_fusion
                  else "grasps of the latest detector call")
         figures.append(str(plot_fig5(*shot, args.out / "fig5_fused_grasps.png",

@@ -313,14 +313,18 @@ class GraspSet:
 
     # -- files --------------------------------------------------------------------------------
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every field that is set, by name: what a ``.npz`` file holds, and the keyword
+        arguments that rebuild the set (``GraspSet(**arrays)``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if getattr(self, f.name) is not None}
+
     def save(self, path) -> Path:
         """Write to ``.npz`` (every field, lossless) or GraspNet ``.npy`` ((N, 17) array; the
         support count is not part of that format and is lost)."""
         path = Path(path)
         if path.suffix == ".npz":
-            arrays = {f.name: getattr(self, f.name) for f in fields(self)
-                      if getattr(self, f.name) is not None}
-            np.savez(path, **arrays)
+            np.savez(path, **self.arrays())
         elif path.suffix == ".npy":
             np.save(path, self.to_graspnet_array())
         else:

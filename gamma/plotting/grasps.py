@@ -77,16 +77,15 @@ def draw_grasps(ax, grasps: GraspSet, values=None, *, cmap: str = "jet", vmin=No
     colors = mpl.colormaps[cmap](norm(np.repeat(values, 4)))
     if plane is None:
         lines = Line3DCollection(segments, colors=colors, linewidths=linewidth)
+        add = ax.add_collection3d
     else:
         plane = list(plane)
         if len(plane) != 2 or not set(plane) <= {0, 1, 2}:
             raise ValueError(f"plane: expected two of the indices 0, 1, 2, got {plane}")
         lines = LineCollection(segments[..., plane], colors=colors, linewidths=linewidth)
+        add = ax.add_collection
     lines.set_array(np.repeat(values, 4))
     lines.set_cmap(cmap)
     lines.set_norm(norm)
-    if plane is None:
-        ax.add_collection3d(lines)
-    else:
-        ax.add_collection(lines)
+    add(lines)
     return lines

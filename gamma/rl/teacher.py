@@ -33,7 +33,7 @@ import numpy as np
 
 from gamma.geometry.rot6d import rot6d_to_matrix
 from gamma.geometry.rotations import rotation_log
-from gamma.rl.state import state_layout
+from gamma.rl.state import state_layout, state_size
 from gamma.sim.control import EndEffectorConfig
 from gamma.sim.robots import get_robot
 
@@ -94,9 +94,10 @@ class ServoTeacher:
 
     def act(self, state: np.ndarray) -> np.ndarray:
         s = np.asarray(state, dtype=np.float64)
-        if s.ndim != 2 or s.shape[1] != self.robot.n_arm + 28:
-            raise ValueError(f"state: expected shape (E, {self.robot.n_arm + 28}) (with the "
-                             f"nearest-grasp part), got {s.shape}")
+        size = state_size(self.robot.name, nearest_grasp_state=True)
+        if s.ndim != 2 or s.shape[1] != size:
+            raise ValueError(f"state: expected shape (E, {size}) (with the nearest-grasp "
+                             f"part), got {s.shape}")
         return np.stack([self._act_one(row) for row in s])
 
     def _act_one(self, s: np.ndarray) -> np.ndarray:
@@ -139,7 +140,6 @@ class ServoTeacher:
         if a[9] <= 0:
             a[9] = -1.0
         return a
-
 
     def _goal_approach(self, s: np.ndarray):
         """(translation (3,), rotation vector (3,), switch) in the gripper frame towards the

@@ -69,6 +69,7 @@ class PickEnv(gym.Env):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         self.robot_name = robot
         self.cluttered = bool(cluttered)
+        self._seed_limit = training_seed_limit(robot, self.cluttered)
         self.config = config or PickConfig(mode=mode, max_steps=max_steps,
                                            depth=DepthConfig(width=width, height=height))
         self.sim = PickSim(get_robot(robot), self.config, grasp_source or mesh_annotation_source)
@@ -88,8 +89,7 @@ class PickEnv(gym.Env):
             kind, i = options["eval"]
             episode = eval_episode(self.robot_name, kind, int(i))
         else:
-            ep_seed = int(self.np_random.integers(
-                training_seed_limit(self.robot_name, self.cluttered)))
+            ep_seed = int(self.np_random.integers(self._seed_limit))
             episode = training_episode(self.robot_name, ep_seed, self.cluttered)
         obs, info = self.sim.reset(episode)
         self._last_obs = obs
