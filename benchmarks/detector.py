@@ -38,7 +38,14 @@ from gamma.geometry.camera import roi_mask
 from gamma.grasps.symmetry import grasp_rotation_angle
 from gamma.perception import render, shapes
 from gamma.perception.annotation import AnnotationConfig, annotate
-from gamma.perception.detector import FULL_CLOUD, AntipodalConfig, AntipodalDetector
+from gamma.perception.detector import (
+    FULL_CLOUD,
+    AntipodalConfig,
+    AntipodalDetector,
+    ComputeConfig,
+    ScoringConfig,
+    VisibilityConfig,
+)
 from gamma.perception.oracle import OracleConfig, OracleDetector
 from gamma.perception.quality import MeshTruth
 
@@ -147,7 +154,7 @@ def speed(cases, repeats):
         roi, rest = split(single, centre)
         roi = roi[rng.permutation(len(roi))[:2000]]
         for name, cfg in (("float32", AntipodalConfig()),
-                          ("float64", AntipodalConfig(dtype="float64"))):
+                          ("float64", AntipodalConfig(compute=ComputeConfig(dtype="float64")))):
             det = AntipodalDetector(cfg)
             ms = median_ms(lambda d=det, r=roi, s=rest, p=pose: d.detect(r, p, scene_points=s),
                            repeats)
@@ -197,14 +204,15 @@ def naive_baseline(case):
     roi = roi[np.random.default_rng(0).permutation(len(roi))[:2000]]
     cfg = AntipodalConfig()
     det = AntipodalDetector(cfg)
-    P = voxel_downsample(torch.as_tensor(roi, dtype=torch.float32), cfg.voxel_size)
-    frames, _ = masked_pca_normals(P, voxel_neighbours(P, cfg.voxel_size, cfg.normal_radius))
+    P = voxel_downsample(torch.as_tensor(roi, dtype=torch.float32), cfg.surface.voxel_size)
+    frames, _ = masked_pca_normals(P, voxel_neighbours(P, cfg.surface.voxel_size,
+                                                         cfg.surface.normal_radius))
     normals = orient_towards(frames[:, :, 2], P, torch.as_tensor(pose[:3, 3]).float())
-    seeds = farthest_point_sampling(P, cfg.n_seeds)
-    nb = knn_indices(P[seeds], P, cfg.neighbourhood)
+    seeds = farthest_point_sampling(P, cfg.candidates.n_seeds)
+    nb = knn_indices(P[seeds], P, cfg.candidates.neighbourhood)
     tangent = pca_normals(P, nb)[0][:, :, 0]
-    pos, rot, dep, _ = single_view_frames(P[seeds], normals[seeds], tangent, cfg.n_rotations,
-                                          cfg.depths)
+    pos, rot, dep, _ = single_view_frames(P[seeds], normals[seeds], tangent,
+                                          cfg.candidates.n_rotations, cfg.candidates.depths)
     grip = det.gripper
     batched = median_ms(lambda: evaluate_groups(P, normals, pos, rot, dep, nb, grip, cfg), 5)
     n_cand = pos.shape[0] * pos.shape[1]
@@ -352,12 +360,13 @@ def main() -> int:
                 mesh = shapes.random_shape(fam, rng)
                 cases.append((fam, mesh, *scene(mesh, rng)))
     if "quality" not in args.skip:
-        base = dataclasses.replace(AntipodalConfig(), occlusion_check=False, friction_max=1.0)
+        base = AntipodalConfig(visibility=VisibilityConfig(occlusion_check=False),
+                               scoring=ScoringConfig(friction_max=1.0))
         detectors = {
             "single": {"built-in": AntipodalDetector(), "baseline": AntipodalDetector(base)},
             "full": {"built-in": AntipodalDetector(FULL_CLOUD),
-                     "baseline": AntipodalDetector(dataclasses.replace(FULL_CLOUD,
-                                                                       friction_max=1.0))},
+                     "baseline": AntipodalDetector(dataclasses.replace(
+                         FULL_CLOUD, scoring=ScoringConfig(friction_max=1.0)))},
         }
         if "full" in args.skip:
             detectors["full"] = {}

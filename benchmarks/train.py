@@ -55,30 +55,28 @@ def main() -> None:
     print(f"E = {E}, {W} workers, {steps}-step rollouts, preset {args.preset}")
     rng = np.random.default_rng(0)
 
-    with BatchedPickEnv(E, args.robot, num_workers=W) as raw:
-        raw.reset(seed=0)
-        a = rng.uniform(-1, 1, (E, raw.action_dim)).astype(np.float32)
+    def rate(env, n_actions: int, to_action) -> float:
+        """Env steps/s of ``steps`` random steps (grasp switch off) after 20 of warm-up."""
+        a = rng.uniform(-1, 1, (E, n_actions))
         a[:, -1] = -1.0
+        a = to_action(a)
         for _ in range(20):
-            raw.step(a)
+            env.step(a)
         t0 = time.perf_counter()
         for _ in range(steps):
-            raw.step(a)
-        raw_rate = steps * E / (time.perf_counter() - t0)
+            env.step(a)
+        return steps * E / (time.perf_counter() - t0)
+
+    with BatchedPickEnv(E, args.robot, num_workers=W) as raw:
+        raw.reset(seed=0)
+        raw_rate = rate(raw, raw.action_dim, lambda a: a.astype(np.float32))
     print(f"1. raw BatchedPickEnv:            {raw_rate:7.0f} env steps/s")
 
     env = GammaVecEnv(env_cfg)
     try:
         env.reset(seed=0)
-        a = torch.as_tensor(rng.uniform(-1, 1, (E, env.single_action_space.shape[0])),
-                            dtype=torch.float32)
-        a[:, -1] = -1.0
-        for _ in range(20):
-            env.step(a)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            env.step(a)
-        learn_rate = steps * E / (time.perf_counter() - t0)
+        learn_rate = rate(env, env.single_action_space.shape[0],
+                          lambda a: torch.as_tensor(a, dtype=torch.float32))
     finally:
         env.close()
     print(f"2. learning env (+ pipeline):     {learn_rate:7.0f} env steps/s")

@@ -14,10 +14,11 @@
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 from gamma.eval import command as eval_command
+from gamma.eval.runner import EvalSettings
 from gamma.fusion import demo as fusion_demo
 
 #: The learned rows of the demo, each with a checkpoint shipped for Fetch.
@@ -25,16 +26,21 @@ DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm"]
 DEMO_METHODS = [*DEMO_LEARNED, "servo"]
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
-    parser.add_argument("--episodes", type=int, default=30,
-                        help="episodes per set in the evaluation")
-    parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
-    parser.add_argument("--skip-eval", action="store_true",
-                        help="only the fusion demo and the shipped policies' training")
+@dataclass
+class DemoArgs:
+    """Options of ``gamma demo``."""
+
+    out: Path = Path("out")
+    """Output folder."""
+    episodes: int = 30
+    """Episodes per set in the evaluation."""
+    workers: int = 0
+    """Processes (0: one per CPU core)."""
+    skip_eval: bool = False
+    """Only the fusion demo and the shipped policies' training."""
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: DemoArgs) -> int:
     print("== 1. online grasp fusion on a synthetic multi-view stream ==")
     fusion_demo.fusion_demo(args.out, seed=0, frames=30, seeds=20)
     from gamma.rl.agent import default_checkpoint
@@ -71,4 +77,4 @@ def run(args: argparse.Namespace) -> int:
     print("\n== 3. end-to-end evaluation in the simulator ==")
     return eval_command.run_request(eval_command.EvalRequest(
         methods=list(DEMO_METHODS), robots=["fetch"], episodes=(0, args.episodes),
-        workers=args.workers, out=args.out / "eval"))
+        settings=EvalSettings(workers=args.workers), out=args.out / "eval"))

@@ -37,6 +37,6 @@ def test_ray_flag_without_ray_names_the_extra(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(importlib.util, "find_spec",
                         lambda name, *a: None if name == "ray" else real(name, *a))
     out = tmp_path / "run"
-    assert main(["eval", "--ray", "--out", str(out), "--no-progress"]) == 2
+    assert main(["eval", "--ray", "local", "--out", str(out), "--no-progress"]) == 2
     assert "gamma-mm[cluster]" in capsys.readouterr().out
     assert not out.exists()

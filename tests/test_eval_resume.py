@@ -73,8 +73,7 @@ def test_resume_refuses_another_configurations_records(tmp_path):
 @pytest.mark.parametrize("bad, says", [
     (["--robots", "nope"], "--robots"), (["--methods", "nope"], "--methods"),
     (["--sets", "nope"], "--sets"), (["-n", "0"], "-n"), (["-n", "-1"], "-n"),
-    (["-n", "100000"], "-n"), (["--depth-size", "0", "0"], "--depth-size"),
-    (["--workers", "-1"], "--workers"),
+    (["-n", "100000"], "-n"), (["--workers", "-1"], "--workers"), (["--methods"], "--methods"),
 ])
 def test_bad_arguments_give_one_line_and_no_output(tmp_path, capsys, bad, says):
     from gamma.cli import main
@@ -83,6 +82,21 @@ def test_bad_arguments_give_one_line_and_no_output(tmp_path, capsys, bad, says):
     assert main(["eval", "--out", str(out), "--no-progress", *bad]) == 2
     message = capsys.readouterr().out.splitlines()
     assert len(message) == 1 and message[0].startswith(f"gamma eval: {says}")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("bad, says", [
+    (["--depth-size", "0", "0"], "depth_size"), (["-n", "7:x"], "START:STOP"),
+    (["--detector", "gsnet"], "--detector"),
+])
+def test_malformed_options_exit_2_naming_them(tmp_path, capsys, bad, says):
+    from gamma.cli import main
+
+    out = tmp_path / "run"
+    with pytest.raises(SystemExit) as done:
+        main(["eval", "--out", str(out), "--no-progress", *bad])
+    assert done.value.code == 2
+    assert says in capsys.readouterr().err
     assert not out.exists()
 
 

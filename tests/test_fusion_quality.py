@@ -1,5 +1,5 @@
-"""The synthetic multi-view streams, the precision/recall measure, and the fusion quality the
-issue asks for."""
+"""The synthetic multi-view streams, the precision/recall measure, and the fusion quality
+the defaults reach."""
 
 import math
 

@@ -17,6 +17,13 @@ from gamma.perception.detector import (
     FULL_CLOUD,
     AntipodalConfig,
     AntipodalDetector,
+    CandidateConfig,
+    ComputeConfig,
+    ContactConfig,
+    HiddenWallConfig,
+    ScoringConfig,
+    SurfaceConfig,
+    VisibilityConfig,
     deep_unseen_wall,
 )
 from gamma.perception.quality import MeshTruth
@@ -85,17 +92,17 @@ def test_bad_inputs_raise():
     with pytest.raises(ValueError, match="camera_pose"):
         det.detect(np.zeros((100, 3)), np.eye(3))
     with pytest.raises(ValueError, match="depths"):
-        AntipodalDetector(AntipodalConfig(depths=(0.1,)))
+        AntipodalDetector(AntipodalConfig(candidates=CandidateConfig(depths=(0.1,))))
     with pytest.raises(ValueError, match="normal_orientation"):
-        AntipodalConfig(normal_orientation="up")
+        SurfaceConfig(normal_orientation="up")
     with pytest.raises(ValueError, match="min_planarity"):
-        AntipodalConfig(min_planarity=1.5)
+        SurfaceConfig(min_planarity=1.5)
     with pytest.raises(ValueError, match="hidden_view_max"):
-        AntipodalConfig(hidden_view_max=-0.1)
+        HiddenWallConfig(hidden_view_max=-0.1)
     with pytest.raises(ValueError, match="probe_tol"):
-        AntipodalConfig(probe_tol=-0.001)
+        VisibilityConfig(probe_tol=-0.001)
     with pytest.raises(ValueError, match="contact_normal"):
-        AntipodalConfig(contact_normal="mean")
+        ContactConfig(contact_normal="mean")
 
 
 def test_contact_normal_extreme_vs_aligned():
@@ -116,7 +123,8 @@ def test_contact_normal_extreme_vs_aligned():
     pos, rot = torch.zeros(1, 1, 3, dtype=P.dtype), torch.eye(3, dtype=P.dtype)[None, None]
     dep, nb = torch.full((1, 1), 0.02, dtype=P.dtype), torch.arange(len(P))[None]
     for how, mu in (("extreme", np.tan(t)), ("aligned", 0.0)):
-        cfg = AntipodalConfig(contact_normal=how, min_inner_points=4, friction_max=1.0)
+        cfg = AntipodalConfig(contacts=ContactConfig(contact_normal=how, min_inner_points=4),
+                              scoring=ScoringConfig(friction_max=1.0))
         res = evaluate_groups(P, N, pos, rot, dep, nb, AntipodalDetector().gripper, cfg)
         assert res["hidden"].tolist() == [0]
         assert float(res["mu"][0]) == pytest.approx(mu, abs=1e-9), how
@@ -147,13 +155,13 @@ def test_sparse_clouds_get_a_larger_normal_neighbourhood():
     larger radius and 2 mm apart (240x180) do not; off (the default) never; scattered
     points have no pitch and keep the configured radius."""
     mesh = shapes.random_shape("convex", 3)
-    det = AntipodalDetector(AntipodalConfig(sparse_spacing=0.0025))
+    det = AntipodalDetector(AntipodalConfig(surface=SurfaceConfig(sparse_spacing=0.0025)))
     for size, radius in (((240, 180), 2), ((96, 72), 3)):
         roi, rest, pose = _single_view(mesh, 50, 30, size=size)
         det.detect(roi, pose, scene_points=rest)
         assert det.last_info.normal_radius == radius, size
         spacing = det.last_info.pixel_pitch * 0.45
-        assert (spacing > det.config.sparse_spacing) == (radius == 3)
+        assert (spacing > det.config.surface.sparse_spacing) == (radius == 3)
     off = AntipodalDetector()
     off.detect(roi, pose, scene_points=rest)
     assert off.last_info.normal_radius == 2 and off.last_info.pixel_pitch > 0
@@ -179,7 +187,7 @@ def test_contact_probe_rejects_hidden_space_beyond_a_contact():
     # with fingertips 5 mm under the patch: within the fingers' occlusion tolerance (1 cm),
     # so the fingers pass, but beyond the probes' (3 mm): with probes the grasp is dropped.
     # Tips 2 mm above the patch pass either way.
-    det = AntipodalDetector(AntipodalConfig(dtype="float64"))
+    det = AntipodalDetector(AntipodalConfig(compute=ComputeConfig(dtype="float64")))
     g = np.arange(-0.05, 0.05, 0.002)
     a, b = np.meshgrid(g, g)
     patch = torch.as_tensor(np.c_[a.ravel(), b.ravel(), np.zeros(a.size)])
@@ -236,29 +244,31 @@ def test_output_is_consistent_and_deterministic():
     assert np.all(np.diff(g1.scores) <= 1e-12)
     assert np.all((g1.scores >= 0) & (g1.scores <= 1))
     assert np.all(g1.widths <= det.gripper.max_width + 1e-9)
-    assert np.all(np.isin(np.round(g1.depths, 6), np.round(det.config.depths, 6)))
+    assert np.all(np.isin(np.round(g1.depths, 6), np.round(det.config.candidates.depths, 6)))
     # Per-grasp diagnostics line up with the grasps: the score is the friction score times
     # the penalty per unseen wall, and each grasp passed its friction limit.
     info, cfg = det.last_info, det.config
     assert info.mu.shape == info.hidden.shape == info.pair.shape == (len(g1),)
-    expected = np.clip(1.1 - info.mu, 0, 1) * cfg.hidden_penalty ** info.hidden
+    expected = np.clip(1.1 - info.mu, 0, 1) * cfg.scoring.hidden_penalty ** info.hidden
     np.testing.assert_allclose(g1.scores, expected, atol=1e-6)
-    limit = np.where(info.hidden > 0, cfg.hidden_friction_max, cfg.friction_max)
+    limit = np.where(info.hidden > 0, cfg.scoring.hidden_friction_max,
+                     cfg.scoring.friction_max)
     assert np.all(info.mu <= limit + 1e-6) and np.all((info.hidden >= 0) & (info.hidden <= 2))
     # The mode flag: each mode alone on a full cloud, where both find grasps.
     full = _full_cloud(mesh)
     for mode in ("pair", "single_view"):
-        d = AntipodalDetector(dataclasses.replace(FULL_CLOUD, **{mode: False}))
+        d = AntipodalDetector(dataclasses.replace(FULL_CLOUD, candidates=dataclasses.replace(
+            FULL_CLOUD.candidates, **{mode: False})))
         assert len(d.detect(full, POSE)) > 5
         assert np.all(d.last_info.pair == (mode == "single_view")), mode
     # float64 finds grasps of the same quality (thresholds flip a few candidates).
-    g64 = AntipodalDetector(AntipodalConfig(dtype="float64")).detect(roi, pose,
-                                                                      scene_points=rest)
+    g64 = AntipodalDetector(AntipodalConfig(compute=ComputeConfig(dtype="float64"))).detect(
+        roi, pose, scene_points=rest)
     assert len(g64) > 5
     assert abs(g64.scores[:5].mean() - g1.scores[:5].mean()) < 0.1
 
 
-# Fixed cases (shape, seed, elevation, azimuth); the issue's targets are asserted on the
+# Fixed cases (shape, seed, elevation, azimuth); the precision targets are asserted on the
 # pooled top-20 grasps of these views.
 CASES = [("box", 11, 45, 20), ("box", 12, 60, 200), ("cylinder", 13, 40, 100),
          ("sphere", 14, 55, 300), ("convex", 15, 50, 45), ("convex", 16, 35, 250)]

@@ -1,5 +1,5 @@
-"""The built-in detector against recorded outputs on fixed synthetic views, and its nested
-settings against their flat names."""
+"""The built-in detector against recorded outputs on fixed synthetic views, and its settings'
+groups."""
 
 import dataclasses
 import pickle
@@ -15,10 +15,11 @@ from gamma.perception.detector import (
     AntipodalConfig,
     AntipodalDetector,
     CandidateConfig,
+    ComputeConfig,
     ScoringConfig,
     SurfaceConfig,
 )
-from gamma.perception.detector.config import FIELD_GROUP, GROUPS
+from gamma.perception.detector.config import GROUPS
 
 #: Grasps and per-grasp diagnostics the detector returned on the views of ``_views``,
 #: keyed "<view>/<array>" (positions, rotations, scores, widths, depths, mu, hidden, pair).
@@ -32,8 +33,8 @@ def _views():
     # float32 outputs to a few of their ulps: another CPU's kernels may round differently.
     yield "sphere_single", AntipodalDetector(), roi, pose, rest, 1e-6
     roi, rest, pose = _single_view(shapes.random_shape("box", 12), 60, 200)
-    yield ("box_single_float64", AntipodalDetector(AntipodalConfig(dtype="float64")), roi, pose,
-           rest, 1e-9)
+    f64 = AntipodalConfig(compute=ComputeConfig(dtype="float64"))
+    yield "box_single_float64", AntipodalDetector(f64), roi, pose, rest, 1e-9
     yield ("convex_full", AntipodalDetector(FULL_CLOUD), _full_cloud(shapes.random_shape(
         "convex", 16)), render.look_at([0.3, 0.2, 0.35], [0, 0, 0.03]), None, 1e-6)
 
@@ -53,28 +54,23 @@ def test_grasps_match_the_recorded_reference():
         np.testing.assert_array_equal(info.pair, ref[f"{name}/pair"], err_msg=name)
 
 
-def test_flat_field_names_reach_the_nested_groups():
-    assert len(FIELD_GROUP) == sum(len(dataclasses.fields(c)) for c in GROUPS.values())
-    assert not set(FIELD_GROUP) & set(GROUPS)
-    cfg = AntipodalConfig()
-    for name, group in FIELD_GROUP.items():
-        assert getattr(cfg, name) == getattr(getattr(cfg, group), name), name
-    flat = AntipodalConfig(friction_max=0.3, depths=(0.02,), normal_orientation="centroid")
-    nested = AntipodalConfig(scoring=ScoringConfig(friction_max=0.3),
-                             candidates=CandidateConfig(depths=(0.02,)),
-                             surface=SurfaceConfig(normal_orientation="centroid"))
-    assert flat == nested and flat.friction_max == 0.3
-    # A flat name applies on top of the group given; replace() takes either.
-    assert AntipodalConfig(scoring=ScoringConfig(hidden_penalty=0.5),
-                           friction_max=0.3).scoring == ScoringConfig(0.3, 0.3, 0.5)
-    single = dataclasses.replace(FULL_CLOUD, pair=False)
+def test_settings_are_given_and_read_in_their_groups():
+    # field names are unique across the groups, and no group is named like a field
+    names = [f.name for c in GROUPS.values() for f in dataclasses.fields(c)]
+    assert len(names) == len(set(names)) and not set(names) & set(GROUPS)
+    cfg = AntipodalConfig(scoring=ScoringConfig(friction_max=0.3),
+                          candidates=CandidateConfig(depths=(0.02,)),
+                          surface=SurfaceConfig(normal_orientation="centroid"))
+    assert cfg.scoring.friction_max == 0.3 and cfg.scoring.hidden_penalty == \
+        ScoringConfig().hidden_penalty and cfg.contacts == AntipodalConfig().contacts
+    single = dataclasses.replace(FULL_CLOUD, candidates=CandidateConfig(pair=False))
     assert not single.candidates.pair and single.surface == FULL_CLOUD.surface
-    assert pickle.loads(pickle.dumps(flat)) == flat and hash(flat) == hash(nested)
-    with pytest.raises(TypeError, match="frictoin_max"):
-        AntipodalConfig(frictoin_max=0.3)
+    assert pickle.loads(pickle.dumps(cfg)) == cfg and hash(cfg) == hash(dataclasses.replace(cfg))
+    with pytest.raises(TypeError, match="friction_max"):  # a setting outside its group
+        AntipodalConfig(friction_max=0.3)
     with pytest.raises(ValueError, match="scoring: expected a ScoringConfig"):
         AntipodalConfig(scoring=CandidateConfig())
-    with pytest.raises(AttributeError, match="no_such_field"):
-        _ = cfg.no_such_field
+    with pytest.raises(ValueError, match="friction_max"):  # each group checks its values
+        ScoringConfig(friction_max=-1.0)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        cfg.friction_max = 1.0
+        cfg.scoring = ScoringConfig()

@@ -14,6 +14,8 @@ from gamma.perception import render, shapes
 from gamma.perception.detector import (
     AntipodalConfig,
     AntipodalDetector,
+    ComputeConfig,
+    HiddenWallConfig,
     contact_sides,
     oblique_fraction,
 )
@@ -21,6 +23,7 @@ from gamma.perception.quality import MeshTruth
 
 # Grasp frame = world frame: columns approach x, closing y, height z.
 EYE = torch.eye(3, dtype=torch.float64)
+FLOAT64 = AntipodalConfig(compute=ComputeConfig(dtype="float64"))
 
 
 def _tilted(deg, axis=1):
@@ -83,7 +86,7 @@ def _patch(seen_wall_deg, far_side):
 @pytest.mark.parametrize("far_side, smooth", [("crease", False), ("smooth", True)])
 def test_contact_sides_seen_angle_and_silhouette(far_side, smooth):
     pts, nrm, ok = _patch(8.0, far_side)
-    cfg = AntipodalConfig(dtype="float64")
+    cfg = FLOAT64
     seen, is_smooth = contact_sides(
         pts, nrm, ok, torch.zeros(1, 3, dtype=torch.float64), EYE[None],
         torch.tensor([0.054], dtype=torch.float64), torch.tensor([0.02], dtype=torch.float64),
@@ -98,19 +101,19 @@ def test_contact_sides_no_seen_wall():
     seen, is_smooth = contact_sides(
         pts[keep], nrm[keep], ok[keep], torch.zeros(1, 3, dtype=torch.float64), EYE[None],
         torch.tensor([0.054], dtype=torch.float64), torch.tensor([0.02], dtype=torch.float64),
-        torch.arange(int(keep.sum()))[None], GripperModel(), AntipodalConfig(dtype="float64"))
+        torch.arange(int(keep.sum()))[None], GripperModel(), FLOAT64)
     assert seen.item() == -1.0 and not bool(is_smooth.item())
 
 
 def test_bad_settings_raise():
     with pytest.raises(ValueError, match="hidden_oblique_max"):
-        AntipodalConfig(hidden_oblique_max=1.5)
+        HiddenWallConfig(hidden_oblique_max=1.5)
     with pytest.raises(ValueError, match="oblique_range_deg"):
-        AntipodalConfig(oblique_range_deg=(60.0, 30.0))
+        HiddenWallConfig(oblique_range_deg=(60.0, 30.0))
     with pytest.raises(ValueError, match="silhouette_turn_deg"):
-        AntipodalConfig(silhouette_turn_deg=120.0)
+        HiddenWallConfig(silhouette_turn_deg=120.0)
     with pytest.raises(ValueError, match="prismatic_view_max"):
-        AntipodalConfig(prismatic_view_max=-0.1)
+        HiddenWallConfig(prismatic_view_max=-0.1)
 
 
 def _views(family, seed, n):
@@ -143,7 +146,7 @@ def test_unsupported_hidden_walls_are_dropped_on_polyhedra():
     # without the test, 50/64 with it; of the 40 dropped, 20 were good; on 180 hulls of the
     # benchmark 46 % of the dropped grasps were good, 87 % of the kept ones).
     views = _views("convex", 5, 24)
-    off = AntipodalDetector(AntipodalConfig(hidden_oblique_max=1.0))
+    off = AntipodalDetector(AntipodalConfig(hidden_walls=HiddenWallConfig(hidden_oblique_max=1.0)))
     g_off, n_off = _pooled(off, views)
     g_on, n_on = _pooled(AntipodalDetector(), views)
     assert n_on < n_off
@@ -157,7 +160,8 @@ def test_prismatic_exception_adds_good_box_grasps():
     # extra ones right (measured on these 8 views: 50/52 good without the exception, 69/71
     # with it).
     views = _views("box", 3, 8)
-    strict = AntipodalDetector(AntipodalConfig(prismatic_view_max=0.45))
+    strict = AntipodalDetector(
+        AntipodalConfig(hidden_walls=HiddenWallConfig(prismatic_view_max=0.45)))
     g_s, n_s = _pooled(strict, views)
     g_d, n_d = _pooled(AntipodalDetector(), views)
     assert n_d >= n_s + 15

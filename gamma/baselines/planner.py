@@ -13,8 +13,8 @@ have seen):
    the kinematic simulator tests each step's configuration);
 2. the base route is clear as it will be driven: the drive controller
    (gamma.sim.motion.drive_action) is rolled out step by step through the kinematic base model
-   (gamma.sim.motion.integrate_base) from the start pose to the goal, with the arm moving as
-   it does during the drive, and every pose it produces is tested (a holonomic drive that
+   (gamma.sim.robot_controller.integrate_base) from the start pose to the goal, with the arm
+   moving as it does during the drive, and every pose it produces is tested (a holonomic drive that
    turns while moving is tested as it turns);
 3. its estimated duration (drive steps plus arm steps) fits in the steps left.
 
@@ -53,11 +53,11 @@ from gamma.sim.motion import (
     base_poses,
     base_yaws,
     drive_action,
-    integrate_base,
     line_free,
     pregrasp_pose,
     wrap_angle,
 )
+from gamma.sim.robot_controller import integrate_base
 from gamma.sim.robots.base import RobotSpec
 
 #: Half turn about the gripper's approach (x) axis, as a right-multiplied rotation matrix: a

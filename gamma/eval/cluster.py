@@ -1,4 +1,4 @@
-"""Episodes as Ray tasks: ``gamma eval --ray [ADDRESS]`` (an optional extra,
+"""Episodes as Ray tasks: ``gamma eval --ray local|ADDRESS`` (an optional extra,
 ``pip install 'gamma-mm[cluster]'``).
 
 ``connect`` starts a local Ray cluster (no address) or joins a running one (an address such

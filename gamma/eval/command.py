@@ -2,55 +2,22 @@
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
+import tyro
 
 from gamma.eval.methods import METHODS
-from gamma.eval.runner import EvalConfig, config_dict, evaluate, summary_line
+from gamma.eval.runner import EvalConfig, EvalSettings, config_dict, evaluate, summary_line
 from gamma.eval.tables import format_failures, format_table, paired_comparison
 
 DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--methods", nargs="+", default=DEFAULT_METHODS,
-                        help="rows of the table (gamma.eval.methods)")
-    parser.add_argument("--robots", nargs="+", default=["fetch", "b1z1"])
-    parser.add_argument("--sets", nargs="+", default=["noncluttered", "cluttered"],
-                        help="evaluation set kinds")
-    parser.add_argument("-n", "--episodes", type=episode_range, default=(0, 10),
-                        metavar="N|START:STOP",
-                        help="episodes of each set: the first N, or indices START .. STOP-1")
-    parser.add_argument("--detector", choices=["oracle", "antipodal"], default="oracle")
-    parser.add_argument("--mode", choices=["kinematic", "physics"], default="kinematic")
-    parser.add_argument("--depth-size", type=int, nargs=2, default=[64, 64],
-                        metavar=("W", "H"), help="depth image size of both cameras, pixels "
-                        "(the built-in detector is weak on the default 64x64's sparse clouds)")
-    parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("out/eval"), help="output folder")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
-    parser.add_argument("--ray", nargs="?", const="local", default=None, metavar="ADDRESS",
-                        help="run the episodes as Ray tasks: on a local cluster of --workers "
-                             "CPUs (no ADDRESS) or on the running cluster at ADDRESS (needs "
-                             "pip install 'gamma-mm[cluster]')")
-    parser.add_argument("--resume", action="store_true",
-                        help="keep the records already in --out's records.jsonl made by this "
-                             "same configuration and run only the missing episodes")
-    parser.add_argument("--stochastic", action="store_true",
-                        help="learned methods sample their actions as in training (default: "
-                             "the policy's mean)")
-    parser.add_argument("--checkpoint", nargs="+", default=[], metavar="[METHOD=]PATH",
-                        help="policy.pt of the learned methods (gamma, gamma-nofusion, reachmm, "
-                             "hb); a bare PATH applies to every learned method of the run; "
-                             "default: the checkpoint shipped for the method and robot")
 
 
 def episode_range(text: str) -> tuple[int, int]:
@@ -59,8 +26,18 @@ def episode_range(text: str) -> tuple[int, int]:
     try:
         lo, hi = (int(start), int(stop)) if sep else (0, int(start))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected N or START:STOP, got {text!r}") from None
+        raise ValueError(f"expected N or START:STOP, got {text!r}") from None
     return lo, hi
+
+
+#: ``-n N`` or ``-n START:STOP`` on the command line, a (START, STOP) tuple in the request.
+EpisodeRange = Annotated[
+    tuple[int, int],
+    tyro.constructors.PrimitiveConstructorSpec(
+        nargs=1, metavar="N|START:STOP", instance_from_str=lambda a: episode_range(a[0]),
+        is_instance=lambda x: isinstance(x, tuple) and len(x) == 2,
+        str_from_instance=lambda t: [f"{t[0]}:{t[1]}"]),
+    tyro.conf.arg(aliases=("-n",))]
 
 
 def checkpoints(args, learned) -> dict:
@@ -133,26 +110,34 @@ def load_snapshot(path: Path, key: tuple):
 
 @dataclass
 class EvalRequest:
-    """What one ``gamma eval`` run evaluates (the command line's options, typed)."""
+    """What one ``gamma eval`` run evaluates: every method on the same episodes of every robot's
+    sets. The command line's options are these fields (parsed by tyro)."""
 
     methods: list[str] = field(default_factory=lambda: list(DEFAULT_METHODS))
+    """Rows of the table (gamma.eval.methods)."""
     robots: list[str] = field(default_factory=lambda: ["fetch", "b1z1"])
+    """Robots (gamma.sim.robots)."""
     sets: list[str] = field(default_factory=lambda: ["noncluttered", "cluttered"])
-    episodes: tuple[int, int] = (0, 10)
-    """Episode indices START .. STOP-1 of each set."""
-    detector: str = "oracle"
-    mode: str = "kinematic"
-    depth_size: tuple[int, int] = (64, 64)
-    workers: int = 0
-    seed: int = 0
+    """Evaluation set kinds."""
+    episodes: EpisodeRange = (0, 10)
+    """Episodes of each set: the first N, or indices START .. STOP-1."""
+    settings: tyro.conf.OmitArgPrefixes[EvalSettings] = field(default_factory=EvalSettings)
+    """What every episode of the run shares (gamma.eval.runner.EvalSettings)."""
     out: Path = Path("out/eval")
-    no_progress: bool = False
-    stochastic: bool = False
+    """Output folder."""
     checkpoint: list[str] = field(default_factory=list)
-    """``[METHOD=]PATH`` of learned methods' policy.pt files."""
+    """The policy.pt of learned methods (gamma, gamma-nofusion, reachmm, hb), each as
+    METHOD=PATH; a bare PATH applies to every learned method of the run; default: the
+    checkpoint shipped for the method and robot."""
     ray: str | None = None
-    """None: local processes; "local": a local Ray cluster; else a cluster's address."""
+    """Run the episodes as Ray tasks: ``local`` starts a local cluster of --workers CPUs, any
+    other value is the address of a running cluster (needs pip install 'gamma-mm[cluster]');
+    None: local processes."""
     resume: bool = False
+    """Keep the records already in --out's records.jsonl made by this same configuration and
+    run only the missing episodes."""
+    no_progress: bool = False
+    """Hide the progress bars."""
 
 
 def _check_arguments(args) -> str | None:
@@ -163,13 +148,13 @@ def _check_arguments(args) -> str | None:
     for name, given, known in (("--methods", args.methods, METHODS),
                                ("--robots", args.robots, ROBOTS), ("--sets", args.sets,
                                                                    EVAL_KINDS)):
+        if not given:
+            return f"{name}: expected at least one of {', '.join(known)}"
         unknown = [x for x in given if x not in known]
         if unknown:
             return f"{name}: unknown {', '.join(map(repr, unknown))} (known: {', '.join(known)})"
-    if min(args.depth_size) < 1:
-        return f"--depth-size: expected two positive integers W H, got {args.depth_size}"
-    if args.workers < 0:
-        return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
+    if args.settings.workers < 0:
+        return f"--workers: expected >= 0 (0: one per core), got {args.settings.workers}"
     if args.ray is not None and importlib.util.find_spec("ray") is None:
         return "--ray: Ray is not installed (pip install 'gamma-mm[cluster]')"
     for robot in args.robots:
@@ -214,10 +199,9 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def run(args: argparse.Namespace) -> int:
-    request = EvalRequest(**vars(args))  # every option is a field: a new one must be added
-    request.out = Path(request.out)
-    return run_request(request)
+def run(args: EvalRequest) -> int:
+    args.out = Path(args.out)
+    return run_request(args)
 
 
 def run_request(args: EvalRequest) -> int:
@@ -246,12 +230,10 @@ def run_request(args: EvalRequest) -> int:
         print(f"gamma eval: {problem}")
         return 2
     # What every run of this command shares (also the run's recorded configuration).
-    shared = EvalConfig(detector=args.detector, mode=args.mode, seed=args.seed,
-                        depth_size=tuple(args.depth_size),
-                        stochastic=args.stochastic)
+    shared = EvalConfig(**asdict(args.settings))
     lo, hi = args.episodes
     blocks = [replace(shared, method=method, robot=robot, kind=kind, start=lo, n_episodes=hi - lo,
-                      workers=args.workers, checkpoint=paths.get((method, robot)))
+                      checkpoint=paths.get((method, robot)))
               for robot in args.robots for kind in args.sets for method in args.methods]
     digests = [config_digest(cfg) for cfg in blocks]
     path = args.out / "records.jsonl"
@@ -280,7 +262,7 @@ def run_request(args: EvalRequest) -> int:
         from gamma.eval import cluster
 
         res = cluster.connect(None if args.ray == "local" else args.ray,
-                              num_cpus=args.workers or None)
+                              num_cpus=args.settings.workers or None)
         print(f"  Ray cluster: {res.get('CPU', 0):.0f} CPUs")
     try:
         with path.open("a") as fh:
@@ -315,15 +297,18 @@ def run_request(args: EvalRequest) -> int:
         for other in (m for m in args.methods if m != "gamma"):
             table += (f"\n\nGraspSR of gamma vs {other} on the same episodes:\n\n"
                       + paired_comparison(records, "gamma", other))
-    sampled = "; learned policies sample their actions" if args.stochastic else ""
+    run_settings = args.settings
+    sampled = "; learned policies sample their actions" if run_settings.stochastic else ""
     resumed = len(records) - ran
     counted = (f"{len(records)} episodes, {ran} run in {elapsed / 60:.1f} min and {resumed} "
                f"resumed" if resumed else f"{len(records)} episodes in {elapsed / 60:.1f} min")
-    header = (f"Evaluation sets: {', '.join(sets.values())}; detector {args.detector}{sampled}, "
-              f"{args.mode} mode, {args.depth_size[0]}x{args.depth_size[1]} depth images; "
+    w, h = run_settings.depth_size
+    header = (f"Evaluation sets: {', '.join(sets.values())}; detector "
+              f"{run_settings.detector}{sampled}, {run_settings.mode} mode, {w}x{h} depth images; "
               f"{counted}.")
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
-    meta = {"sets": sets, "args": {k: str(v) for k, v in asdict(args).items()},
+    meta = {"sets": sets, "args": {k: (v if isinstance(v, dict) else str(v))
+                                   for k, v in asdict(args).items()},
             "config": config_dict(shared), "config_digests": dict(zip(
                 (f"{c.method} {c.robot} {c.kind}" for c in blocks), digests)),
             "minutes": elapsed / 60}

@@ -9,31 +9,39 @@ simulator's whole state) or uniform random actions with the grasp switch held of
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--robot", default="fetch", choices=["fetch", "b1z1"])
-    parser.add_argument("--kind", default="noncluttered", choices=["noncluttered", "cluttered"],
-                        help="evaluation set")
-    parser.add_argument("--index", type=int, default=0, help="episode index in the set")
-    parser.add_argument("--policy", default="scripted", choices=["scripted", "random"])
-    parser.add_argument("--grasps", default="annotation", choices=["annotation", "analytic"],
-                        help="grasp source of the scripted policy and GraspSR: the mesh "
-                             "annotation, or the analytic top-down / side stand-in")
-    parser.add_argument("--mode", default="kinematic", choices=["kinematic", "physics"])
-    parser.add_argument("--max-steps", type=int, default=None,
-                        help="step limit (default: the robot's episode_steps)")
-    parser.add_argument("--frames", type=int, default=6,
-                        help="frames in a .png strip (evenly spaced over the episode)")
-    parser.add_argument("--out", type=Path, default=Path("episode.png"),
-                        help=".png image strip or .gif video")
+@dataclass
+class RenderEpisodeArgs:
+    """Options of ``gamma render-episode``."""
+
+    robot: Literal["fetch", "b1z1"] = "fetch"
+    """Robot."""
+    kind: Literal["noncluttered", "cluttered"] = "noncluttered"
+    """Evaluation set."""
+    index: int = 0
+    """Episode index in the set."""
+    policy: Literal["scripted", "random"] = "scripted"
+    """The privileged scripted planner, or uniform random actions."""
+    grasps: Literal["annotation", "analytic"] = "annotation"
+    """Grasp source of the scripted policy and GraspSR: the mesh annotation, or the analytic
+    top-down / side stand-in."""
+    mode: Literal["kinematic", "physics"] = "kinematic"
+    """Simulator mode."""
+    max_steps: int | None = None
+    """Step limit (None: the robot's episode_steps)."""
+    frames: int = 6
+    """Frames in a .png strip (evenly spaced over the episode)."""
+    out: Path = Path("episode.png")
+    """A .png image strip or a .gif video."""
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: RenderEpisodeArgs) -> int:
     from PIL import Image
 
     from gamma.baselines.scripted import ScriptedPolicy

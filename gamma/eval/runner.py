@@ -36,8 +36,36 @@ ORACLE_VISIBILITY_RADIUS = 0.015
 
 
 @dataclass(frozen=True)
-class EvalConfig:
-    """One evaluation run: a method on the first episodes of a fixed evaluation set."""
+class EvalSettings:
+    """What every episode of an evaluation run shares, whichever method, robot and set."""
+
+    detector: Literal["oracle", "antipodal"] = "oracle"
+    """Grasp detector of the pipeline: the noisy oracle (fast) or the built-in detector."""
+    mode: Literal["kinematic", "physics"] = "kinematic"
+    """Simulator mode; "physics" also measures LiftSR."""
+    workers: int = 0
+    """Worker processes (0: one per CPU core)."""
+    seed: int = 0
+    """Seed of the detector noise and the state sampling (plus the episode index)."""
+    depth_size: tuple[int, int] = (64, 64)
+    """Width and height of both cameras' depth images, pixels (64x64 by default). The
+    built-in detector's precision falls on sparse clouds (about 5 mm between points from
+    the default gripper camera; see docs/perception.md): a larger gripper image tests it
+    denser."""
+    stochastic: bool = False
+    """Learned methods sample their actions as in training instead of acting with the mean."""
+
+    def __post_init__(self):
+        w, h = self.depth_size
+        if w < 1 or h < 1:
+            raise ValueError(f"depth_size: expected positive (width, height), got "
+                             f"{self.depth_size}")
+
+
+@dataclass(frozen=True)
+class EvalConfig(EvalSettings):
+    """One evaluation run: a method on consecutive episodes of a fixed evaluation set (and
+    the EvalSettings it shares with the run's other methods, robots and sets)."""
 
     method: str = "spa-fused"
     """A name in ``METHODS``."""
@@ -49,34 +77,13 @@ class EvalConfig:
     """How many episodes: ``start`` .. ``start + n_episodes - 1`` of the set."""
     start: int = 0
     """The first episode's index in the set."""
-    detector: Literal["oracle", "antipodal"] = "oracle"
-    """Grasp detector of the pipeline: the noisy oracle (fast) or the built-in detector."""
-    mode: Literal["kinematic", "physics"] = "kinematic"
-    """Simulator mode; "physics" also measures LiftSR."""
-    workers: int = 0
-    """Worker processes (0: one per CPU core)."""
-    seed: int = 0
-    """Seed of the detector noise and the state sampling (plus the episode index)."""
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     """The graspability pipeline (its use_fusion is set by the method)."""
     traces: bool = True
     """Keep the per-step n_valid and D_gg traces in the records (Fig. 6)."""
-    depth_size: tuple[int, int] = (64, 64)
-    """Width and height of both cameras' depth images, pixels (the issue's 64x64). The
-    built-in detector's precision falls on sparse clouds (about 5 mm between points from the
-    64x64 gripper camera; see docs/perception.md): a larger gripper image tests it denser."""
-
     checkpoint: str | None = None
     """A learned method's ``policy.pt`` (gamma.rl); None: the one shipped for the method and
     robot (gamma.rl.agent.default_checkpoint)."""
-    stochastic: bool = False
-    """Learned methods sample their actions as in training instead of acting with the mean."""
-
-    def __post_init__(self):
-        w, h = self.depth_size
-        if w < 1 or h < 1:
-            raise ValueError(f"depth_size: expected positive (width, height), got "
-                             f"{self.depth_size}")
 
 
 def _make_detector(config: EvalConfig, sim, seed: int):
@@ -360,5 +367,6 @@ def summary_line(records: list[dict]) -> str:
             f"{t:.2f} s/episode")
 
 
-__all__ = ["METHODS", "EvalConfig", "config_dict", "config_digest", "episode_failure_cause",
-           "evaluate", "planned_grasp_error", "run_episode", "start_episode", "summary_line"]
+__all__ = ["METHODS", "EvalConfig", "EvalSettings", "config_dict", "config_digest",
+           "episode_failure_cause", "evaluate", "planned_grasp_error", "run_episode",
+           "start_episode", "summary_line"]

@@ -3,8 +3,8 @@ the default, and draw the fused grasps (as the paper's Fig. 5) and the valid gra
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -18,12 +18,18 @@ from gamma.plotting import save_figure
 PRESETS = {"paper": FusionConfig.paper(), "default": FusionConfig()}
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
-    parser.add_argument("--seed", type=int, default=0, help="stream seed")
-    parser.add_argument("--frames", type=int, default=30, help="frames in the stream")
-    parser.add_argument("--seeds", type=int, default=20,
-                        help="streams averaged in the printed table (the figure shows --seed)")
+@dataclass
+class FusionDemoArgs:
+    """Options of ``gamma fusion-demo``."""
+
+    out: Path = Path("out")
+    """Output folder."""
+    seed: int = 0
+    """Seed of the stream drawn in the figure."""
+    frames: int = 30
+    """Frames in the stream."""
+    seeds: int = 20
+    """Streams averaged in the printed table (the figure shows --seed)."""
 
 
 def run_stream(config: FusionConfig, stream) -> tuple[GraspFusion, dict]:
@@ -87,7 +93,7 @@ def draw(stream, results: dict, path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: FusionDemoArgs) -> int:
     return fusion_demo(args.out, seed=args.seed, frames=args.frames, seeds=args.seeds)
 
 

@@ -7,9 +7,10 @@ with the top grasps drawn as gripper outlines coloured by score.
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -22,14 +23,18 @@ from gamma.perception.quality import MeshTruth
 from gamma.plotting import save_figure
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Command-line options of ``gamma grasps-demo``."""
-    parser.add_argument("--shape", choices=shapes.FAMILIES, default="box",
-                        help="shape family to render")
-    parser.add_argument("--seed", type=int, default=0, help="shape and view seed")
-    parser.add_argument("--top", type=int, default=15, help="grasps drawn per panel")
-    parser.add_argument("--out", type=Path, default=Path("grasps_demo.png"),
-                        help="PNG file to write")
+@dataclass
+class GraspsDemoArgs:
+    """Options of ``gamma grasps-demo``."""
+
+    shape: Literal[shapes.FAMILIES] = "box"
+    """Shape family to render."""
+    seed: int = 0
+    """Shape and view seed."""
+    top: int = 15
+    """Grasps drawn per panel."""
+    out: Path = Path("grasps_demo.png")
+    """PNG file to write."""
 
 
 def views(mesh, seed: int):
@@ -71,7 +76,7 @@ def draw(ax, points, grasps: GraspSet, gripper: GripperModel, title: str, top: i
     ax.set_ylabel("y (m)")
 
 
-def run(args) -> int:
+def run(args: GraspsDemoArgs) -> int:
     """Render, detect, draw; prints timings and the ground-truth quality of the top grasps."""
     import matplotlib
 

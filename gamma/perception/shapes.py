@@ -1,8 +1,8 @@
 """Test shapes for the detector, the annotation and their benchmarks (generated, no assets).
 
 Every shape is a watertight convex ``trimesh.Trimesh`` in metres, resting on the plane z = 0
-(its lowest vertex at z = 0) and centred on the z axis. Sizes follow the issue's 4 to 12 cm
-range, with at least one horizontal dimension narrow enough for an 8.5 cm gripper.
+(its lowest vertex at z = 0) and centred on the z axis. Sizes span 4 to 12 cm,
+with at least one horizontal dimension narrow enough for an 8.5 cm gripper.
 """
 
 from __future__ import annotations

@@ -12,35 +12,48 @@ PPO); ``--resume`` continues a run from its checkpoint (a larger ``--steps`` ext
 
 from __future__ import annotations
 
-import argparse
 import os
+from dataclasses import dataclass
+from typing import Literal
 
 from gamma.rl.presets import METHODS, PRESETS
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--method", default="gamma", choices=sorted(METHODS))
-    parser.add_argument("--robot", default="fetch", choices=["fetch", "b1z1"])
-    parser.add_argument("--set", default="noncluttered", choices=["noncluttered", "cluttered"],
-                        help="kind of training episodes")
-    parser.add_argument("--steps", type=int, default=1_000_000, help="environment steps")
-    parser.add_argument("--preset", default="cpu", choices=sorted(PRESETS),
-                        help="training preset (gamma.rl.presets): cpu (PPO from scratch on "
-                             "this machine), cpu-dagger (DAgger warm start from the servo "
-                             "teacher, then PPO), paper (the paper's PPO values)")
-    parser.add_argument("--envs", type=int, default=None, help="E (default: the preset's)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="env worker processes (default: the preset's; 0: in-process)")
-    parser.add_argument("--checkpoint-every", type=int, default=None,
-                        help="updates between checkpoints (default: the preset's)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=None, help="output folder (default runs/METHOD-ROBOT)")
-    parser.add_argument("--device", default="cpu", help="torch device, e.g. cuda")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
-    parser.add_argument("--no-progress", action="store_true")
+@dataclass
+class TrainRequest:
+    """Options of ``gamma train``: a gamma.rl.train.TrainConfig and how to run it."""
+
+    method: Literal[tuple(sorted(METHODS))] = "gamma"
+    """Learned method (gamma.rl.presets.METHODS)."""
+    robot: Literal["fetch", "b1z1"] = "fetch"
+    """Robot."""
+    set: Literal["noncluttered", "cluttered"] = "noncluttered"
+    """Kind of training episodes."""
+    steps: int = 1_000_000
+    """Environment steps (all environments together)."""
+    preset: Literal[tuple(sorted(PRESETS))] = "cpu"
+    """Training preset (gamma.rl.presets): cpu (PPO from scratch on this machine),
+    cpu-dagger (DAgger warm start from the servo teacher, then PPO), paper (the paper's PPO
+    values)."""
+    envs: int | None = None
+    """E, environments stepped together (None: the preset's)."""
+    workers: int | None = None
+    """Env worker processes (None: the preset's; 0: in-process)."""
+    checkpoint_every: int | None = None
+    """Updates between checkpoints (None: the preset's)."""
+    seed: int = 0
+    """Seed of the networks, the action noise and the episode draws."""
+    out: str | None = None
+    """Output folder (None: runs/METHOD-ROBOT)."""
+    device: str = "cpu"
+    """Torch device, e.g. cuda."""
+    resume: bool = False
+    """Continue from OUT/checkpoint.pt (a larger --steps extends the run)."""
+    no_progress: bool = False
+    """Hide the progress bar."""
 
 
-def run(args: argparse.Namespace) -> int:
+def run(args: TrainRequest) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from gamma.rl.train import TrainConfig, train
 

@@ -2,8 +2,9 @@
 
 Two backends, neither needs a system package (EGL/OSMesa rendering would need Debian's Mesa):
 - ``"raster"`` (default): gamma.sim.raster, a numba triangle rasteriser; fast.
-- ``"raycast"``: ``mujoco.mj_multiRay`` from the camera centre; exact on MuJoCo's analytic
-  primitives, about 0.5-1.5 ms per 64x64 image measured here.
+- ``"raycast"``: MuJoCo's own ray caster (``mujoco.mj_multiRay``) from the camera centre;
+  exact on MuJoCo's analytic primitives, about 0.5-1.5 ms per 64x64 image measured here: the
+  reference the rasteriser is tested against (tests/test_sim_depth.py).
 benchmarks/env.py times both on the machine it runs on.
 
 The image follows gamma.geometry.camera: pixel (v, u) looks along the camera-frame (OpenCV)
@@ -26,8 +27,8 @@ class DepthConfig:
     """Depth-image settings, shared by the head and gripper cameras.
 
     Attributes:
-        width: image width, pixels (issue default 64).
-        height: image height, pixels (issue default 64).
+        width: image width, pixels (default 64).
+        height: image height, pixels (default 64).
         max_depth: rays stop here; farther surfaces read 0 (no return), m.
         see_robot: whether the robot's own geoms appear in the images (the housing body of
             each camera is always skipped).

@@ -197,33 +197,6 @@ def reachable_from(kin: ArmKinematics, free: FreeTest, T: np.ndarray, bases, see
     return None
 
 
-def integrate_base(pose, action, robot, dt: float) -> np.ndarray:
-    """The base pose after one control step of the pick task's kinematic base model.
-
-    Args:
-        pose: (3,) base (x, y, yaw), world frame, m and rad.
-        action: (>= 3,) action whose first three entries are the base command (forward,
-            lateral, yaw rate) as fractions of the robot's max_lin_vel / max_ang_vel, clipped
-            to [-1, 1]; a differential drive ignores the lateral one.
-        robot: the RobotSpec (drive, speed limits).
-        dt: control step, s.
-
-    Returns:
-        (3,) the new pose; the heading is not wrapped. The displacement is taken along the
-        midpoint heading (exact for constant-curvature arcs to O(dt^3)), as
-        gamma.sim.tasks.pick.PickSim integrates it.
-    """
-    a = np.clip(np.asarray(action, dtype=np.float64)[:3], -1.0, 1.0)
-    v_fwd = a[0] * robot.max_lin_vel
-    v_lat = 0.0 if robot.drive == "differential" else a[1] * robot.max_lin_vel
-    w = a[2] * robot.max_ang_vel
-    x, y, yaw = (float(v) for v in pose)
-    mid = yaw + 0.5 * w * dt
-    c, s = math.cos(mid), math.sin(mid)
-    return np.array([x + (v_fwd * c - v_lat * s) * dt, y + (v_fwd * s + v_lat * c) * dt,
-                     yaw + w * dt])
-
-
 def drive_action(pose, goal, robot, dt: float, pos_tol: float, yaw_tol: float,
                  turn_first: float = 0.15) -> np.ndarray | None:
     """The base command (3,) that drives from ``pose`` towards ``goal`` (both (x, y, yaw)),
@@ -273,5 +246,5 @@ def scene_free(sim, data: mujoco.MjData) -> bool:
 
 
 __all__ = ["ArmKinematics", "FreeTest", "MotionConfig", "base_poses", "base_yaws",
-           "drive_action", "grasp_matrix", "integrate_base", "line_free", "pregrasp_pose",
+           "drive_action", "grasp_matrix", "line_free", "pregrasp_pose",
            "reachable_from", "scene_free", "wrap_angle"]

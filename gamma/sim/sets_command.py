@@ -13,6 +13,10 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
+from typing import Annotated, Literal
+
+import tyro
 
 from gamma.sim.episodes import (
     DEFAULT_VERSION,
@@ -31,20 +35,25 @@ from gamma.sim.episodes import (
 )
 
 
-def add_arguments(parser) -> None:
-    parser.add_argument("action", choices=["build", "verify", "show"])
-    parser.add_argument("--robots", nargs="+", default=["fetch", "b1z1"],
-                        choices=["fetch", "b1z1"])
-    parser.add_argument("--sets", nargs="+", default=list(EVAL_KINDS), choices=EVAL_KINDS)
-    parser.add_argument("-n", type=int, default=None,
-                        help="episodes per set (build: target size, default 1000; verify: "
-                             "first n, default all)")
-    parser.add_argument("--version", default=DEFAULT_VERSION, choices=["v1", "v0"],
-                        help="set version (v0: verify only)")
-    parser.add_argument("--workers", type=int, default=1, help="build: processes")
-    parser.add_argument("--train", action="store_true",
-                        help="build: the training pool (seeds 0 .. n-1) instead of the "
-                             "evaluation set")
+@dataclass
+class SetsArgs:
+    """Options of ``gamma sets``."""
+
+    action: tyro.conf.Positional[Literal["build", "verify", "show"]]
+    """What to do with the sets."""
+    robots: list[Literal["fetch", "b1z1"]] = field(default_factory=lambda: ["fetch", "b1z1"])
+    """Robots."""
+    sets: list[Literal[EVAL_KINDS]] = field(default_factory=lambda: list(EVAL_KINDS))
+    """Set kinds."""
+    n: Annotated[int | None, tyro.conf.arg(aliases=("-n",))] = None
+    """Episodes per set (build: the target size, None: 1000; verify: the first n, None: all
+    of them)."""
+    version: Literal["v1", "v0"] = DEFAULT_VERSION
+    """Set version (v0: verify only)."""
+    workers: int = 1
+    """Build: processes."""
+    train: bool = False
+    """Build: the training pool (seeds 0 .. n-1) instead of the evaluation set."""
 
 
 def rejection_table(robots, kinds, version: str = DEFAULT_VERSION) -> str:
@@ -69,7 +78,7 @@ def rejection_table(robots, kinds, version: str = DEFAULT_VERSION) -> str:
     return "\n".join(lines)
 
 
-def run(args) -> int:
+def run(args: SetsArgs) -> int:
     if args.n is not None and not 1 <= args.n <= (100_000 if args.train else EVAL_SET_SIZE):
         print(f"gamma sets: -n must lie in [1, {EVAL_SET_SIZE}], got {args.n}")
         return 2

@@ -18,9 +18,8 @@ group              what it sets                                        read by
 ``compute``        torch dtype, device and threads                     ``antipodal``
 =================  ==================================================  =================
 
-Every field of a group can also be given and read by its own name, at the top level:
-``AntipodalConfig(friction_max=1.0).friction_max`` is ``.scoring.friction_max``, and
-``dataclasses.replace(config, occlusion_check=False)`` replaces that field in its group.
+A setting is given in its group, ``AntipodalConfig(scoring=ScoringConfig(friction_max=1.0))``,
+and read from it, ``config.scoring.friction_max``; field names are unique across the groups.
 
 The defaults were chosen on the single views of benchmarks/detector.py (240x180 px, about
 2 mm between points), which measures what they reach; what each was measured against is
@@ -29,7 +28,6 @@ listed in docs/perception.md ("Detector settings and what they were measured aga
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 
@@ -305,25 +303,13 @@ GROUPS: dict[str, type] = {
     "visibility": VisibilityConfig, "collision": CollisionConfig,
     "suppression": SuppressionConfig, "compute": ComputeConfig,
 }
-#: Field name -> the group that holds it (field names are unique across groups).
-FIELD_GROUP: dict[str, str] = {f.name: group for group, cls in GROUPS.items()
-                               for f in dataclasses.fields(cls)}
-
-
-@dataclass(frozen=True, init=False)
+@dataclass(frozen=True)
 class AntipodalConfig:
     """Settings of ``AntipodalDetector`` (single views; ``FULL_CLOUD`` for complete clouds),
-    one group per stage.
-
-    Args:
-        surface, candidates, contacts, scoring, hidden_walls, visibility, collision,
-            suppression, compute: the groups (defaults: each group's defaults).
-        **fields: any group field by its own name (``friction_max=1.0``), applied on top of
-            the group given or defaulted.
+    one group per stage (defaults: each group's defaults).
 
     Raises:
-        TypeError for a name that is neither a group nor a group field; ValueError for a
-            group of the wrong type or a value out of range, naming the field.
+        ValueError for a group of the wrong type, naming it; each group checks its own values.
     """
 
     surface: SurfaceConfig = SurfaceConfig()
@@ -336,36 +322,12 @@ class AntipodalConfig:
     suppression: SuppressionConfig = SuppressionConfig()
     compute: ComputeConfig = ComputeConfig()
 
-    def __init__(self, surface: SurfaceConfig = SurfaceConfig(),
-                 candidates: CandidateConfig = CandidateConfig(),
-                 contacts: ContactConfig = ContactConfig(),
-                 scoring: ScoringConfig = ScoringConfig(),
-                 hidden_walls: HiddenWallConfig = HiddenWallConfig(),
-                 visibility: VisibilityConfig = VisibilityConfig(),
-                 collision: CollisionConfig = CollisionConfig(),
-                 suppression: SuppressionConfig = SuppressionConfig(),
-                 compute: ComputeConfig = ComputeConfig(), **fields):
-        unknown = sorted(set(fields) - FIELD_GROUP.keys())
-        if unknown:
-            raise TypeError(f"AntipodalConfig: unexpected keyword arguments {unknown}: expected "
-                            f"a group ({', '.join(GROUPS)}) or one of its fields")
-        given = {"surface": surface, "candidates": candidates, "contacts": contacts,
-                 "scoring": scoring, "hidden_walls": hidden_walls, "visibility": visibility,
-                 "collision": collision, "suppression": suppression, "compute": compute}
-        for name, group in given.items():
-            cls = GROUPS[name]
+    def __post_init__(self):
+        for name, cls in GROUPS.items():
+            group = getattr(self, name)
             if not isinstance(group, cls):
                 raise ValueError(f"{name}: expected a {cls.__name__}, got "
                                  f"{type(group).__name__}")
-            own = {k: v for k, v in fields.items() if FIELD_GROUP[k] == name}
-            object.__setattr__(self, name, dataclasses.replace(group, **own) if own else group)
-
-    def __getattr__(self, name: str):
-        # Reached only when ordinary lookup fails: a group field read by its own name.
-        group = FIELD_GROUP.get(name)
-        if group is None:
-            raise AttributeError(f"'AntipodalConfig' object has no attribute {name!r}")
-        return getattr(object.__getattribute__(self, group), name)
 
 
 #: Full clouds (fused views, mesh samples): normals away from the centroid, no occlusion

@@ -46,8 +46,8 @@ class SceneConfig:
         room_max: largest room side, m.
         wall_height: wall height, m.
         wall_thickness: wall thickness, m.
-        n_receptacles: (min, max) receptacle count (issue: 2 to 4).
-        receptacle_height: (min, max) top-surface height, m (issue: 0.4 to 1.1).
+        n_receptacles: (min, max) receptacle count (the task's 2 to 4).
+        receptacle_height: (min, max) top-surface height, m (the task's 0.4 to 1.1).
         n_obstacles: (min, max) floor obstacle count.
         n_sparse_distractors: (min, max) other objects in a non-cluttered episode.
         sparse_clearance: least distance from the target to any other object in a
@@ -56,7 +56,7 @@ class SceneConfig:
         clutter_radius: distractor centres lie within this distance of the target, m.
         object_gap: least gap between object footprint disks, m.
         start_distance: (min, max) horizontal robot-to-target distance at the start, m
-            (issue: 1 to 2.5).
+            (the paper's 1 to 2.5).
         start_clearance: extra gap between the robot footprint and static geometry, m.
         object_pool: distinct instances per object kind that scenes draw from
             (gamma.sim.scenes.objects.library_object; their grasp annotations are cached);

@@ -21,7 +21,7 @@ from gamma.sim.scenes.parts import (
 )
 from gamma.sim.scenes.types import ObjectPart
 
-#: Smallest and largest extent of a library object, m (issue: 3 to 15 cm).
+#: Smallest and largest extent of a library object, m (the task's 3 to 15 cm).
 OBJECT_MIN_SIZE, OBJECT_MAX_SIZE = 0.03, 0.15
 #: Every kind the library generates.
 OBJECT_KINDS = ("box", "cylinder", "sphere", "capsule", "mug", "bottle", "can", "package", "hull")

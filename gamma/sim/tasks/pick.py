@@ -1,7 +1,9 @@
 """The pick task of the paper (Sec. III) on one robot in one generated episode.
 
 ``PickSim`` is the plain simulator object (no Gymnasium): ``reset(episode)`` then
-``step(action)`` until the episode ends. The Gymnasium wrapper (gamma.sim.env) and the batched
+``step(action)`` until the episode ends. It holds the task (episode, success tests,
+observations, reward); moving the robot is left to its RobotController
+(gamma.sim.robot_controller). The Gymnasium wrapper (gamma.sim.env) and the batched
 environment (gamma.sim.vector) drive it.
 
 Action, a (3 + n_arm + 1,) float array in [-1, 1] (values outside are clipped):
@@ -63,8 +65,8 @@ import numpy as np
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.rewards import RewardConfig, task_reward
 from gamma.sim.depth import DepthConfig, make_cameras
-from gamma.sim.ik import dls_step
 from gamma.sim.model import PHYSICS_TIMESTEP, build_model
+from gamma.sim.robot_controller import RobotController
 from gamma.sim.robots.base import RobotSpec
 from gamma.sim.scenes.types import Episode
 from gamma.sim.tasks import success
@@ -165,8 +167,6 @@ class PickSim:
         self.action_dim = 3 + robot.n_arm + 1
         self.max_steps = (self.config.max_steps if self.config.max_steps is not None
                           else robot.episode_steps)
-        self._lo = np.asarray(robot.arm_lower)
-        self._hi = np.asarray(robot.arm_upper)
         self.episode: Episode | None = None
         self.model = self.data = self.index = None
 
@@ -185,7 +185,8 @@ class PickSim:
         d.qpos[ix.arm_qpos] = self.robot.arm_home
         d.qpos[ix.fixed_qpos] = ix.fixed_values
         d.qpos[ix.finger_qpos] = self.robot.finger_open
-        self._arm_target = np.array(self.robot.arm_home, dtype=np.float64)
+        self.controller = RobotController(self.robot, m, d, ix, self.config.control_dt,
+                                          self._colliding)
         self.head, self.gripper = make_cameras(m, [
             (ix.head_cam, self.robot.head_camera.fovy_deg, ix.head_exclude),
             (ix.gripper_cam, self.robot.gripper_camera.fovy_deg, ix.gripper_exclude)],
@@ -201,11 +202,8 @@ class PickSim:
         self._feasible = None
         self.done = False
         if self.config.mode == "physics":
-            self._set_ctrl(np.zeros(3))
-            mujoco.mj_forward(m, d)
-            for _ in range(round(self.config.settle_s / PHYSICS_TIMESTEP)):
-                mujoco.mj_step(m, d)
-        self._forward()
+            self.controller.settle(self.config.settle_s)
+        self.controller.forward()
         self._start_collision = self._colliding()
         info = self._info()
         if self.config.grasps_in_info:
@@ -273,7 +271,7 @@ class PickSim:
 
     def arm_target(self) -> np.ndarray:
         """(n_arm,) current arm joint targets (what the residual actions add to), rad."""
-        return self._arm_target.copy()
+        return self.controller.arm_target.copy()
 
     def colliding(self) -> bool:
         """Does the robot now penetrate a wall, receptacle, obstacle or non-target object?"""
@@ -309,9 +307,9 @@ class PickSim:
                                    grasp_success=[False], config=self.config.reward)[0])
         before = self.base_pose()
         if self.config.mode == "kinematic":
-            collided = self._kinematic_step(a)
+            collided = self.controller.kinematic_step(a)
         else:
-            collided = self._physics_step(a)
+            collided = self.controller.physics_step(a)
         self.collisions += int(collided)
         self.path_length += float(np.hypot(*(self.base_pose()[:2] - before[:2])))
         truncated = self.steps >= self.max_steps
@@ -323,81 +321,7 @@ class PickSim:
             info.update(self._failed_flags(), grasp_called=False, truncated_by_limit=True)
         return self._obs(), reward, False, truncated, info
 
-    def _base_proposal(self, a: np.ndarray) -> np.ndarray:
-        r, dt = self.robot, self.config.control_dt
-        v_fwd = a[0] * r.max_lin_vel
-        v_lat = 0.0 if r.drive == "differential" else a[1] * r.max_lin_vel
-        w = a[2] * r.max_ang_vel
-        x, y, yaw = self.base_pose()
-        mid = yaw + 0.5 * w * dt  # midpoint heading: exact for constant-curvature arcs to O(dt^3)
-        c, s = math.cos(mid), math.sin(mid)
-        return np.array([x + (v_fwd * c - v_lat * s) * dt, y + (v_fwd * s + v_lat * c) * dt,
-                         yaw + w * dt])
-
-    def _kinematic_step(self, a: np.ndarray) -> bool:
-        d, ix = self.data, self.index
-        old_base, old_arm = self.base_pose(), self._arm_target.copy()
-        new_base = self._base_proposal(a)
-        step = np.clip(a[3:3 + self.robot.n_arm], -1, 1) * self.robot.max_joint_step
-        new_arm = np.clip(old_arm + step, self._lo, self._hi)
-        d.qpos[ix.base_qpos] = new_base
-        d.qpos[ix.arm_qpos] = new_arm
-        self._forward()
-        if not self._colliding():
-            self._arm_target = new_arm
-            return False
-        # Resolve base and arm separately: slide the base, then try the arm.
-        d.qpos[ix.arm_qpos] = old_arm
-        candidates = ([new_base[0], new_base[1], new_base[2]],
-                      [new_base[0], old_base[1], new_base[2]],
-                      [old_base[0], new_base[1], new_base[2]],
-                      [old_base[0], old_base[1], new_base[2]], old_base)
-        for cand in candidates:
-            d.qpos[ix.base_qpos] = cand
-            self._forward()
-            if not self._colliding():
-                break
-        d.qpos[ix.arm_qpos] = new_arm
-        self._forward()
-        if self._colliding():
-            d.qpos[ix.arm_qpos] = old_arm
-            self._forward()
-        else:
-            self._arm_target = new_arm
-        return True
-
-    def _set_ctrl(self, base_vel_world: np.ndarray, fingers=None) -> None:
-        d, ix = self.data, self.index
-        d.ctrl[ix.base_ctrl] = base_vel_world
-        d.ctrl[ix.arm_ctrl] = self._arm_target
-        d.ctrl[ix.fixed_ctrl] = ix.fixed_values
-        d.ctrl[ix.finger_ctrl] = self.robot.finger_open if fingers is None else fingers
-
-    def _physics_step(self, a: np.ndarray) -> bool:
-        r, dt = self.robot, self.config.control_dt
-        step = np.clip(a[3:3 + r.n_arm], -1, 1) * r.max_joint_step
-        self._arm_target = np.clip(self._arm_target + step, self._lo, self._hi)
-        yaw = self.base_pose()[2]
-        v_fwd = a[0] * r.max_lin_vel
-        v_lat = 0.0 if r.drive == "differential" else a[1] * r.max_lin_vel
-        c, s = math.cos(yaw), math.sin(yaw)
-        self._set_ctrl(np.array([v_fwd * c - v_lat * s, v_fwd * s + v_lat * c,
-                                 a[2] * r.max_ang_vel]))
-        collided = False
-        for _ in range(max(1, round(dt / PHYSICS_TIMESTEP))):
-            mujoco.mj_step(self.model, self.data)
-            collided = collided or self._colliding()
-        self._forward()
-        return collided
-
     # -- geometry -----------------------------------------------------------------------------
-
-    def _forward(self) -> None:
-        """Positions, camera poses and contacts of the current qpos (no dynamics)."""
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_camlight(m, d)
-        mujoco.mj_collision(m, d)
 
     def _robot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """(K, 2) geom pairs and (K,) distances of contacts that involve the robot."""
@@ -459,28 +383,10 @@ class PickSim:
         return flags
 
     def _lift_check(self) -> bool:
-        """Close, rise lift_height by IK, hold; LiftSR over the hold window."""
-        m, d, ix, cfg = self.model, self.data, self.index, self.config
+        """Close, rise lift_height, hold; LiftSR over the hold window."""
+        m, d, cfg = self.model, self.data, self.config
         z0 = self.goal()[2]
-        hold_ctrl = np.zeros(3)
-        closed = np.asarray(self.robot.finger_closed)
-        for _ in range(round(cfg.close_s / PHYSICS_TIMESTEP)):
-            self._set_ctrl(hold_ctrl, closed)
-            mujoco.mj_step(m, d)
-        mujoco.mj_kinematics(m, d)
-        start = self.gripper_pose()
-        n_lift = max(1, round(cfg.lift_s / PHYSICS_TIMESTEP))
-        sub = 10  # IK update every 10 physics steps (50 Hz)
-        for i in range(0, n_lift, sub):
-            frac = min(1.0, (i + sub) / n_lift)
-            target = start[:3, 3] + np.array([0.0, 0.0, cfg.lift_height * frac])
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            dq = dls_step(m, d, ix.ee_site, ix.arm_dof, target, start[:3, :3])
-            self._arm_target = np.clip(d.qpos[ix.arm_qpos] + dq, self._lo, self._hi)
-            for _ in range(sub):
-                self._set_ctrl(hold_ctrl, closed)
-                mujoco.mj_step(m, d)
+        self.controller.close_and_lift(cfg.close_s, cfg.lift_height, cfg.lift_s)
         gains, contact = [], []
         n_hold = round(cfg.hold_s / PHYSICS_TIMESTEP)
         for i in range(n_hold):
@@ -488,7 +394,7 @@ class PickSim:
             if i % 25 == 24:
                 gains.append(self.goal()[2] - z0)
                 contact.append(self._target_in_gripper_contact())
-        self._forward()
+        self.controller.forward()
         return bool(success.lift_success(np.array([gains]), np.array([contact]),
                                          cfg.lift_min_gain)[0])
 
