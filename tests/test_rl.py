@@ -189,8 +189,8 @@ def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys):
     # a checkpoint that does not exist, or one for a method not in the run: one-line error
     assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "-n", "1",
                      "--checkpoint", str(tmp_path / "none.pt"), "--out", str(out)]) == 2
-    assert cli.main(["eval", "--methods", "gamma", "--robots", "b1z1", "-n", "1",
-                     "--out", str(out)]) == 2  # no B1Z1 checkpoint ships
+    assert cli.main(["eval", "--methods", "hb", "--robots", "fetch", "-n", "1",
+                     "--out", str(out)]) == 2  # no hb checkpoint ships
     assert "no shipped checkpoint" in capsys.readouterr().out
 
 

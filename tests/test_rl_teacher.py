@@ -149,6 +149,30 @@ def test_the_teacher_grasps_in_the_learning_environment():
     assert ended >= 2 and success >= 1
 
 
+def test_a_state_without_rows_shows_the_teacher_what_reachability_rows_do():
+    """hb's state (no grasp rows) holds the same proprioception, p_goal and reachability flag
+    as reachmm's, so the goal approach drives both alike."""
+    from gamma.rl.env import GammaVecEnv, LearningEnvConfig
+    from gamma.sim.tasks.pick import PickConfig
+
+    states = {}
+    for kind in ("reach", "none"):
+        env = GammaVecEnv(LearningEnvConfig(num_envs=1, num_workers=0, seed=3, use_depth=False,
+                                            arm_control="ee", nearest_grasp_state=True,
+                                            grasp_state=kind, reward="goal_distance",
+                                            pick=PickConfig(head_camera=False)))
+        try:
+            obs, _ = env.reset()
+            assert ("grasps" in obs) == (kind == "reach")
+            states[kind] = obs["state"].numpy()
+        finally:
+            env.close()
+    np.testing.assert_array_equal(states["none"], states["reach"])
+    t = ServoTeacher("fetch", config=ServoConfig(goal_approach=True))
+    assert states["none"][0, t._at["reachability"]][0] == 1.0
+    np.testing.assert_array_equal(t.act(states["none"]), t.act(states["reach"]))
+
+
 def test_discounted_returns_stop_at_episode_ends_and_mark_unfinished_ones():
     r = np.array([[1.0], [1.0], [1.0], [1.0]])
     d = np.array([[False], [True], [False], [False]])
@@ -210,12 +234,12 @@ def test_warm_start_fits_the_teacher_and_checkpoints_before_ppo(tmp_path):
     # PPO continues from the warm start's checkpoint
     train(cfg, resume=True, progress=False, max_updates=1)
     assert torch.load(tmp_path / CHECKPOINT, weights_only=False)["updates"] == 1
-    # a preset that the teacher cannot drive is refused, and so is a method without rows
+    # a preset that the teacher cannot drive is refused; the methods without grasps in their
+    # state are warm-started by its approach to p_goal
     with pytest.raises(ValueError, match="warm start"):
         replace(cfg, preset=replace(cfg.preset, arm_control="joint"))
-    with pytest.raises(ValueError, match="warm start"):
-        replace(cfg, method="hb")
     assert replace(cfg, method="reachmm").env_config().grasp_state == "reach"
+    assert replace(cfg, method="hb").env_config().grasp_state == "none"
 
 
 def test_servo_method_acts_on_pick_observations_without_the_simulator():

@@ -129,8 +129,9 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
     if ec.arm_control != "ee" or not ec.nearest_grasp_state:
         raise ValueError("warm_start: the servo teacher needs arm_control='ee' and "
                          "nearest_grasp_state=True in the learning environment")
-    # a state that never holds grasps (reachability rows only): the teacher approaches p_goal
-    teacher_config = replace(config.teacher, goal_approach=ec.grasp_state == "reach")
+    # a state that never holds grasps (reachability rows only, or no rows): the teacher
+    # approaches p_goal, which its state holds in both
+    teacher_config = replace(config.teacher, goal_approach=ec.grasp_state in ("reach", "none"))
     teacher = ServoTeacher(ec.robot, ec.end_effector, teacher_config)
     scaler = agent.checkpoint_modules.get("observation_preprocessor")
     E = env.num_envs

@@ -114,8 +114,8 @@ class TrainPreset:
     state."""
     warm_start: WarmStartConfig | None = None
     """DAgger from the observation-only servo teacher before PPO (gamma.rl.bc); needs
-    ``arm_control="ee"``, ``nearest_grasp_state`` and a method with grasp or reachability
-    rows (for ``reachmm`` the teacher approaches p_goal: ServoConfig.goal_approach)."""
+    ``arm_control="ee"`` and ``nearest_grasp_state`` (for ``reachmm`` and ``hb``, whose state
+    holds no grasp, the teacher approaches p_goal: ServoConfig.goal_approach)."""
 
 
 PRESETS: dict[str, TrainPreset] = {

@@ -13,7 +13,7 @@
    until aligned (lateral offset and angle below ``align_*``), then along that axis onto it.
 4. **Call** the grasp once within ``call_distance`` and ``call_angle`` of it.
 
-With ``goal_approach`` (for a state that never holds grasps, the reachability-only method),
+With ``goal_approach`` (for a state that never holds grasps: reachability rows or no rows),
 rule 2 becomes an approach to a grasp guessed at p_goal: descending at ``goal_elevation``
 along the horizontal bearing from the gripper, closing axis horizontal, first to
 ``look_distance`` before it along that axis (the gripper camera sees p_goal on the way),

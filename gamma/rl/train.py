@@ -87,12 +87,9 @@ class TrainConfig:
         if self.steps < 1:
             raise ValueError(f"steps: must be >= 1, got {self.steps}")
         p = self.train_preset
-        if p.warm_start is not None and (
-                p.arm_control != "ee" or not p.nearest_grasp_state
-                or METHODS[self.method].grasp_state == "none"):
-            raise ValueError("preset: a warm start needs arm_control='ee', nearest_grasp_state "
-                             f"and a method with grasp or reachability rows (not "
-                             f"{self.method!r})")
+        if p.warm_start is not None and (p.arm_control != "ee" or not p.nearest_grasp_state):
+            raise ValueError("preset: a warm start needs arm_control='ee' and "
+                             "nearest_grasp_state")
 
     @property
     def train_preset(self) -> TrainPreset:
