@@ -200,7 +200,6 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run(args: EvalRequest) -> int:
-    args.out = Path(args.out)
     return run_request(args)
 
 

@@ -28,6 +28,15 @@ from gamma.sim.robots.base import RobotSpec
 LIFT_IK_EVERY = 10
 
 
+def base_velocity(action, robot: RobotSpec) -> tuple[float, float, float]:
+    """(forward, lateral, yaw rate) in the base frame, m/s and rad/s, of an action whose first
+    three entries are the base command as fractions of the robot's speed limits (in [-1, 1]);
+    a differential drive has no lateral velocity."""
+    v_fwd = action[0] * robot.max_lin_vel
+    v_lat = 0.0 if robot.drive == "differential" else action[1] * robot.max_lin_vel
+    return v_fwd, v_lat, action[2] * robot.max_ang_vel
+
+
 def integrate_base(pose, action, robot: RobotSpec, dt: float) -> np.ndarray:
     """The base pose after one control step of the kinematic base model.
 
@@ -43,10 +52,8 @@ def integrate_base(pose, action, robot: RobotSpec, dt: float) -> np.ndarray:
         (3,) the new pose; the heading is not wrapped. The displacement is taken along the
         midpoint heading (exact for constant-curvature arcs to O(dt^3)).
     """
-    a = np.clip(np.asarray(action, dtype=np.float64)[:3], -1.0, 1.0)
-    v_fwd = a[0] * robot.max_lin_vel
-    v_lat = 0.0 if robot.drive == "differential" else a[1] * robot.max_lin_vel
-    w = a[2] * robot.max_ang_vel
+    v_fwd, v_lat, w = base_velocity(np.clip(np.asarray(action, dtype=np.float64)[:3], -1, 1),
+                                    robot)
     x, y, yaw = (float(v) for v in pose)
     mid = yaw + 0.5 * w * dt
     c, s = math.cos(mid), math.sin(mid)
@@ -145,14 +152,11 @@ class RobotController:
     def physics_step(self, a: np.ndarray) -> bool:
         """Drive the servos with action ``a`` for one control step; returns whether the robot
         collided at any physics step of it."""
-        r = self.robot
         self.arm_target = self._arm_step(a)
         yaw = self.data.qpos[self.index.base_qpos[2]]
-        v_fwd = a[0] * r.max_lin_vel
-        v_lat = 0.0 if r.drive == "differential" else a[1] * r.max_lin_vel
+        v_fwd, v_lat, w = base_velocity(a, self.robot)
         c, s = math.cos(yaw), math.sin(yaw)
-        self.set_ctrl(np.array([v_fwd * c - v_lat * s, v_fwd * s + v_lat * c,
-                                a[2] * r.max_ang_vel]))
+        self.set_ctrl(np.array([v_fwd * c - v_lat * s, v_fwd * s + v_lat * c, w]))
         collided = False
         for _ in range(max(1, round(self.control_dt / PHYSICS_TIMESTEP))):
             mujoco.mj_step(self.model, self.data)
@@ -185,4 +189,4 @@ class RobotController:
                 mujoco.mj_step(m, d)
 
 
-__all__ = ["LIFT_IK_EVERY", "RobotController", "integrate_base"]
+__all__ = ["LIFT_IK_EVERY", "RobotController", "base_velocity", "integrate_base"]
