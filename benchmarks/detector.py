@@ -3,6 +3,8 @@ the noise of the oracle measured against the detector on the same views.
 
     python benchmarks/detector.py             # full run (~5 minutes on 2 cores)
     python benchmarks/detector.py --quick     # 2 shapes per family, fewer repeats
+    python benchmarks/detector.py --skip annotation oracle speed full --perception --shapes 30 \
+        --seed 17 23                           # single views at the perception image's density
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
         --seed 17 23 31 37 41 43       # 180 shapes per family, pooled, with intervals
@@ -12,8 +14,9 @@ the noise of the oracle measured against the detector on the same views.
 Figures:
 - quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
   gripper) and collision-free with the true mesh and table, on single-view and full clouds per
-  shape family (targets >= 80 % and >= 90 %); baseline in the same run: the same detector
-  without its occlusion check and with GraspNet's full friction range (mu <= 1);
+  shape family (targets >= 80 % and >= 90 %), and the share of views that give at least one
+  such grasp (recall of views); baseline in the same run: the same detector without its
+  occlusion check and with GraspNet's full friction range (mu <= 1);
 - speed: a 2,000-point RoI on one core (torch.set_num_threads(1)), median ms (target
   <= 50 ms), grasps/s, the stage that dominates; baselines: float64, and a naive loop that
   scores one candidate per call;
@@ -55,13 +58,28 @@ TOP = 20
 #: Single-view image width, pixels (height 3/4 of it; 45 degree vertical field of view, 0.45 m
 #: away: 240 gives ~2.1 mm between neighbouring points on the object); ``--width``.
 WIDTH = 240
+#: Vertical field of view of the single views (gamma.perception.render's default), degrees.
+VIEW_FOVY_DEG = 45.0
+
+
+def perception_width() -> int:
+    """Single-view width giving the points of a view 0.45 m away the spacing of the
+    simulator's perception image (PickConfig.perception_size over the gripper cameras' 60
+    degrees) at that distance."""
+    from gamma.geometry.camera import point_spacing
+    from gamma.sim.tasks.pick import PickConfig
+
+    target = point_spacing(0.45, PickConfig().perception_size[1], 60.0)
+    height = 0.45 * 2 * np.tan(np.radians(VIEW_FOVY_DEG) / 2) / target
+    return round(float(height) * 4 / 3)
 
 
 def scene(mesh, rng):
     """One random single view and an 8-view full cloud of a shape on a table (world frame)."""
     centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
     pose = render.orbit_poses(centre, 0.45, rng.uniform(30, 70), rng.uniform(0, 360))[0]
-    single = render.render_points(mesh, pose, width=WIDTH, height=WIDTH * 3 // 4)
+    single = render.render_points(mesh, pose, width=WIDTH, height=WIDTH * 3 // 4,
+                                  fovy_deg=VIEW_FOVY_DEG)
     ring = render.orbit_poses(centre, 0.45, [25, 60], np.arange(0, 360, 90) + rng.uniform(0, 90))
     full = np.concatenate([render.render_points(mesh, p, width=160, height=120) for p in ring])
     return centre, pose, single, full
@@ -101,7 +119,8 @@ def bootstrap_interval(views: np.ndarray, n_boot: int = 2000, seed: int = 0):
 def print_quality(q, names):
     print(f"\n## Quality: top-{TOP} grasps antipodal (mu 0.4) and collision-free, true geometry")
     print(f"{'detector':<10} {'cloud':<7} {'family':<9} {'good':>6} {'antip.':>7} {'free':>6} "
-          f"{'grasps/view':>12} {'views w/ grasps':>16} {'95% CI (views)':>15}")
+          f"{'grasps/view':>12} {'views w/ grasps':>16} {'w/ a good one':>14} "
+          f"{'95% CI (views)':>15}")
     for kind in ("single", "full"):
         for name in names:
             tot = np.zeros(4)
@@ -113,7 +132,8 @@ def print_quality(q, names):
                 v = views.sum(0)
                 tot += v
                 n_views += len(views)
-                found = f"{int((views[:, 3] > 0).sum()):>7d} of {len(views):<6d}"
+                found = (f"{int((views[:, 3] > 0).sum()):>7d} of {len(views):<6d} "
+                         f"{(views[:, 0] > 0).mean():>13.0%}")  # recall of views
                 if v[3] == 0:       # no grasp at all: no precision to report
                     print(f"{name:<10} {kind:<7} {fam:<9} {'-':>6} {'-':>7} {'-':>6} "
                           f"{0.0:12.1f} {found}")
@@ -123,7 +143,7 @@ def print_quality(q, names):
                 lo, hi = bootstrap_interval(views)
                 print(f"{name:<10} {kind:<7} {fam:<9} {v[0] / n:6.1%} {v[1] / n:7.0%} "
                       f"{v[2] / n:6.0%} {v[3] / len(views):12.1f} {found} "
-                      f"{lo:6.1%}-{hi:.1%}")
+                      f" {lo:6.1%}-{hi:.1%}")
             if not per_family:
                 continue
             n = max(tot[3], 1)
@@ -334,6 +354,9 @@ def main() -> int:
     parser.add_argument("--width", type=int, default=WIDTH,
                         help="single-view image width in pixels (the point density: the "
                              "detector's precision falls on sparse clouds; see docs/perception.md)")
+    parser.add_argument("--perception", action="store_true",
+                        help="single views at the density of the simulator's perception image "
+                             "(PickSim.perception_image) at the views' 0.45 m; overrides --width")
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
@@ -349,7 +372,7 @@ def main() -> int:
                              "baseline detector of the quality part")
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
-    WIDTH = args.width
+    WIDTH = perception_width() if args.perception else args.width
     print(f"hardware: {describe('torch')}; shapes seeds {args.seed}; single views "
           f"{WIDTH}x{WIDTH * 3 // 4} px")
     cases = []

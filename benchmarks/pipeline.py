@@ -1,7 +1,9 @@
 """Time per environment step of the graspability pipeline, split into back-projection,
-detection, fusion and encoding, for E = 1 and E = 16 environments, with the oracle and the
-built-in detector; the simulator's own step (kinematic, both 64x64 cameras) is timed in the
-same run as the baseline.
+detection, fusion and encoding, for E = 1 and E = 16 environments, with the oracle on the
+policy's 64x64 gripper image and the built-in detector on that image and on the perception
+image (PickSim.perception_image, 448x448, rendered on detection steps only: its rendering is
+the "render" column); the simulator's own step (kinematic, both 64x64 cameras) is timed in
+the same run as the baseline.
 
     python benchmarks/pipeline.py [--steps 100] [--robot b1z1]
 
@@ -23,15 +25,16 @@ from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 
 def rollout(robot: str, n_envs: int, steps: int, seed: int):
     """Observations of ``steps`` steps of ``n_envs`` episodes driven by the sense-plan-act
-    baseline (which keeps the gripper camera on the target), plus the simulator's mean seconds
-    per environment step."""
+    baseline (which keeps the gripper camera on the target), the perception images of the
+    detection steps ({step: DepthView} per episode), the simulator's mean seconds per
+    environment step, and the perception images' rendering seconds per environment step."""
     from gamma.baselines import SensePlanActPolicy
     from gamma.perception.oracle import OracleDetector
     from gamma.sim.episodes import eval_episode
     from gamma.sim.robots import get_robot
     from gamma.sim.tasks.pick import PickConfig, PickSim
 
-    obs_per_env, grasps, sim_time, n_sim = [], [], 0.0, 0
+    obs_per_env, views_per_env, grasps, sim_time, n_sim, render_time = [], [], [], 0.0, 0, 0.0
     for e in range(n_envs):
         sim = PickSim(get_robot(robot), PickConfig())
         ep = eval_episode(robot, "cluttered", seed + e)
@@ -39,9 +42,13 @@ def rollout(robot: str, n_envs: int, steps: int, seed: int):
         grasps.append(sim.target_grasps())
         pipe = GraspabilityPipeline(OracleDetector(grasps[-1], seed=e), 1)
         pipe.reset([0], [sim.goal()])
-        policy = SensePlanActPolicy(sim, pipe)
-        frames = [obs]
-        for _ in range(steps - 1):
+        policy = SensePlanActPolicy(sim.robot, pipe)
+        frames, views = [obs], {}
+        for t in range(steps - 1):
+            if pipe.detects_next()[0]:
+                t0 = time.perf_counter()
+                views[t] = sim.perception_image()
+                render_time += time.perf_counter() - t0
             g = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
                           obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
             a = policy.act(obs, g)
@@ -56,10 +63,21 @@ def rollout(robot: str, n_envs: int, steps: int, seed: int):
         while len(frames) < steps:
             frames.append(frames[-1])
         obs_per_env.append(frames)
-    return obs_per_env, grasps, sim_time / max(n_sim, 1)
+        views_per_env.append(views)
+    return (obs_per_env, views_per_env, grasps, sim_time / max(n_sim, 1),
+            render_time / max(n_sim, 1))
 
 
-def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int) -> dict[str, float]:
+def _image(o: dict, views: dict | None, t: int):
+    """(depth, K, camera pose) the detector reads at step ``t``: the perception image where
+    one was rendered (``views``), else the observation's gripper image."""
+    if views is not None and t in views:
+        return views[t]
+    return o["gripper_depth"], o["gripper_intrinsics"], o["gripper_camera_pose"]
+
+
+def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int,
+                  views_per_env=None) -> dict[str, float]:
     from gamma.perception.detector import AntipodalDetector
     from gamma.perception.oracle import OracleDetector
 
@@ -75,10 +93,12 @@ def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int) -> dict[s
     calls = 0
     for t in range(steps):
         o = [obs_per_env[e][t] for e in range(E)]
-        calls += pipe.step(np.stack([x["gripper_depth"] for x in o]),
-                  np.stack([x["gripper_intrinsics"] for x in o]),
-                  np.stack([x["gripper_camera_pose"] for x in o]),
-                  np.stack([x["gripper_pose"] for x in o])).detected.sum()
+        # every environment detects on the same steps: one image size per step
+        images = [_image(o[e], None if views_per_env is None else views_per_env[e], t)
+                  for e in range(E)]
+        calls += pipe.step(np.stack([x[0] for x in images]), np.stack([x[1] for x in images]),
+                           np.stack([x[2] for x in images]),
+                           np.stack([x["gripper_pose"] for x in o])).detected.sum()
     per_step = pipe.time_per_step()
     out = {k: v / E for k, v in per_step.items()}  # seconds per environment step
     out["calls"] = calls
@@ -95,26 +115,29 @@ def main() -> int:
     print(f"robot {args.robot}, cluttered evaluation episodes, {args.steps} steps, detector "
           f"every {PipelineConfig().detect_every} steps\n")
     rows = []
-    sim_step = None
     for E in (1, 16):
-        obs, grasps, sim_step_e = rollout(args.robot, E, args.steps, seed=1)
-        sim_step = sim_step_e if sim_step is None else sim_step
-        for det in ("oracle", "antipodal"):
-            time_pipeline(det, [o[:12] for o in obs], grasps, 12)  # warm-up (JIT, caches)
-            t = time_pipeline(det, obs, grasps, args.steps)
-            rows.append((E, det, t, sim_step_e))
-    print(f"{'E':>3} {'detector':<10} " + " ".join(f"{k:>12}" for k in
-          ("backproject", "detect", "fuse", "encode", "total")) + f" {'sim step':>10} {'ratio':>6}"
-          f" {'calls':>6}")
-    for E, det, t, sim_t in rows:
+        obs, views, grasps, sim_t, render_t = rollout(args.robot, E, args.steps, seed=1)
+        for det, image in (("oracle", "64x64"), ("antipodal", "64x64"),
+                           ("antipodal", "448x448")):
+            v = views if image == "448x448" else None
+            # warm-up (JIT, caches)
+            time_pipeline(det, [o[:12] for o in obs], grasps, 12,
+                          None if v is None else [{0: x[0]} for x in v])
+            t = time_pipeline(det, obs, grasps, args.steps, v)
+            t["render"] = render_t if v is not None else 0.0
+            rows.append((E, det, image, t, sim_t))
+    stages = ("render", "backproject", "detect", "fuse", "encode")
+    print(f"{'E':>3} {'detector':<10} {'image':<8} " + " ".join(
+        f"{k:>12}" for k in (*stages, "total")) + f" {'sim step':>10} {'ratio':>6} {'calls':>6}")
+    for E, det, image, t, sim_t in rows:
         calls = t.pop("calls")
         total = sum(t.values())
-        print(f"{E:>3} {det:<10} " + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in
-              ("backproject", "detect", "fuse", "encode")) + f" {1e3 * total:>10.3f}ms"
-              f" {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f} {calls:>6}")
+        print(f"{E:>3} {det:<10} {image:<8} " + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in stages)
+              + f" {1e3 * total:>10.3f}ms {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f} {calls:>6}")
     print("\ntimes are per environment step (mean over steps; the detector runs at most on one"
-          " step in ten, when the RoI holds points); calls = detector calls over all"
-          " environments; ratio = pipeline / simulator step; target for the oracle: ratio < 1")
+          " step in ten, when the RoI holds points); render = the perception image, rendered on"
+          " the detection steps only; calls = detector calls over all environments; ratio ="
+          " pipeline (with render) / simulator step; target for the oracle: ratio < 1")
     return 0
 
 

@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# The heavy commands run one process per core (evaluation episodes, environment workers): an
+# OpenBLAS thread pool in each oversubscribes the cores. Beside a training run on 2 cores a
+# (2e5, 3) x (3, 3) product (a perception image's back-projection) took 81 ms with OpenBLAS's
+# 2 threads and 6.5 ms with 1; the products are bitwise the same. Set before numpy loads; an
+# explicit setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 #: command name -> (module, options dataclass in it, one-line help)
 COMMANDS: dict[str, tuple[str, str, str]] = {

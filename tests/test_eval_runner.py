@@ -106,3 +106,38 @@ def test_only_a_privileged_method_is_given_the_simulator(monkeypatch):
     sim, *_ = runner.start_episode(EvalConfig(method="ceiling", robot="b1z1"), 0)
     runner.start_episode(EvalConfig(method="plain", robot="b1z1"), 0)
     assert seen["ceiling"] is sim and seen["plain"] is None
+
+
+def test_the_detector_reads_the_perception_image_on_its_steps_only(monkeypatch):
+    """With the perception image the pipeline's detection steps (every 10th from the first)
+    get the 448x448 image, rendered then only; every other step passes the policy's image,
+    which the pipeline does not read."""
+    from gamma.eval.runner import detector_view, start_episode
+
+    config = EvalConfig(method="spa-frame", robot="b1z1", detector_image="perception")
+    sim, _, pipeline, policy, obs = start_episode(config, 0)
+    rendered, render = [], sim.perception_image
+    monkeypatch.setattr(sim, "perception_image", lambda: rendered.append(sim.steps) or render())
+    for t in range(21):
+        view = detector_view(sim, obs, pipeline, config.perception_image)
+        assert view.depth.shape == ((448, 448) if t % 10 == 0 else (64, 64))
+        out = pipeline.step(view.depth[None], view.intrinsics, view.camera_pose[None],
+                            obs["gripper_pose"][None])
+        obs = sim.step(policy.act(obs, out))[0]
+    assert rendered == [0, 10, 20]
+
+
+def test_detector_image_resolves_by_detector_and_names_the_digest():
+    from gamma.eval.runner import config_digest
+
+    auto = {d: EvalConfig(detector=d) for d in ("oracle", "antipodal")}
+    assert not auto["oracle"].perception_image and auto["antipodal"].perception_image
+    assert EvalConfig(detector="oracle", detector_image="perception").perception_image
+    assert not EvalConfig(detector="antipodal", detector_image="policy").perception_image
+    # the digest follows the image the detector reads, not how it was asked for
+    assert config_digest(auto["oracle"]) == config_digest(
+        EvalConfig(detector="oracle", detector_image="policy"))
+    assert config_digest(auto["antipodal"]) == config_digest(
+        EvalConfig(detector="antipodal", detector_image="perception"))
+    assert config_digest(auto["antipodal"]) != config_digest(
+        EvalConfig(detector="antipodal", detector_image="policy"))

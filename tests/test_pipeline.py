@@ -216,3 +216,17 @@ def test_reset_refuses_bad_input_and_changes_nothing(args, error, match):
     with pytest.raises(error, match=match):
         pipe.reset(*args)
     assert _pipeline_state(pipe) == before
+
+
+def test_detects_next_names_the_detection_steps():
+    pipe = GraspabilityPipeline(LineDetector(), n_envs=2, config=PipelineConfig(detect_every=3))
+    pipe.reset([0, 1], [GOAL, GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    due = []
+    for t in range(5):
+        due.append(pipe.detects_next().tolist())
+        out = run(pipe, 1, cam)[0]
+        assert out.detected.tolist() == due[-1]
+        if t == 1:
+            pipe.reset([1], [GOAL])  # a new episode detects at its first step
+    assert due == [[True, True], [False, False], [False, True], [True, False], [False, False]]

@@ -61,20 +61,23 @@ class Fig5Snapshot:
     gamma.eval.runner.run_episode): the RoI points seen at the detector calls, and at the
     end the valid fused grasps and p_goal."""
 
+    MAX_POINTS_PER_CALL = 2000
+
     def __init__(self):
         self.clouds: list[np.ndarray] = []
         self.pipeline = None
 
-    def __call__(self, pipeline, obs, out) -> None:
+    def __call__(self, pipeline, view, out) -> None:
         from gamma.geometry.camera import depth_to_world_points
 
         self.pipeline = pipeline
         if out.detected[0]:
-            pts, _ = depth_to_world_points(obs["gripper_depth"], obs["gripper_intrinsics"],
-                                           obs["gripper_camera_pose"])
+            pts, _ = depth_to_world_points(view.depth, view.intrinsics, view.camera_pose)
             goal = pipeline.goals[0]
-            self.clouds.append(pts[np.linalg.norm(pts - goal, axis=1)
-                                   < pipeline.config.roi_radius])
+            roi = pts[np.linalg.norm(pts - goal, axis=1) < pipeline.config.roi_radius]
+            # a perception image's RoI holds ~10^5 points; the figure draws a few thousand
+            stride = max(1, -(-len(roi) // self.MAX_POINTS_PER_CALL))  # ceil division
+            self.clouds.append(roi[::stride])
 
     def result(self) -> tuple[np.ndarray, object, np.ndarray]:
         """(RoI points (N, 3), the valid fused grasps (GraspSet), p_goal (3,))."""
@@ -208,7 +211,7 @@ def run_request(args: EvalRequest) -> int:
     Returns the exit code (2 with a one-line message for unusable arguments)."""
     from gamma.eval.figures import plot_fig5, plot_fig6
     from gamma.eval.runner import config_digest
-    from gamma.rl.presets import METHODS as LEARNED
+    from gamma.rl.methods import METHODS as LEARNED
     from gamma.sim.episodes import eval_set_name
 
     problem = _check_arguments(args)
@@ -302,9 +305,14 @@ def run_request(args: EvalRequest) -> int:
     counted = (f"{len(records)} episodes, {ran} run in {elapsed / 60:.1f} min and {resumed} "
                f"resumed" if resumed else f"{len(records)} episodes in {elapsed / 60:.1f} min")
     w, h = run_settings.depth_size
+    from gamma.sim.tasks.pick import PickConfig
+
+    pw, ph = PickConfig().perception_size
+    image = (f"on the {pw}x{ph} perception image" if run_settings.perception_image
+             else f"on the {w}x{h} gripper image")
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector "
-              f"{run_settings.detector}{sampled}, {run_settings.mode} mode, {w}x{h} depth images; "
-              f"{counted}.")
+              f"{run_settings.detector}{sampled} {image}, {run_settings.mode} mode, {w}x{h} "
+              f"depth images for the policies; {counted}.")
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: (v if isinstance(v, dict) else str(v))
                                    for k, v in asdict(args).items()},

@@ -25,7 +25,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
-from gamma.baselines import ScriptedPolicy, SensePlanActPolicy, SPAConfig
+# the factories import their policies when called: listing the methods (gamma eval --help)
+# needs neither the planners (trimesh) nor torch
 
 
 @dataclass(frozen=True)
@@ -52,11 +53,15 @@ def privileged(make):
 def _scripted(robot, pipeline, config, sim=None):
     if sim is None:
         raise ValueError("sim: the privileged scripted method needs the simulator")
+    from gamma.baselines import ScriptedPolicy
+
     return ScriptedPolicy(sim)
 
 
 def _spa(grasps: str):
     def make(robot, pipeline, config, sim=None):
+        from gamma.baselines import SensePlanActPolicy, SPAConfig
+
         return SensePlanActPolicy(robot, pipeline, replace(SPAConfig(), grasps=grasps))
 
     return make
@@ -80,7 +85,7 @@ def _learned(name: str):
 
 
 def _learned_methods() -> dict:
-    from gamma.rl.presets import METHODS as PRESETS
+    from gamma.rl.methods import METHODS as PRESETS
 
     return {name: Method(_learned(name), preset.grasp_state != "latest",
                          f"learned (PPO): {preset.description}")

@@ -22,6 +22,7 @@ from typing import Literal
 import numpy as np
 
 from gamma.eval.methods import METHODS
+from gamma.geometry.camera import DepthView
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.sim.episodes import DEFAULT_VERSION
 
@@ -48,12 +49,24 @@ class EvalSettings:
     seed: int = 0
     """Seed of the detector noise and the state sampling (plus the episode index)."""
     depth_size: tuple[int, int] = (64, 64)
-    """Width and height of both cameras' depth images, pixels (64x64 by default). The
-    built-in detector's precision falls on sparse clouds (about 5 mm between points from
-    the default gripper camera; see docs/perception.md): a larger gripper image tests it
-    denser."""
+    """Width and height of both cameras' depth images, the policies' images, pixels (64x64
+    by default; about 5 mm between points at 0.3 m from the gripper camera). The built-in
+    detector runs on its own denser image (``detector_image``)."""
     stochastic: bool = False
     """Learned methods sample their actions as in training instead of acting with the mean."""
+    detector_image: Literal["auto", "policy", "perception"] = "auto"
+    """The gripper image the detector runs on: "perception", the gripper camera at a real
+    wrist camera's density (PickSim.perception_image at PickConfig.perception_size,
+    rendered on detection steps only); "policy", the policy's own image (``depth_size``);
+    "auto": "perception" for the built-in detector, "policy" for the oracle (its visibility
+    radius is set for that image)."""
+
+    @property
+    def perception_image(self) -> bool:
+        """The detector runs on the perception image (``detector_image`` resolved)."""
+        if self.detector_image == "auto":
+            return self.detector == "antipodal"
+        return self.detector_image == "perception"
 
     def __post_init__(self):
         w, h = self.depth_size
@@ -191,21 +204,34 @@ def start_episode(config: EvalConfig, index: int, detector=None):
     return sim, episode, pipeline, method.make(sim.robot, pipeline, config, sim=given), obs
 
 
+def detector_view(sim, obs: dict, pipeline, perception: bool) -> DepthView:
+    """The gripper image for this step's pipeline call (one environment): the simulator's
+    perception image when ``perception`` and the pipeline runs its detector this step
+    (rendered only then), else the observation's own gripper image (which the pipeline
+    reads only on detection steps)."""
+    if perception and pipeline.detects_next()[0]:
+        return sim.perception_image()
+    return DepthView(obs["gripper_depth"], obs["gripper_intrinsics"],
+                     obs["gripper_camera_pose"])
+
+
 def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
     """Run episode ``index`` of the configured set; returns its record.
 
-    ``on_step(pipeline, obs, output)``, if given, is called after every pipeline step with the
-    episode's pipeline, the observation it processed and its PipelineOutput.
+    ``on_step(pipeline, view, output)``, if given, is called after every pipeline step with the
+    episode's pipeline, the gripper image it processed (gamma.geometry.camera.DepthView) and
+    its PipelineOutput.
     """
     t0 = time.perf_counter()
     sim, episode, pipeline, policy, obs = start_episode(config, index)
     n_valid, dgg = [], []
     terminated = truncated = False
     while not (terminated or truncated):
-        g = pipeline.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
-                          obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+        view = detector_view(sim, obs, pipeline, config.perception_image)
+        g = pipeline.step(view.depth[None], view.intrinsics, view.camera_pose[None],
+                          obs["gripper_pose"][None])
         if on_step is not None:
-            on_step(pipeline, obs, g)
+            on_step(pipeline, view, g)
         n_valid.append(int(g.n_valid[0]))
         dgg.append(_finite_or_none(g.dgg[0]))
         obs, _, terminated, truncated, info = sim.step(policy.act(obs, g))
@@ -220,6 +246,8 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "detector": config.detector,
         "mode": config.mode,
         "depth_size": list(config.depth_size),
+        "detector_image": list(sim.config.perception_size if config.perception_image
+                               else config.depth_size),
         "gaze_success": bool(info.get("gaze_success", False)),
         "grasp_success": bool(info.get("grasp_success", False)),
         "lift_success": info.get("lift_success"),
@@ -262,6 +290,11 @@ def config_digest(config: EvalConfig) -> str:
     d = config_dict(config)
     for k in ("n_episodes", "start", "workers", "checkpoint"):
         d.pop(k)
+    # the image the detector reads, resolved; the policy's image is what runs without the
+    # option did, so it leaves their digests as they were
+    d.pop("detector_image")
+    if config.perception_image:
+        d["detector_image"] = "perception"
     d["set_version"] = DEFAULT_VERSION
     if config.checkpoint is not None:
         d["checkpoint_sha256"] = hashlib.sha256(open(config.checkpoint, "rb").read()).hexdigest()

@@ -9,6 +9,7 @@ look along -z with y up: convert their poses with ``opengl_to_opencv``.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -50,6 +51,29 @@ def intrinsics_from_fov(width: int, height: int, fovy_deg: float | None = None,
     half_extent = (height if fovy_deg is not None else width) / 2.0
     f = half_extent / math.tan(math.radians(fov) / 2.0)
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def point_spacing(distance, height: int, fovy_deg: float):
+    """Distance between the points of neighbouring pixels on a fronto-parallel surface at
+    ``distance`` metres (z-depth) from a camera ``height`` pixels high over ``fovy_deg``,
+    metres (square pixels)."""
+    if height <= 0:
+        raise ValueError(f"height: must be positive, got {height}")
+    return np.asarray(distance, float) * 2.0 * math.tan(math.radians(fovy_deg) / 2.0) / height
+
+
+class DepthView(NamedTuple):
+    """A depth image with the camera that took it.
+
+    Attributes:
+        depth: (H, W) z-depth, metres (0 or non-finite: no return).
+        intrinsics: (3, 3) pinhole intrinsics, pixels.
+        camera_pose: (4, 4) ``T_world_camera`` of the OpenCV optical frame, metres.
+    """
+
+    depth: np.ndarray
+    intrinsics: np.ndarray
+    camera_pose: np.ndarray
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:

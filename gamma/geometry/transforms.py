@@ -130,6 +130,9 @@ def transform_points(pose, points) -> np.ndarray:
         raise ValueError(f"pose: expected shape (4, 4), got {pose.shape}")
     points = _float_array(points, "points")
     _check_last_dim(points, 3, "points")
+    # one dtype before the product: numpy's mixed float32 x float64 matmul skips BLAS and is
+    # several times slower on the ~10^5 points of a depth image
+    points = points.astype(np.result_type(points.dtype, pose.dtype), copy=False)
     return points @ pose[:3, :3].T + pose[:3, 3]
 
 

@@ -188,6 +188,13 @@ class GraspabilityPipeline:
         self._goals[ids] = g
         self._steps[ids] = 0
 
+    def detects_next(self) -> np.ndarray:
+        """(E,) bool: the environments whose next ``step`` runs the detector (every
+        ``detect_every`` steps from an episode's first; it is skipped there only when the RoI
+        holds fewer than ``min_roi_points``). A caller can render the detector's image only
+        for those steps: ``step`` reads ``depth`` of no other environment."""
+        return self._steps % self.config.detect_every == 0
+
     def _check_step_inputs(self, depth, intrinsics, camera_poses, gripper_poses, base_poses):
         """Every input of ``step``, validated before anything changes: (depth, K, cams, grips,
         bases)."""

@@ -1,5 +1,5 @@
-"""Methods (what a policy observes and is rewarded for) and training presets (PPO values,
-network sizes, batch shapes) as typed, documented configurations.
+"""Training presets (PPO values, network sizes, batch shapes) as typed, documented
+configurations, beside the learned methods they train (gamma.rl.methods, re-exported here).
 
 Methods, as the rows of the paper's Table I:
 
@@ -34,32 +34,8 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from gamma.rl.bc import WarmStartConfig
+from gamma.rl.methods import METHODS, MethodPreset
 from gamma.rl.policy import PolicyConfig
-
-
-@dataclass(frozen=True)
-class MethodPreset:
-    """What a learned method observes and is rewarded for (gamma.rl.env.LearningEnvConfig)."""
-
-    grasp_state: Literal["fused", "latest", "reach", "none"]
-    reward: Literal["observe_to_grasp", "goal_distance"]
-    description: str
-    needs_depth: bool = False
-    """The method's only perception is depth (the Habitat baseline): depth images are in its
-    observation whatever the training preset says."""
-
-
-METHODS: dict[str, MethodPreset] = {
-    "gamma": MethodPreset("fused", "observe_to_grasp",
-                          "GAMMA: PPO on fused grasps, observe-to-grasp reward"),
-    "gamma-nofusion": MethodPreset("latest", "observe_to_grasp",
-                                   "GAMMA without fusion: the latest detector call's grasps"),
-    "reachmm": MethodPreset("reach", "goal_distance",
-                            "ReachMM-like: reachability rows only, distance-to-goal reward"),
-    "hb": MethodPreset("none", "goal_distance",
-                       "Habitat-style baseline: depth + state, distance-to-goal reward",
-                       needs_depth=True),
-}
 
 
 @dataclass(frozen=True)

@@ -162,11 +162,24 @@ class RasterDepthCamera:
 
 
 def make_cameras(model: mujoco.MjModel, cameras, config: DepthConfig) -> list:
-    """Depth cameras of one model for ``cameras`` = [(cam_id, fovy_deg, exclude_body), ...]."""
+    """Depth cameras of one model for ``cameras`` = [(cam_id, fovy_deg, exclude_body), ...].
+
+    An entry may carry a fourth element, its own DepthConfig (e.g. a higher resolution of
+    the same camera); its ``backend`` and ``see_robot`` must be ``config``'s, since the
+    cameras of one model share one set of scene triangles.
+    """
+    entries = []
+    for entry in cameras:
+        own = entry[3] if len(entry) > 3 else config
+        if (own.backend, own.see_robot) != (config.backend, config.see_robot):
+            raise ValueError("make_cameras: every camera's DepthConfig must share backend and "
+                             f"see_robot ({config.backend!r}, {config.see_robot}); got "
+                             f"({own.backend!r}, {own.see_robot})")
+        entries.append((*entry[:3], own))
     if config.backend == "raycast":
-        return [DepthCamera(model, c, f, e, config) for c, f, e in cameras]
+        return [DepthCamera(model, c, f, e, own) for c, f, e, own in entries]
     from gamma.sim.raster import SceneTriangles
 
     see = visible_geoms(model, -1, config.see_robot)
     scene = SceneTriangles(model, see)
-    return [RasterDepthCamera(model, scene, c, f, e, config) for c, f, e in cameras]
+    return [RasterDepthCamera(model, scene, c, f, e, own) for c, f, e, own in entries]

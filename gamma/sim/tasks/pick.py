@@ -41,6 +41,9 @@ the base's (x, y, yaw) in the world (odometry), m and rad; ``goal_world`` (3,) p
 target's known location); ``step`` (1,) int32 steps taken so far; ``goal_base`` (3,)
 p_goal in the base frame (x forward, z up, origin on the floor under the base joint);
 ``goal_gripper`` (3,) p_goal in the grasp frame; ``gripper_pose`` (4, 4) ``T_world_grasp``.
+``perception_image()`` renders, on request, the gripper camera at a real wrist camera's
+resolution for a grasp detector (``PickConfig.perception_size``; the observations' images stay
+small for the policy).
 Privileged data (object names, target pose, annotated grasps, contacts) is only in ``info``.
 
 Success flags (``info`` of the step that ends an episode): ``gaze_success``,
@@ -57,11 +60,12 @@ computed beside it (gamma.rewards.observe_to_grasp_reward), never here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
+from gamma.geometry.camera import DepthView
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.rewards import RewardConfig, task_reward
 from gamma.sim.depth import DepthConfig, make_cameras
@@ -108,6 +112,12 @@ class PickConfig:
         head_camera: render the head camera; False where nothing reads its image (a policy
             without depth input), which is then all zeros: the rasteriser's cost per step
             halves.
+        perception_size: (width, height) of the gripper camera's perception image
+            (``PickSim.perception_image``), pixels: the same camera (pose, field of view,
+            range) as ``gripper_depth`` at a higher resolution. The default, 448x448 over the
+            gripper cameras' 60 degrees, is 0.134 degrees per pixel, close to a RealSense
+            D435's depth stream (848x480 over 87x58 degrees: 0.10-0.12): 1.3 mm between
+            neighbouring points at 0.5 m, 0.5 mm at 0.2 m (``perception_spacing``).
     """
 
     mode: str = "kinematic"
@@ -129,8 +139,12 @@ class PickConfig:
     grasps_in_info: bool = False
     grasp_call_max_distance: float | None = 0.15
     head_camera: bool = True
+    perception_size: tuple[int, int] = (448, 448)
 
     def __post_init__(self):
+        w, h = self.perception_size
+        if w <= 0 or h <= 0:
+            raise ValueError(f"perception_size: must be positive, got {w}x{h}")
         if self.mode not in MODES:
             raise ValueError(f"mode: expected one of {MODES}, got {self.mode!r}")
         if self.max_steps is not None and self.max_steps <= 0:
@@ -187,10 +201,11 @@ class PickSim:
         d.qpos[ix.finger_qpos] = self.robot.finger_open
         self.controller = RobotController(self.robot, m, d, ix, self.config.control_dt,
                                           self._colliding)
-        self.head, self.gripper = make_cameras(m, [
-            (ix.head_cam, self.robot.head_camera.fovy_deg, ix.head_exclude),
-            (ix.gripper_cam, self.robot.gripper_camera.fovy_deg, ix.gripper_exclude)],
-            self.config.depth)
+        w, h = self.config.perception_size
+        grip_cam = (ix.gripper_cam, self.robot.gripper_camera.fovy_deg, ix.gripper_exclude)
+        self.head, self.gripper, self._perception = make_cameras(m, [
+            (ix.head_cam, self.robot.head_camera.fovy_deg, ix.head_exclude), grip_cam,
+            (*grip_cam, replace(self.config.depth, width=w, height=h))], self.config.depth)
         self._raster = self.config.depth.backend == "raster"
         self._target_geoms = ix.object_geom_owner == episode.target
         self._blocking = ix.static_geom | ((ix.object_geom_owner >= 0) & ~self._target_geoms)
@@ -252,6 +267,22 @@ class PickSim:
         T[:3, :3] = self.data.site_xmat[self.index.ee_site].reshape(3, 3)
         T[:3, 3] = self.data.site_xpos[self.index.ee_site]
         return T
+
+    def perception_image(self) -> DepthView:
+        """The gripper camera's image at ``PickConfig.perception_size`` in the current state:
+        the camera of ``gripper_depth`` (same pose and field of view, intrinsics scaled with
+        the resolution) at a real wrist camera's density, for a grasp detector.
+
+        Returns:
+            DepthView: depth (H, W) float32 z-depth, m (0 = no return); intrinsics (3, 3)
+            float32; camera_pose (4, 4) float32 ``T_world_camera`` (OpenCV), as the
+            observation's ``gripper_depth``, ``gripper_intrinsics``, ``gripper_camera_pose``.
+        """
+        if self.data is None:
+            raise RuntimeError("perception_image: call reset() first")
+        cam, f32 = self._perception, np.float32
+        return DepthView(cam.render(self.data), cam.K.astype(f32),
+                         cam.pose(self.data).astype(f32))
 
     def target_pose(self) -> np.ndarray:
         """(4, 4) current ``T_world_object`` of the target."""
