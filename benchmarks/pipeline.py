@@ -13,8 +13,11 @@ Target: with the oracle detector the pipeline costs less than the simulator's st
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as the gamma command (gamma/cli.py)
 
 import numpy as np
 import torch
