@@ -5,6 +5,8 @@ the noise of the oracle measured against the detector on the same views.
     python benchmarks/detector.py --quick     # 2 shapes per family, fewer repeats
     python benchmarks/detector.py --skip annotation oracle speed full --perception --shapes 30 \
         --seed 17 23                           # single views at the perception image's density
+    python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
+        --shapes 10 --cgn                      # beside cgn-pytorch's Contact-GraspNet (optional)
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
         --seed 17 23 31 37 41 43       # 180 shapes per family, pooled, with intervals
@@ -72,6 +74,21 @@ def perception_width() -> int:
     target = point_spacing(0.45, PickConfig().perception_size[1], 60.0)
     height = 0.45 * 2 * np.tan(np.radians(VIEW_FOVY_DEG) / 2) / target
     return round(float(height) * 4 / 3)
+
+
+class FullOpening:
+    """A detector's grasps checked at the gripper's full opening: Contact-GraspNet's widths
+    are predicted contact distances (half of them 0), not openings, so a real execution opens
+    fully and closes."""
+
+    def __init__(self, detector):
+        self.detector = detector
+
+    def detect(self, points, camera_pose, *, scene_points=None):
+        from gamma.grasps import GraspSet
+
+        g = self.detector.detect(points, camera_pose, scene_points=scene_points)
+        return GraspSet(g.quaternions, g.positions, g.scores, depths=g.depths)
 
 
 def scene(mesh, rng):
@@ -357,6 +374,9 @@ def main() -> int:
     parser.add_argument("--perception", action="store_true",
                         help="single views at the density of the simulator's perception image "
                              "(PickSim.perception_image) at the views' 0.45 m; overrides --width")
+    parser.add_argument("--cgn", action="store_true",
+                        help="also the learned Contact-GraspNet of cgn-pytorch on the single "
+                             "views (optional, gamma.perception.cgn; 3-4 s per view on one core)")
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
@@ -396,9 +416,14 @@ def main() -> int:
         if "baseline" in args.skip:
             for kind in detectors.values():
                 kind.pop("baseline", None)
+        if args.cgn:
+            from gamma.perception.cgn import ContactGraspNetDetector
+
+            detectors["single"]["cgn"] = FullOpening(ContactGraspNetDetector())
         t = time.perf_counter()
         q = quality(cases, detectors)
-        print_quality(q, [n for n in ("built-in", "baseline") if n in detectors["single"]])
+        print_quality(q, [n for n in ("built-in", "baseline", "cgn")
+                          if n in detectors["single"]])
         what = "baseline: no occlusion check, friction up to 1.0; " \
             if "baseline" in detectors["single"] else ""
         print(f"({what}{time.perf_counter() - t:.0f} s)")

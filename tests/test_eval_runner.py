@@ -132,6 +132,7 @@ def test_detector_image_resolves_by_detector_and_names_the_digest():
 
     auto = {d: EvalConfig(detector=d) for d in ("oracle", "antipodal")}
     assert not auto["oracle"].perception_image and auto["antipodal"].perception_image
+    assert EvalConfig(detector="cgn").perception_image
     assert EvalConfig(detector="oracle", detector_image="perception").perception_image
     assert not EvalConfig(detector="antipodal", detector_image="policy").perception_image
     # the digest follows the image the detector reads, not how it was asked for

@@ -40,8 +40,10 @@ ORACLE_VISIBILITY_RADIUS = 0.015
 class EvalSettings:
     """What every episode of an evaluation run shares, whichever method, robot and set."""
 
-    detector: Literal["oracle", "antipodal"] = "oracle"
-    """Grasp detector of the pipeline: the noisy oracle (fast) or the built-in detector."""
+    detector: Literal["oracle", "antipodal", "cgn"] = "oracle"
+    """Grasp detector of the pipeline: the noisy oracle (fast), the built-in detector, or the
+    learned Contact-GraspNet of cgn-pytorch (optional, gamma.perception.cgn; 3-4 s a call on
+    one core)."""
     mode: Literal["kinematic", "physics"] = "kinematic"
     """Simulator mode; "physics" also measures LiftSR."""
     workers: int = 0
@@ -58,14 +60,14 @@ class EvalSettings:
     """The gripper image the detector runs on: "perception", the gripper camera at a real
     wrist camera's density (PickSim.perception_image at PickConfig.perception_size,
     rendered on detection steps only); "policy", the policy's own image (``depth_size``);
-    "auto": "perception" for the built-in detector, "policy" for the oracle (its visibility
-    radius is set for that image)."""
+    "auto": "perception" for the built-in and learned detectors, "policy" for the oracle
+    (its visibility radius is set for that image)."""
 
     @property
     def perception_image(self) -> bool:
         """The detector runs on the perception image (``detector_image`` resolved)."""
         if self.detector_image == "auto":
-            return self.detector == "antipodal"
+            return self.detector != "oracle"
         return self.detector_image == "perception"
 
     def __post_init__(self):
@@ -117,12 +119,22 @@ def _make_detector(config: EvalConfig, sim, seed: int):
         return OracleDetector(GraspSet.empty() if grasps is None else grasps, seed=seed,
                               dropout=ORACLE_DROPOUT,
                               visibility_radius=ORACLE_VISIBILITY_RADIUS)
+    if config.detector == "cgn":
+        # one network per process (loading its weights takes seconds); seeded per episode
+        if "cgn" not in _DETECTORS:
+            from gamma.perception.cgn import ContactGraspNetDetector
+
+            _DETECTORS["cgn"] = ContactGraspNetDetector()
+        detector = _DETECTORS["cgn"]
+        detector.seed = seed
+        return detector
     from gamma.perception.detector import AntipodalDetector
 
     return AntipodalDetector()
 
 
 _SIMS: dict = {}
+_DETECTORS: dict = {}
 
 
 def _sim(robot: str, mode: str, depth_size: tuple[int, int] = (64, 64)):
