@@ -124,6 +124,13 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
     cfg = EvalConfig(method="servo", robot="b1z1", kind="noncluttered", start=6,
                      n_episodes=1, workers=1)
     assert _episode(evaluate(cfg, progress=False)[0]) == _episode(recs[1])
+    # run.json names the block it ran, not EvalConfig's defaults
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["blocks"] == [{"method": "servo", "robot": "b1z1", "kind": "noncluttered",
+                               "start": 5, "n_episodes": 2, "checkpoint": None,
+                               "config_digest": recs[0]["config_digest"]}]
+    assert not {"method", "robot", "kind", "start", "n_episodes"} & set(meta["config"])
+    assert meta["config"]["detector"] == "oracle" and meta["config"]["workers"] == 1
     assert main(["eval", "--robots", "b1z1", "-n", "7:5", "--out", str(out / "bad")]) == 2
 
 

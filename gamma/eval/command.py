@@ -196,6 +196,10 @@ def _resumable(path: Path, digests: set[str]) -> tuple[list[dict], str | None]:
     return kept, None
 
 
+#: EvalConfig fields that differ between the blocks (method x robot x set) of one run.
+BLOCK_FIELDS = ("method", "robot", "kind", "start", "n_episodes", "checkpoint")
+
+
 def _write_atomic(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
@@ -316,7 +320,11 @@ def run_request(args: EvalRequest) -> int:
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: (v if isinstance(v, dict) else str(v))
                                    for k, v in asdict(args).items()},
-            "config": config_dict(shared), "config_digests": dict(zip(
+            # what the blocks share; each block's own fields are in "blocks"
+            "config": {k: v for k, v in config_dict(shared).items() if k not in BLOCK_FIELDS},
+            "blocks": [{**{k: getattr(c, k) for k in BLOCK_FIELDS}, "config_digest": d}
+                       for c, d in zip(blocks, digests)],
+            "config_digests": dict(zip(
                 (f"{c.method} {c.robot} {c.kind}" for c in blocks), digests)),
             "minutes": elapsed / 60}
     _write_atomic(args.out / "run.json", json.dumps(meta, indent=2))
