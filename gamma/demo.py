@@ -2,10 +2,10 @@
 
 1. The fusion demo on the embedded synthetic multi-view stream (``gamma fusion-demo``).
 2. The shipped learned policies on Fetch (trained with ``gamma train``, gamma.rl): GAMMA, its
-   ablation without fusion and the reachability-only baseline, each a DAgger warm start and
-   PPO with the same budget; their warm starts' rounds and training curves, drawn from the
-   shipped logs.
-3. A small end-to-end evaluation in the simulator (``gamma eval``): the three policies
+   ablation without fusion, the reachability-only baseline and the Habitat-style depth-only
+   baseline, each a DAgger warm start and PPO with the same budget; their warm starts' rounds
+   and training curves, drawn from the shipped logs.
+3. A small end-to-end evaluation in the simulator (``gamma eval``): the four policies
    (deterministic: the Gaussian's mean) beside the servo teacher GAMMA was warm-started from,
    on the first episodes of Fetch's v1 non-cluttered and cluttered sets, with the oracle
    detector; it prints the table with paired comparisons and writes the figures. The
@@ -22,7 +22,7 @@ from gamma.eval.runner import EvalSettings
 from gamma.fusion import demo as fusion_demo
 
 #: The learned rows of the demo, each with a checkpoint shipped for Fetch.
-DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm"]
+DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm", "hb"]
 DEMO_METHODS = [*DEMO_LEARNED, "servo"]
 
 
@@ -71,7 +71,7 @@ def run(args: DemoArgs) -> int:
     png = plot_runs(logs, args.out / "training_methods.png",
                     title="the shipped Fetch policies after their warm starts (PPO updates; "
                           "each return is of its method's own reward)")
-    print(f"the three runs side by side: {png}")
+    print(f"the {len(logs)} runs side by side: {png}")
     if args.skip_eval:
         return 0
     print("\n== 3. end-to-end evaluation in the simulator ==")

@@ -53,7 +53,7 @@ def test_eval_writes_table_records_and_figures(tmp_path, capsys):
 def test_demo_reports_the_shipped_policies_training(tmp_path, capsys):
     assert cli.main(["demo", "--skip-eval", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for method in ("gamma", "gamma-nofusion", "reachmm"):
+    for method in ("gamma", "gamma-nofusion", "reachmm", "hb"):
         assert f"{method}: 600,064 env steps" in out  # the shipped runs, read from their logs
     for name in ("fusion_demo.png", "training_curves.png", "training_methods.png"):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"

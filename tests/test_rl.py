@@ -175,23 +175,26 @@ class _NoGrasps:
         return GraspSet.empty()
 
 
-def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys):
+def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys, monkeypatch):
     from gamma import cli
+    from gamma.rl import agent
 
     out = tmp_path / "eval"
-    # every method with a shipped Fetch checkpoint, on an episode past the first 500
-    assert cli.main(["eval", "--methods", "gamma", "gamma-nofusion", "reachmm", "--robots",
+    # every learned method, each with its shipped Fetch checkpoint, on an episode past 500
+    learned = ("gamma", "gamma-nofusion", "reachmm", "hb")
+    assert cli.main(["eval", "--methods", *learned, "--robots",
                      "fetch", "--sets", "noncluttered", "--episodes", "519:520", "--workers",
                      "1", "--no-progress", "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
     assert "fetch/noncluttered@v1[519:520]@" in text
-    assert all(f"| {m} |" in text for m in ("gamma", "gamma-nofusion", "reachmm"))
-    # a checkpoint that does not exist, or one for a method not in the run: one-line error
+    assert all(f"| {m} |" in text for m in learned)
+    # a checkpoint that does not exist, or none shipped for the pair: one-line error
     assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "-n", "1",
                      "--checkpoint", str(tmp_path / "none.pt"), "--out", str(out)]) == 2
+    monkeypatch.setattr(agent, "CHECKPOINT_DIR", tmp_path / "no-checkpoints")
     assert cli.main(["eval", "--methods", "hb", "--robots", "fetch", "-n", "1",
-                     "--out", str(out)]) == 2  # no hb checkpoint ships
-    assert "no shipped checkpoint" in capsys.readouterr().out
+                     "--out", str(out)]) == 2
+    assert "no shipped checkpoint for hb on fetch" in capsys.readouterr().out
 
 
 def test_nearest_grasp_takes_the_closer_twin_and_the_goal_without_grasps():
