@@ -52,15 +52,28 @@ def rasterize(world, faces, group_start, group_radius, group_center, group_mask,
     return zbuf, idbuf
 
 
-@numba.njit(cache=True)
-def _raster_tri(p, fx, fy, cx, cy, W, H, zbuf, idbuf, tri_id):
-    """Rasterise one camera-frame triangle p (3, 3) with all z >= NEAR."""
-    u0 = fx * p[0, 0] / p[0, 2] + cx
-    v0 = fy * p[0, 1] / p[0, 2] + cy
-    u1 = fx * p[1, 0] / p[1, 2] + cx
-    v1 = fy * p[1, 1] / p[1, 2] + cy
-    u2 = fx * p[2, 0] / p[2, 2] + cx
-    v2 = fy * p[2, 1] / p[2, 2] + cy
+#: Pixels a row's span is widened by on each side beyond its analytic ends (which already
+#: allow a bound on rounding): every pixel the per-pixel coverage test could accept lies
+#: inside the widened span.
+_SPAN_MARGIN = 1
+
+
+@numba.njit(cache=True, inline="always")
+def _raster_tri(x0, y0, z0, x1, y1, z1, x2, y2, z2, fx, fy, cx, cy, W, H, zbuf, idbuf,
+                tri_id):
+    """Rasterise one camera-frame triangle with all z >= NEAR.
+
+    Each row visits only the columns between the analytic ends of the triangle's span in
+    that row, widened by ``_SPAN_MARGIN`` pixels and a bound on rounding; every pixel in it
+    still passes the exact per-pixel coverage test, so the image is that of testing every
+    pixel of the bounding box.
+    """
+    u0 = fx * x0 / z0 + cx
+    v0 = fy * y0 / z0 + cy
+    u1 = fx * x1 / z1 + cx
+    v1 = fy * y1 / z1 + cy
+    u2 = fx * x2 / z2 + cx
+    v2 = fy * y2 / z2 + cy
     area = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0)
     if abs(area) < 1e-12:
         return
@@ -70,11 +83,41 @@ def _raster_tri(p, fx, fy, cx, cy, W, H, zbuf, idbuf, tri_id):
     imax = min(math.floor(max(v0, v1, v2) - 0.5), H - 1)
     if jmin > jmax or imin > imax:
         return
-    iz0, iz1, iz2 = 1.0 / p[0, 2], 1.0 / p[1, 2], 1.0 / p[2, 2]
+    iz0, iz1, iz2 = 1.0 / z0, 1.0 / z1, 1.0 / z2
     inv = 1.0 / area
+    # d w_k / d px along a row, and a bound on the rounding of w_k (generous: the products in
+    # w_k are at most (|u| + W) * (|v| + H), rounded a few times)
+    s0 = (v1 - v2) * inv
+    s1 = (v2 - v0) * inv
+    s2 = -(s0 + s1)
+    mag = ((max(abs(u0), abs(u1), abs(u2)) + W) * (max(abs(v0), abs(v1), abs(v2)) + H)
+           * abs(inv))
+    slack = 1e-9 + 1e-9 * mag
+    # 1 / slope of each w_k along a row; 0 where w_k is flat across the image (no narrowing)
+    r0 = 1.0 / s0 if abs(s0) * W > slack else 0.0
+    r1 = 1.0 / s1 if abs(s1) * W > slack else 0.0
+    r2 = 1.0 / s2 if abs(s2) * W > slack else 0.0
+    px0 = jmin + 0.5
     for i in range(imin, imax + 1):
         py = i + 0.5
-        for j in range(jmin, jmax + 1):
+        lo = float(jmin)
+        hi = float(jmax)
+        a0 = ((u1 - px0) * (v2 - py) - (u2 - px0) * (v1 - py)) * inv
+        a1 = ((u2 - px0) * (v0 - py) - (u0 - px0) * (v2 - py)) * inv
+        a2 = 1.0 - a0 - a1
+        for k in range(3):
+            a = a0 if k == 0 else (a1 if k == 1 else a2)
+            r = r0 if k == 0 else (r1 if k == 1 else r2)
+            if r == 0.0:
+                continue
+            edge = jmin + (-slack - a) * r  # column where w_k crosses -slack
+            if r > 0:
+                lo = max(lo, edge - _SPAN_MARGIN)
+            else:
+                hi = min(hi, edge + _SPAN_MARGIN)
+        if lo > hi:
+            continue
+        for j in range(max(math.floor(lo), jmin), min(math.ceil(hi), jmax) + 1):
             px = j + 0.5
             w0 = ((u1 - px) * (v2 - py) - (u2 - px) * (v1 - py)) * inv
             w1 = ((u2 - px) * (v0 - py) - (u0 - px) * (v2 - py)) * inv
@@ -105,7 +148,6 @@ def _render(world, faces, gstart, gradius, gxpos, gmask, R, t, fx, fy, cx, cy, W
             planes[k, c] /= nrm
     pc = np.empty((3, 3))
     poly = np.empty((4, 3))
-    tri = np.empty((3, 3))
     ng = gstart.shape[0] - 1
     for g in range(ng):
         if not gmask[g] or gstart[g] == gstart[g + 1]:
@@ -142,7 +184,8 @@ def _render(world, faces, gstart, gradius, gxpos, gmask, R, t, fx, fy, cx, cy, W
             if nbehind == 3:
                 continue
             if nbehind == 0:
-                _raster_tri(pc, fx, fy, cx, cy, W, H, zbuf, idbuf, f)
+                _raster_tri(pc[0, 0], pc[0, 1], pc[0, 2], pc[1, 0], pc[1, 1], pc[1, 2],
+                            pc[2, 0], pc[2, 1], pc[2, 2], fx, fy, cx, cy, W, H, zbuf, idbuf, f)
                 continue
             # clip the triangle at z = NEAR (Sutherland-Hodgman, one plane): 3 or 4 vertices
             n = 0
@@ -159,10 +202,9 @@ def _render(world, faces, gstart, gradius, gxpos, gmask, R, t, fx, fy, cx, cy, W
                     poly[n, 2] = NEAR
                     n += 1
             for k in range(1, n - 1):
-                tri[0, :] = poly[0, :]
-                tri[1, :] = poly[k, :]
-                tri[2, :] = poly[k + 1, :]
-                _raster_tri(tri, fx, fy, cx, cy, W, H, zbuf, idbuf, f)
+                _raster_tri(poly[0, 0], poly[0, 1], poly[0, 2], poly[k, 0], poly[k, 1],
+                            poly[k, 2], poly[k + 1, 0], poly[k + 1, 1], poly[k + 1, 2], fx, fy,
+                            cx, cy, W, H, zbuf, idbuf, f)
     for i in range(H):
         for j in range(W):
             if zbuf[i, j] > far:
