@@ -54,7 +54,7 @@ def test_sets_verify_checks_v0_against_its_pinned_digests(capsys, monkeypatch):
 def test_v1_episodes_regenerate_to_their_pinned_digests(robot, kind):
     entry = set_entry(robot, kind)
     n = len(entry["draws"])
-    assert n == len(entry["digests"]) >= (520 if robot == "fetch" else 200)
+    assert n == len(entry["digests"]) >= (EVAL_SET_SIZE if robot == "fetch" else 200)
     for i in (0, 1, 2, n - 1):  # the last pinned episode too
         ep = eval_episode(robot, kind, i)  # raises EpisodeDigestError on a mismatch
         assert ep.seed == EVAL_SEED_BASE[kind] + i and ep.cluttered == (kind == "cluttered")
