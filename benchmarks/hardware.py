@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import os
 import platform
+import subprocess
 
 
 def describe(*packages: str) -> str:
@@ -18,3 +19,11 @@ def describe(*packages: str) -> str:
     versions = ", ".join(f"{p} {importlib.import_module(p).__version__}" for p in packages)
     return (f"{cpu}; {os.cpu_count()} logical cores; Python {platform.python_version()}"
             + (f", {versions}" if versions else ""))
+
+
+def uptime() -> str:
+    """The ``uptime`` line (load averages), or the load averages alone without the command."""
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "load average: " + ", ".join(f"{x:.2f}" for x in os.getloadavg())

@@ -21,7 +21,7 @@ import tempfile
 import time
 
 import numpy as np
-from hardware import describe
+from hardware import describe, uptime
 
 CASES = [("fetch", "noncluttered", 3), ("fetch", "cluttered", 3), ("fetch", "noncluttered", 10),
          ("b1z1", "noncluttered", 5), ("b1z1", "cluttered", 5)]
@@ -70,7 +70,7 @@ def main() -> None:
     import gamma.geometry.raster as current
 
     print(describe("numpy", "numba", "mujoco"))
-    print(f"before: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    print(f"before: {uptime()}")
     calls = _calls()
     with tempfile.TemporaryDirectory() as tmp:
         mods = {"this tree": current}
@@ -90,7 +90,7 @@ def main() -> None:
                     for _ in range(reps):
                         m.rasterize(*a)
                     times.setdefault((tag, name), []).append((time.perf_counter() - t0) / reps)
-    print(f"after: {subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}")
+    print(f"after: {uptime()}")
     print(f"{len(calls)} images ({len(CASES)} episodes x {len(CAMERAS)} cameras), median of "
           f"{args.rounds} rounds, ms per image (mean over the episodes):")
     for name in CAMERAS:

@@ -25,21 +25,12 @@ import argparse
 import inspect
 import json
 import os
-import subprocess
 import sys
 import time
 from collections import Counter
 
 import numpy as np
-from hardware import describe
-
-
-def uptime() -> str:
-    """The ``uptime`` line (load averages), or the load averages alone without the command."""
-    try:
-        return subprocess.run(["uptime"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "load average: " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+from hardware import describe, uptime
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -16,16 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import tempfile
 import time
 from dataclasses import replace
 
+from hardware import uptime
+
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-
-
-def _uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
 def main() -> None:
@@ -51,7 +48,7 @@ def main() -> None:
     env_cfg = cfg.env_config()
     E, W = env_cfg.num_envs, env_cfg.num_workers
     steps = cfg.train_preset.ppo.rollouts
-    print(f"before: {_uptime()}")
+    print(f"before: {uptime()}")
     print(f"E = {E}, {W} workers, {steps}-step rollouts, preset {args.preset}")
     rng = np.random.default_rng(0)
 
@@ -93,7 +90,7 @@ def main() -> None:
     upd_share = sum(r["update_seconds"] for r in rows) / wall
     print(f"3. PPO training loop:             {sps:7.0f} env steps/s "
           f"(env stepping {100 * env_share:.0f}%, updates {100 * upd_share:.0f}% of its time)")
-    print(f"after: {_uptime()}")
+    print(f"after: {uptime()}")
 
 
 if __name__ == "__main__":
