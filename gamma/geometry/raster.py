@@ -59,6 +59,15 @@ _SPAN_MARGIN = 1
 
 
 @numba.njit(cache=True, inline="always")
+def _weights(u0, v0, u1, v1, u2, v2, inv, px, py):
+    """Barycentric weights (w0, w1, w2) of pixel centre (px, py) in a triangle of pixel
+    vertices (u_k, v_k), ``inv`` = 1 / its signed doubled area."""
+    w0 = ((u1 - px) * (v2 - py) - (u2 - px) * (v1 - py)) * inv
+    w1 = ((u2 - px) * (v0 - py) - (u0 - px) * (v2 - py)) * inv
+    return w0, w1, 1.0 - w0 - w1
+
+
+@numba.njit(cache=True, inline="always")
 def _raster_tri(x0, y0, z0, x1, y1, z1, x2, y2, z2, fx, fy, cx, cy, W, H, zbuf, idbuf,
                 tri_id):
     """Rasterise one camera-frame triangle with all z >= NEAR.
@@ -102,9 +111,7 @@ def _raster_tri(x0, y0, z0, x1, y1, z1, x2, y2, z2, fx, fy, cx, cy, W, H, zbuf, 
         py = i + 0.5
         lo = float(jmin)
         hi = float(jmax)
-        a0 = ((u1 - px0) * (v2 - py) - (u2 - px0) * (v1 - py)) * inv
-        a1 = ((u2 - px0) * (v0 - py) - (u0 - px0) * (v2 - py)) * inv
-        a2 = 1.0 - a0 - a1
+        a0, a1, a2 = _weights(u0, v0, u1, v1, u2, v2, inv, px0, py)  # at the box's first column
         for k in range(3):
             a = a0 if k == 0 else (a1 if k == 1 else a2)
             r = r0 if k == 0 else (r1 if k == 1 else r2)
@@ -118,10 +125,7 @@ def _raster_tri(x0, y0, z0, x1, y1, z1, x2, y2, z2, fx, fy, cx, cy, W, H, zbuf, 
         if lo > hi:
             continue
         for j in range(max(math.floor(lo), jmin), min(math.ceil(hi), jmax) + 1):
-            px = j + 0.5
-            w0 = ((u1 - px) * (v2 - py) - (u2 - px) * (v1 - py)) * inv
-            w1 = ((u2 - px) * (v0 - py) - (u0 - px) * (v2 - py)) * inv
-            w2 = 1.0 - w0 - w1
+            w0, w1, w2 = _weights(u0, v0, u1, v1, u2, v2, inv, j + 0.5, py)
             if w0 < -1e-9 or w1 < -1e-9 or w2 < -1e-9:
                 continue
             z = 1.0 / (w0 * iz0 + w1 * iz1 + w2 * iz2)
