@@ -230,3 +230,39 @@ def test_detects_next_names_the_detection_steps():
         if t == 1:
             pipe.reset([1], [GOAL])  # a new episode detects at its first step
     assert due == [[True, True], [False, False], [False, True], [True, False], [False, False]]
+
+
+def test_stepping_a_subset_equals_stepping_those_environments_alone():
+    """env_ids steps only the named environments, in their order, as separate pipelines
+    would; the others keep their maps and step counters."""
+    cams = [look_at(GOAL + off, GOAL) for off in ([0.0, -0.3, 0.2], [0.3, 0.0, 0.2],
+                                                   [-0.2, 0.2, 0.25])]
+    cfg = PipelineConfig(detect_every=2)
+    batched = GraspabilityPipeline(LineDetector(), n_envs=3, config=cfg, seed=5)
+    batched.reset([0, 1, 2], [GOAL] * 3, seeds=[11, 12, 13])
+    alone = [GraspabilityPipeline(LineDetector(), n_envs=1, config=cfg, seed=5 + e)
+             for e in range(3)]
+    for e, p in enumerate(alone):
+        p.reset([0], [GOAL], seeds=[11 + e])
+    schedule = [[0, 1, 2], [2, 0], [1], [0, 1, 2], [2, 1]]
+    for ids in schedule:
+        out = batched.step(np.stack([sphere_depth(cams[e]) for e in ids]), K,
+                           np.stack([cams[e] for e in ids]), np.eye(4)[None].repeat(len(ids), 0),
+                           env_ids=ids)
+        for k, e in enumerate(ids):
+            ref = alone[e].step(sphere_depth(cams[e])[None], K, cams[e][None], np.eye(4)[None])
+            np.testing.assert_array_equal(out.state[k], ref.state[0])
+            for name in ("reachability", "n_valid", "score_sum", "dgg", "detected",
+                         "n_roi_points", "n_predictions"):
+                np.testing.assert_array_equal(getattr(out, name)[k], getattr(ref, name)[0])
+    # steps per environment: 0 -> 3, 1 -> 4, 2 -> 4; the next detection follows each one's own
+    np.testing.assert_array_equal(batched.detects_next(), [False, True, True])
+    assert batched.maps.summary().n_valid.tolist() == [
+        int(p.maps.summary().n_valid[0]) for p in alone]
+    assert batched.maps.summary().n_valid.max() == 3  # something was fused
+    with pytest.raises(ValueError, match="env_ids"):
+        batched.step(np.zeros((2, 64, 64)), K, np.eye(4)[None].repeat(2, 0),
+                     np.eye(4)[None].repeat(2, 0), env_ids=[1, 1])
+    with pytest.raises(ValueError, match="depth"):
+        batched.step(np.zeros((3, 64, 64)), K, np.eye(4)[None].repeat(2, 0),
+                     np.eye(4)[None].repeat(2, 0), env_ids=[0, 2])

@@ -12,6 +12,7 @@ GraspNet ``GraspGroup`` arrays are (N, 17) float arrays
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -272,10 +273,11 @@ class GraspSet:
         kwargs = {f.name: getattr(self, f.name) for f in fields(self)}
         return GraspSet(**{k: (None if v is None else fn(v)) for k, v in kwargs.items()})
 
-    @property
+    @cached_property
     def rotations(self) -> np.ndarray:
-        """(N, 3, 3) rotation matrices; columns approach, closing, height."""
-        return quat_to_matrix(self.quaternions) if len(self) else np.zeros((0, 3, 3))
+        """(N, 3, 3) read-only rotation matrices; columns approach, closing, height (computed
+        once per set: the set cannot change)."""
+        return _frozen(quat_to_matrix(self.quaternions) if len(self) else np.zeros((0, 3, 3)))
 
     @property
     def approach(self) -> np.ndarray:

@@ -195,35 +195,36 @@ class GraspabilityPipeline:
         for those steps: ``step`` reads ``depth`` of no other environment."""
         return self._steps % self.config.detect_every == 0
 
-    def _check_step_inputs(self, depth, intrinsics, camera_poses, gripper_poses, base_poses):
-        """Every input of ``step``, validated before anything changes: (depth, K, cams, grips,
-        bases)."""
-        E = self.n_envs
-        if np.isnan(self._goals).any():
+    def _check_step_inputs(self, ids, depth, intrinsics, camera_poses, gripper_poses,
+                           base_poses):
+        """Every input of ``step`` for the environments ``ids``, validated before anything
+        changes: (depth, K, cams, grips, bases)."""
+        n = len(ids)
+        if np.isnan(self._goals[ids]).any():
             raise ValueError("reset: every environment needs a goal before step()")
         try:
             depth = np.asarray(depth)
         except ValueError:
-            raise ValueError(f"depth: expected shape ({E}, H, W), got a ragged sequence"
+            raise ValueError(f"depth: expected shape ({n}, H, W), got a ragged sequence"
                              ) from None
-        if depth.ndim != 3 or depth.shape[0] != E:
-            raise ValueError(f"depth: expected shape ({E}, H, W), got {depth.shape}")
+        if depth.ndim != 3 or depth.shape[0] != n:
+            raise ValueError(f"depth: expected shape ({n}, H, W), got {depth.shape}")
         if depth.dtype.kind not in "fiu":
             raise TypeError(f"depth: expected real numbers, got dtype {depth.dtype}")
-        K = _stack(intrinsics, E, (3, 3), "intrinsics")
+        K = _stack(intrinsics, n, (3, 3), "intrinsics")
         _check_intrinsics(K)
-        cams = check_pose(_stack(camera_poses, E, (4, 4), "camera_poses"), "camera_poses")
-        grips = check_pose(_stack(gripper_poses, E, (4, 4), "gripper_poses"), "gripper_poses")
+        cams = check_pose(_stack(camera_poses, n, (4, 4), "camera_poses"), "camera_poses")
+        grips = check_pose(_stack(gripper_poses, n, (4, 4), "gripper_poses"), "gripper_poses")
         bases = None
         if base_poses is not None:
-            bases = check_pose(_stack(base_poses, E, (4, 4), "base_poses"), "base_poses")
+            bases = check_pose(_stack(base_poses, n, (4, 4), "base_poses"), "base_poses")
         elif self.config.state.frame == "base":
             raise ValueError('base_poses: required for PipelineConfig.state.frame == "base"')
         return depth, K, cams, grips, bases
 
-    def step(self, depth, intrinsics, camera_poses, gripper_poses, base_poses=None
-             ) -> PipelineOutput:
-        """Process one step of every environment.
+    def step(self, depth, intrinsics, camera_poses, gripper_poses, base_poses=None, *,
+             env_ids=None) -> PipelineOutput:
+        """Process one step of every environment, or of the environments ``env_ids``.
 
         Every input is validated, and every detector's output checked, before the maps, the
         state sampler or the step counters change: a rejected call leaves the pipeline as it
@@ -238,6 +239,9 @@ class GraspabilityPipeline:
                 grasp point, metres), for D_gg and the gripper-frame state.
             base_poses: (E, 4, 4) rigid ``T_world_base``, needed only for
                 ``state.frame == "base"``.
+            env_ids: (K,) distinct environment indices in [0, E) to step, or None for all;
+                the other environments are left as they are (their steps are not counted).
+                The inputs and the output's arrays then have K rows, in this order.
 
         Returns:
             PipelineOutput.
@@ -248,34 +252,37 @@ class GraspabilityPipeline:
                 ``detect`` did not return a GraspSet.
         """
         E = self.n_envs
+        ids = np.arange(E) if env_ids is None else check_env_ids(env_ids, E)
         depth, K, cams, grips, bases = self._check_step_inputs(
-            depth, intrinsics, camera_poses, gripper_poses, base_poses)
+            ids, depth, intrinsics, camera_poses, gripper_poses, base_poses)
+        n = len(ids)
         cfg = self.config
         seconds = dict.fromkeys(STAGES, 0.0)
-        detect_now = self._steps % cfg.detect_every == 0
-        n_roi = np.zeros(E, dtype=np.int64)
-        n_pred = np.zeros(E, dtype=np.int64)
-        detected = np.zeros(E, dtype=bool)
+        detect_now = self._steps[ids] % cfg.detect_every == 0
+        n_roi = np.zeros(n, dtype=np.int64)
+        n_pred = np.zeros(n, dtype=np.int64)
+        detected = np.zeros(n, dtype=bool)
         predictions: list[GraspSet | None] = [None] * E
         r2 = cfg.roi_radius ** 2
-        for e in np.flatnonzero(detect_now):
+        for k in np.flatnonzero(detect_now):
+            e = int(ids[k])
             t0 = time.perf_counter()
-            points, _ = depth_to_world_points(depth[e], K[e], cams[e])
+            points, _ = depth_to_world_points(depth[k], K[k], cams[k])
             inside = np.sum((points - self._goals[e]) ** 2, axis=1) < r2  # Eq. (1)
             roi, scene = points[inside], points[~inside]
-            n_roi[e] = len(roi)
+            n_roi[k] = len(roi)
             t1 = time.perf_counter()
             seconds["backproject"] += t1 - t0
             if len(roi) >= cfg.min_roi_points:
-                g = self.detectors[e].detect(roi, cams[e], scene_points=scene)
+                g = self.detectors[e].detect(roi, cams[k], scene_points=scene)
                 if not isinstance(g, GraspSet):
                     raise TypeError(
                         f"detector: detectors[{e}] ({type(self.detectors[e]).__name__}).detect "
                         f"returned {type(g).__name__}, expected a GraspSet (world frame; "
                         "GraspSet.empty() for no grasps)")
                 predictions[e] = g
-                n_pred[e] = len(g)
-                detected[e] = True
+                n_pred[k] = len(g)
+                detected[k] = True
             seconds["detect"] += time.perf_counter() - t1
         t0 = time.perf_counter()
         if cfg.use_fusion:
@@ -284,27 +291,32 @@ class GraspabilityPipeline:
         else:
             self.maps.update(predictions)
         summary = self.maps.summary()
-        gq = matrix_to_quat(grips[:, :3, :3])
-        dgg = self.maps.distance_to_grasps(gq, grips[:, :3, 3])
+        # D_gg is computed for every map; the maps not stepped get the identity pose
+        gq = np.zeros((E, 4))
+        gq[:, 0] = 1.0
+        gp = np.zeros((E, 3))
+        gq[ids] = matrix_to_quat(grips[:, :3, :3])
+        gp[ids] = grips[:, :3, 3]
+        dgg = self.maps.distance_to_grasps(gq, gp)[ids]
         t1 = time.perf_counter()
         seconds["fuse"] += t1 - t0
-        state = np.empty((E, cfg.state.n_grasps, N_FEATURES), dtype=np.float32)
-        reach = np.zeros(E, dtype=bool)
+        state = np.empty((n, cfg.state.n_grasps, N_FEATURES), dtype=np.float32)
+        reach = np.zeros(n, dtype=bool)
         frames = self.maps.frames
-        for e in range(E):
+        for k, e in enumerate(ids.tolist()):
             current = self.encoder.is_current(e, int(frames[e]))
             valid = None if current else self.maps.grasps(e)
-            state[e], reach[e] = self.encoder.encode(
-                e, valid, int(frames[e]), gripper_pose=grips[e],
-                base_pose=None if bases is None else bases[e])
+            state[k], reach[k] = self.encoder.encode(
+                e, valid, int(frames[e]), gripper_pose=grips[k],
+                base_pose=None if bases is None else bases[k])
         seconds["encode"] += time.perf_counter() - t1
-        self._steps += 1
+        self._steps[ids] += 1
         self.total_steps += 1
         for k, v in seconds.items():
             self.total_seconds[k] += v
-        return PipelineOutput(state=state, reachability=reach, n_valid=summary.n_valid,
-                              score_sum=summary.score_sum,
-                              mean_score_sum=summary.mean_score_sum, dgg=dgg,
+        return PipelineOutput(state=state, reachability=reach, n_valid=summary.n_valid[ids],
+                              score_sum=summary.score_sum[ids],
+                              mean_score_sum=summary.mean_score_sum[ids], dgg=dgg,
                               detected=detected, n_roi_points=n_roi, n_predictions=n_pred,
                               seconds=seconds)
 

@@ -163,18 +163,20 @@ class GraspabilityExtension:
 
 
 class _ExtensionWorker:
+    """The graspability pipeline of a worker's environments, batched: one pipeline (or one
+    reachability encoder) for all of them, environment lo + j at index j."""
+
     def __init__(self, config: LearningEnvConfig, lo, hi, sims, views, seed):
         from gamma.encoding.graspability_state import GraspStateEncoder
 
         self.c, self.lo, self.sims, self.v, self.seed = config, lo, sims, views, seed
         self.max_steps = config.max_steps
         n = hi - lo
-        self.pipes = [None] * n
+        self.pipe = None
         if config.grasp_state in ("fused", "latest"):
-            self.pipes = [GraspabilityPipeline(_NoDetector(), 1, config.pipeline_config,
-                                               seed * 1_000_003 + lo + j) for j in range(n)]
-        self.reach = [GraspStateEncoder(config.pipeline.state, 1, seed * 1_000_003 + lo + j)
-                      for j in range(n)]
+            self.pipe = GraspabilityPipeline([_NoDetector()] * n, n, config.pipeline_config,
+                                             seed * 1_000_003 + lo)
+        self.reach = GraspStateEncoder(config.pipeline.state, n, seed * 1_000_003 + lo)
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
         self.controller = (EndEffectorController(sims[0].robot, config.end_effector)
                            if config.arm_control == "ee" else None)
@@ -189,54 +191,71 @@ class _ExtensionWorker:
             return action
         return self.controller.joint_action(action, self.sims[j].arm_joints())
 
-    def _process(self, j: int, obs: dict):
-        """Pipeline step on ``obs``: (rows (K, 10), reachability, G, D_gg, n_valid)."""
-        pipe = self.pipes[j]
-        if pipe is None:  # reachability rows only, or no grasp state at all
-            rows, reach = self.reach[j].encode(0, _EMPTY, 0, gripper_pose=obs["gripper_pose"])
-            return rows, bool(reach), 0.0, np.inf, 0
-        out = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
-                        obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+    def _process(self, js: list[int], obs: list[dict]):
+        """Pipeline step of the environments lo + js on their observations ``obs``: (rows
+        (n, K, 10), reachability (n,), G (n,), D_gg (n,), n_valid (n,))."""
+        n = len(js)
+        if self.pipe is None:  # reachability rows only, or no grasp state at all
+            rows = np.stack([self.reach.encode(j, _EMPTY, 0, gripper_pose=o["gripper_pose"])[0]
+                             for j, o in zip(js, obs)])
+            return rows, np.ones(n, bool), np.zeros(n), np.full(n, np.inf), np.zeros(n, int)
+        out = self.pipe.step(np.stack([o["gripper_depth"] for o in obs]),
+                             np.stack([o["gripper_intrinsics"] for o in obs]),
+                             np.stack([o["gripper_camera_pose"] for o in obs]),
+                             np.stack([o["gripper_pose"] for o in obs]), env_ids=js)
         g = (out.mean_score_sum if self.c.reward_config.graspability == "mean_score_sum"
-             else out.score_sum)[0]
-        return out.state[0], bool(out.reachability[0]), float(g), float(out.dgg[0]), \
-            int(out.n_valid[0])
+             else out.score_sum)
+        return out.state, out.reachability, g, out.dgg, out.n_valid
 
-    def after_reset(self, j: int, obs: dict) -> None:
+    def after_reset(self, js: list[int], obs: list[dict]) -> None:
         from gamma.perception.oracle import in_loop_oracle
 
-        e, sim = self.lo + j, self.sims[j]
-        goal = np.asarray(obs["goal_world"], dtype=np.float64)
-        # detector noise and row sampling seeded by the episode, not by what came before
-        seed = int(np.random.SeedSequence([self.seed, e, sim.episode.seed]).generate_state(1)[0])
-        if self.pipes[j] is not None:
-            feasible = sim.feasible_grasps()
-            self.pipes[j].detectors[0] = (in_loop_oracle(feasible, seed) if feasible is not None
-                                          else _NoDetector())
-            self.pipes[j].reset([0], [goal], [seed])
-        else:
-            self.reach[j].reset(0, goal, seed)
-        rows, reach, g, dgg, _ = self._process(j, obs)
-        self.v["x_grasps"][e] = rows
-        self.v["x_state"][e] = proprio_state(obs, 0, self.max_steps, reach, self._near(rows))
-        self.prev[j] = (g, dgg, _ee_to_goal(obs))
+        goals, seeds = [], []
+        for j, o in zip(js, obs):
+            e, sim = self.lo + j, self.sims[j]
+            goal = np.asarray(o["goal_world"], dtype=np.float64)
+            # detector noise and row sampling seeded by the episode, not by what came before
+            seed = int(np.random.SeedSequence([self.seed, e, sim.episode.seed])
+                       .generate_state(1)[0])
+            if self.pipe is not None:
+                feasible = sim.feasible_grasps()
+                self.pipe.detectors[j] = (in_loop_oracle(feasible, seed)
+                                          if feasible is not None else _NoDetector())
+            else:
+                self.reach.reset(j, goal, seed)
+            goals.append(goal)
+            seeds.append(seed)
+        if self.pipe is not None:
+            self.pipe.reset(js, np.stack(goals), seeds)
+        rows, reach, g, dgg, _ = self._process(js, obs)
+        for k, (j, o) in enumerate(zip(js, obs)):
+            e = self.lo + j
+            self.v["x_grasps"][e] = rows[k]
+            self.v["x_state"][e] = proprio_state(o, 0, self.max_steps, bool(reach[k]),
+                                                 self._near(rows[k]))
+            self.prev[j] = (float(g[k]), float(dgg[k]), _ee_to_goal(o))
 
-    def after_step(self, j: int, obs: dict, info: dict, done: bool) -> None:
-        e, v = self.lo + j, self.v
-        rows, reach, g, dgg, n_valid = self._process(j, obs)
-        state = proprio_state(obs, int(info["steps"]), self.max_steps, reach, self._near(rows))
-        ee = _ee_to_goal(obs)
-        v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = self.prev[j]
-        v["x_g"][e], v["x_dgg"][e], v["x_ee"][e], v["x_n_valid"][e] = g, dgg, ee, n_valid
-        self.prev[j] = (g, dgg, ee)
-        if done:
-            v["x_final_grasps"][e] = rows
-            v["x_final_state"][e] = state
-            v["x_final_depth"][e, 0] = obs["head_depth"]
-            v["x_final_depth"][e, 1] = obs["gripper_depth"]
-        else:
-            v["x_grasps"][e] = rows
-            v["x_state"][e] = state
+    def after_step(self, js: list[int], obs: list[dict], infos: list[dict],
+                   dones: list[bool]) -> None:
+        v = self.v
+        rows, reach, g, dgg, n_valid = self._process(js, obs)
+        for k, (j, o, info, done) in enumerate(zip(js, obs, infos, dones)):
+            e = self.lo + j
+            state = proprio_state(o, int(info["steps"]), self.max_steps, bool(reach[k]),
+                                  self._near(rows[k]))
+            ee = _ee_to_goal(o)
+            v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = self.prev[j]
+            v["x_g"][e], v["x_dgg"][e], v["x_ee"][e] = g[k], dgg[k], ee
+            v["x_n_valid"][e] = n_valid[k]
+            self.prev[j] = (float(g[k]), float(dgg[k]), ee)
+            if done:
+                v["x_final_grasps"][e] = rows[k]
+                v["x_final_state"][e] = state
+                v["x_final_depth"][e, 0] = o["head_depth"]
+                v["x_final_depth"][e, 1] = o["gripper_depth"]
+            else:
+                v["x_grasps"][e] = rows[k]
+                v["x_state"][e] = state
 
 
 class _NoDetector:

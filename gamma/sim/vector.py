@@ -44,12 +44,15 @@ class WorkerExtension:
     ``fields``: name -> (per-environment shape, dtype) of extra shared arrays. ``start(lo, hi,
     sims, views, seed)`` is called once in each worker with its environments [lo, hi), their
     PickSims and the shared arrays (all E rows), and returns an object with
-    ``after_reset(j, obs)`` (environment lo + j began an episode; ``obs`` its first
-    observation) and ``after_step(j, obs, info, done)`` (it stepped; ``obs`` is the step's
-    observation, the ended episode's last one when ``done``, before the automatic reset),
-    and optionally ``before_step(j, action) -> action`` (turns the batch's action of
-    environment lo + j, ``action_dim`` wide, into its PickSim's action, e.g. an arm
-    controller's). It must be picklable.
+    ``after_reset(js, obs)`` (the environments lo + js, a list of local indices, began
+    episodes; ``obs`` the list of their first observations) and ``after_step(js, obs, infos,
+    dones)`` (every environment of the worker stepped, js = 0 .. hi - lo - 1; ``obs`` are the
+    step's observations, an ended episode's last one where ``dones`` is True, before the
+    automatic reset, which follows as one ``after_reset`` of the ended environments), and
+    optionally ``before_step(j, action) -> action`` (turns the batch's action of environment
+    lo + j, ``action_dim`` wide, into its PickSim's action, e.g. an arm controller's). Both
+    hooks see all of the worker's environments at once, so that per-step work can be batched.
+    It must be picklable.
     """
 
     fields: dict = {}  # noqa: RUF012 (an interface's documented attribute)
@@ -119,24 +122,31 @@ class _Worker:
         for k, val in obs.items():
             self.v[k][i] = val
 
-    def _reset_one(self, j):
-        seed = int(self.rngs[j].integers(self.seed_limit))
-        obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
-        self._write_obs(self.lo + j, obs)
-        if self.ext is not None:
-            self.ext.after_reset(j, obs)
+    def _reset_many(self, js: list[int]) -> None:
+        """Start new episodes in the environments lo + js (each from its own seed stream)."""
+        first = []
+        for j in js:
+            seed = int(self.rngs[j].integers(self.seed_limit))
+            obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
+            self._write_obs(self.lo + j, obs)
+            first.append(obs)
+        if self.ext is not None and js:
+            self.ext.after_reset(js, first)
 
     def reset(self):
+        js = []
         for j in range(self.hi - self.lo):
             i = self.lo + j
             if self.v["_reset"][i]:
                 if self.v["_reseed"][i] >= 0:
                     seed = int(self.v["_reseed"][i])
                     self.rngs[j] = np.random.default_rng(np.random.SeedSequence([seed, i]))
-                self._reset_one(j)
+                js.append(j)
+        self._reset_many(js)
 
     def step(self):
         v = self.v
+        stepped, infos, dones = [], [], []
         for j, sim in enumerate(self.sims):
             i = self.lo + j
             a = v["_action"][i] if self._convert is None else self._convert(j, v["_action"][i])
@@ -145,12 +155,15 @@ class _Worker:
             for k in INFO_KEYS:
                 val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
                 v[f"_info_{k}"][i] = np.nan if val is None else float(val)
-            if self.ext is not None:  # sees the ended episode's last observation first
-                self.ext.after_step(j, obs, info, bool(term or trunc))
-            if term or trunc:
-                self._reset_one(j)
-            else:
-                self._write_obs(i, obs)
+            stepped.append(obs)
+            infos.append(info)
+            dones.append(bool(term or trunc))
+        if self.ext is not None:  # sees the ended episodes' last observations first
+            self.ext.after_step(list(range(len(self.sims))), stepped, infos, dones)
+        for j, (obs, done) in enumerate(zip(stepped, dones)):
+            if not done:
+                self._write_obs(self.lo + j, obs)
+        self._reset_many([j for j, done in enumerate(dones) if done])
 
 
 def _worker_main(conn, shm_name, layout, args, extension=None):
