@@ -271,4 +271,3 @@ def test_a_checkpoint_from_before_the_arm_and_state_options_resumes(tmp_path):
     # the same checkpoint does not resume a run with twist actions
     with pytest.raises(ValueError, match="another configuration"):
         train(_tiny(tmp_path, arm_control="ee"), resume=True, progress=False, max_updates=3)
-
