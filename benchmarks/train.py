@@ -3,9 +3,10 @@
     python benchmarks/train.py [--preset cpu] [--envs 16] [--workers 2] [--updates 6]
 
 prints, measured one after the other on the same machine (with ``uptime`` before and after):
-1. the raw BatchedPickEnv (random actions, no pipeline): env steps/s;
+1. the raw BatchedPickEnv (random actions, no pipeline): env steps/s over ``--env-rollouts``
+   rollouts (192 steps of E environments by default);
 2. the learning environment (simulator + graspability pipeline + oracle in the workers,
-   rewards, torch tensors; random actions): env steps/s;
+   rewards, torch tensors; random actions): env steps/s, the same way;
 3. the whole PPO training loop (2. + policy forward passes + skrl PPO updates): env steps/s
    over ``--updates`` updates after one warm-up update, and the share of env stepping and
    updates in its wall time.
@@ -33,6 +34,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=None)
     parser.add_argument("--updates", type=int, default=6)
     parser.add_argument("--robot", default="fetch")
+    parser.add_argument("--env-rollouts", type=int, default=3,
+                        help="rollouts of random steps timed for 1. and 2. (repeats of one "
+                             "rollout varied up to 2x on a 2-core VM)")
     args = parser.parse_args()
 
     import numpy as np
@@ -53,16 +57,18 @@ def main() -> None:
     rng = np.random.default_rng(0)
 
     def rate(env, n_actions: int, to_action) -> float:
-        """Env steps/s of ``steps`` random steps (grasp switch off) after 20 of warm-up."""
+        """Env steps/s of ``env_rollouts`` rollouts of random steps (grasp switch off) after
+        20 of warm-up."""
         a = rng.uniform(-1, 1, (E, n_actions))
         a[:, -1] = -1.0
         a = to_action(a)
         for _ in range(20):
             env.step(a)
+        n = args.env_rollouts * steps
         t0 = time.perf_counter()
-        for _ in range(steps):
+        for _ in range(n):
             env.step(a)
-        return steps * E / (time.perf_counter() - t0)
+        return n * E / (time.perf_counter() - t0)
 
     with BatchedPickEnv(E, args.robot, num_workers=W) as raw:
         raw.reset(seed=0)
