@@ -82,6 +82,10 @@ def test_paired_comparison_counts_discordant_episodes():
     lines = paired_comparison(records, "A", "B").splitlines()
     assert lines[2] == "| fetch cluttered | 5 | 2 | 1 | 1.000 |"
     assert len(lines) == 3
+    # a setting only one of them ran has no pairs and no p-value
+    records.append(rec("A", 0, True, robot="b1z1"))
+    lines = paired_comparison(records, "A", "B").splitlines()
+    assert lines[3] == "| b1z1 cluttered | 0 | 0 | 0 | - |"
 
 
 def test_p_values_keep_three_decimals():

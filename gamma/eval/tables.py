@@ -170,8 +170,8 @@ def paired_comparison(records: Iterable[dict], a: str, b: str,
         both = [e for e in eps.values() if a in e and b in e]
         only_a = sum(e[a] and not e[b] for e in both)
         only_b = sum(e[b] and not e[a] for e in both)
-        lines.append(f"| {robot} {clutter} | {len(both)} | {only_a} | {only_b} | "
-                     f"{format_p(mcnemar_exact(only_a, only_b))} |")
+        p = format_p(mcnemar_exact(only_a, only_b)) if both else "-"  # nothing to pair
+        lines.append(f"| {robot} {clutter} | {len(both)} | {only_a} | {only_b} | {p} |")
     return "\n".join(lines)
 
 
