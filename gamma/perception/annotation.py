@@ -247,7 +247,7 @@ def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> Gra
                                     depths=dep[idx].numpy())
     # Duplicates first: the ground-truth test below is a per-grasp loop.
     # torch.tensor copies: GraspSet arrays are read-only, which torch cannot share.
-    keep = nms(torch.tensor(grasps.positions), torch.as_tensor(grasps.rotations),
+    keep = nms(torch.tensor(grasps.positions), torch.tensor(grasps.rotations),
                torch.tensor(grasps.scores), cfg.nms_distance,
                math.radians(cfg.nms_angle_deg), cfg.max_grasps)
     grasps = grasps[keep.numpy()]
