@@ -341,7 +341,7 @@ def test_nms_matches_brute_force_greedy():
                grasp_rotation_angle(R[i], R[j]) >= np.radians(30) for j in kept):
             kept.append(i)
     for block in (4, 256):
-        got = nms(torch.tensor(p), torch.as_tensor(R), torch.tensor(g.scores), 0.01,
+        got = nms(torch.tensor(p), torch.tensor(R), torch.tensor(g.scores), 0.01,
                   np.radians(30), top_k=100, block=block).numpy()
         np.testing.assert_array_equal(got, kept)
     assert len(kept) < n   # something was suppressed
