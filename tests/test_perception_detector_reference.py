@@ -30,13 +30,14 @@ def _views():
     """(name, detector, points, camera pose, scene points, tolerance): a sphere seen once at
     the defaults (float32), a box seen once in float64 and a convex hull's full cloud."""
     roi, rest, pose = _single_view(shapes.random_shape("sphere", 14), 55, 300)
-    # float32 outputs to a few of their ulps: another CPU's kernels may round differently.
-    yield "sphere_single", AntipodalDetector(), roi, pose, rest, 1e-6
+    # float32 outputs: recorded on an AVX-512 CPU, they differ by up to 3.2e-6 (mu; scores
+    # 1.3e-6) on an AVX2 one, whose kernels round otherwise; 2e-5 is ~300 float32 ulps of 1.
+    yield "sphere_single", AntipodalDetector(), roi, pose, rest, 2e-5
     roi, rest, pose = _single_view(shapes.random_shape("box", 12), 60, 200)
     f64 = AntipodalConfig(compute=ComputeConfig(dtype="float64"))
     yield "box_single_float64", AntipodalDetector(f64), roi, pose, rest, 1e-9
     yield ("convex_full", AntipodalDetector(FULL_CLOUD), _full_cloud(shapes.random_shape(
-        "convex", 16)), render.look_at([0.3, 0.2, 0.35], [0, 0, 0.03]), None, 1e-6)
+        "convex", 16)), render.look_at([0.3, 0.2, 0.35], [0, 0, 0.03]), None, 2e-5)
 
 
 def test_grasps_match_the_recorded_reference():

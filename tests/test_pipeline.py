@@ -102,9 +102,27 @@ def test_no_detection_without_roi_points_and_bad_input():
         pipe.step(np.zeros((1, 64, 64)), K, np.eye(3)[None], np.eye(4)[None])
 
 
+BOX_HALF = np.array([0.025, 0.03, 0.04])
+
+
+def box_depth(cam_pose, size, center=GOAL, half=BOX_HALF):
+    """(z-depth image, intrinsics) of a world-axis-aligned box (no other surface) seen by an
+    OpenCV camera with a square ``size`` x ``size`` image over 60 degrees (slab test)."""
+    Ks = intrinsics_from_fov(size, size, fovy_deg=60.0)
+    rays = pixel_rays(size, size, Ks) @ cam_pose[:3, :3].T  # world directions, camera z = 1
+    origin = cam_pose[:3, 3] - center
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (-half - origin) / rays, (half - origin) / rays
+    near = np.nanmax(np.minimum(t1, t2), axis=-1)
+    far = np.nanmin(np.maximum(t1, t2), axis=-1)
+    return np.where((near <= far) & (near > 0), near, 0.0), Ks
+
+
 def test_pipeline_with_the_built_in_detector_and_an_adapter():
-    """The same pipeline drives the built-in detector and a learned-detector adapter: fused,
-    valid grasps end up on the sphere (independent truth: its analytic surface)."""
+    """The same pipeline drives the built-in detector and a learned-detector adapter: fused
+    grasps end up on a box (independent truth: its analytic surface). 128 x 128 images, 2.7 mm
+    between points at 0.3 m: at 64 x 64 (5.4 mm) the built-in detector finds grasps in only
+    some views of this box, and in none of a 4 cm sphere's on some CPUs."""
     from gamma.geometry.conventions import quat_to_graspnet_rotation
     from gamma.perception.adapters import GraspNetArrayDetector
     from gamma.perception.detector import AntipodalDetector
@@ -123,14 +141,16 @@ def test_pipeline_with_the_built_in_detector_and_an_adapter():
         pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(detect_every=1))
         pipe.reset([0], [GOAL])
         for cam in cams:
-            out = pipe.step(sphere_depth(cam)[None], K, cam[None], np.eye(4)[None])
+            depth, Ks = box_depth(cam, 128)
+            out = pipe.step(depth[None], Ks, cam[None], np.eye(4)[None])
+            assert out.n_roi_points[0] > 500 and out.n_predictions[0] > 0
         fused = pipe.maps.grasps(0, valid_only=False)
         assert len(fused) > 0 and out.detected[0]
-        # grasp points lie inside the sphere's neighbourhood (within the finger depth)
-        assert np.all(np.linalg.norm(fused.positions - GOAL, axis=1) < RADIUS + 0.03)
+        # grasp points lie on the box or within the finger depth of it
+        assert np.all(np.abs(fused.positions - GOAL) <= BOX_HALF + 0.03)
         if isinstance(det, GraspNetArrayDetector):
             # the adapter's camera-frame approach (+z of each camera) comes out in the world
-            # frame: it points from the cameras towards the sphere
+            # frame: it points from the cameras towards the box
             assert np.all(fused.approach @ (GOAL - cams[0][:3, 3]) > 0)
 
 

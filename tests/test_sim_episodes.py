@@ -1,7 +1,13 @@
 """Evaluation sets: reproducible bit for bit, pinned by digest, seeds disjoint from training."""
 
 import copy
+import json
+import os
+import platform
+import subprocess
+import sys
 
+import numpy as np
 import pytest
 
 from gamma.sim import episodes
@@ -112,3 +118,69 @@ def test_scene_config_keeps_receptacles_within_reach():
 
     with pytest.raises(ValueError, match="support_heights"):
         scene_config("b1z1", SceneConfig(receptacle_height=(0.9, 1.1)))
+
+
+def _shift_hull_vertices(ep, dx: float):
+    """The episode with every mesh part's vertices moved by ``dx`` along x, m."""
+    from dataclasses import replace
+
+    objects = tuple(
+        replace(o, parts=tuple(replace(p, vertices=p.vertices + [dx, 0.0, 0.0])
+                               if p.vertices is not None else p for p in o.parts))
+        for o in ep.objects)
+    assert any(p.vertices is not None for o in objects for p in o.parts)
+    return replace(ep, objects=objects)
+
+
+def test_the_digest_ignores_last_bit_noise_and_sees_a_micrometre():
+    """What BLAS kernels of other CPUs change (~1e-17 m) leaves the digest as it is; a
+    micrometre anywhere changes it."""
+    ep = eval_episode("fetch", "cluttered", 23)  # holds convex-hull objects
+    d = episode_digest(ep)
+    assert episode_digest(_shift_hull_vertices(ep, 3e-17)) == d
+    assert episode_digest(_shift_hull_vertices(ep, 1e-6)) != d
+    from dataclasses import replace
+
+    assert episode_digest(replace(ep, start=ep.start + [0.0, 1e-6, 0.0])) != d
+    with pytest.raises(ValueError, match="non-finite"):
+        episode_digest(replace(ep, start=ep.start + [np.nan, 0.0, 0.0]))
+
+
+_KERNEL_SCRIPT = """
+import hashlib, json, sys
+import numpy as np
+from gamma.sim.episodes import eval_episode
+from gamma.sim.scenes.types import episode_digest
+out = []
+for i in (23, 33, 82):
+    ep = eval_episode("fetch", "cluttered", i)  # raises EpisodeDigestError on a mismatch
+    raw = hashlib.sha256(b"".join(np.ascontiguousarray(p.vertices).tobytes()
+                                  for o in ep.objects for p in o.parts
+                                  if p.vertices is not None)).hexdigest()
+    out.append((episode_digest(ep), raw))
+print(json.dumps(out))
+"""
+
+
+def _runs_avx2() -> bool:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return platform.machine() == "x86_64" and " avx2" in f.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _runs_avx2(), reason="needs an x86-64 CPU with AVX2 (Linux) to run "
+                                              "OpenBLAS's Haswell kernels")
+def test_pinned_episodes_regenerate_under_other_blas_kernels():
+    """Two OpenBLAS kernels (Prescott's SSE3, Haswell's AVX2) give other bits in the hull
+    vertices of these episodes, and the same pinned digests."""
+    runs = []
+    for core in ("Prescott", "Haswell"):
+        env = dict(os.environ, OPENBLAS_CORETYPE=core)
+        out = subprocess.run([sys.executable, "-c", _KERNEL_SCRIPT], env=env, check=True,
+                             capture_output=True, text=True).stdout
+        runs.append(json.loads(out.strip().splitlines()[-1]))
+    (a, b) = runs
+    assert [d for d, _ in a] == [d for d, _ in b]
+    assert any(ra != rb for (_, ra), (_, rb) in zip(a, b))  # the kernels do differ

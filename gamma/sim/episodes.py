@@ -11,7 +11,9 @@ episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"nonclu
   (``RobotSpec.support_heights``). Episode i is the first solvable draw of seed
   ``EVAL_SEED_BASE[kind] + i``. Which draw that is, and each episode's digest, are package
   data (``sets/v1.json``, written by ``gamma sets build``): loading an episode regenerates
-  that draw without rerunning the test and checks its digest, so a numpy / scipy / trimesh
+  that draw without rerunning the test and checks its digest (gamma.sim.scenes.types:
+  every number rounded to 0.1 micrometre first, so that the last-bit differences of BLAS
+  kernels between CPUs do not count), so a numpy / scipy / trimesh
   version that draws other numbers fails loudly (EpisodeDigestError) instead of silently
   giving other episodes. Training episodes are drawn the same way (first solvable draw of
   the seed).
@@ -34,7 +36,7 @@ from pathlib import Path
 
 from gamma.sim.robots import get_robot
 from gamma.sim.scenes.generator import SceneConfig, episode_draws, generate_episode
-from gamma.sim.scenes.types import Episode, episode_digest
+from gamma.sim.scenes.types import DIGEST_QUANTUM, Episode, episode_digest
 
 #: Training seeds lie in [0, TRAIN_SEED_LIMIT).
 TRAIN_SEED_LIMIT = 1_000_000_000
@@ -52,19 +54,19 @@ DEFAULT_VERSION = "v1"
 DIGEST_CHARS = 16
 
 #: v0: (robot, kind) -> SHA-256 of the full set (see eval_set_digest), measured with numpy 2.4,
-#: scipy 1.17, trimesh 5.2.
+#: scipy 1.17, trimesh 5.2 (the same with four of OpenBLAS's CPU kernels).
 V0_SET_DIGESTS: dict[tuple[str, str], str] = {
-    ("fetch", "noncluttered"): "12be30cfcb6f1ea94a6abc8114217ff02857bae57b32c56ecba968d607b750b8",
-    ("fetch", "cluttered"): "29f878d4c83d80e12eb16bee04ce8e06022757d0e7f4d892ae2fdd703b2a270d",
-    ("b1z1", "noncluttered"): "256e1af5bc7ca0ad6ec7c98470a3875bf0d19840eb011c7bcf0cceb6836d2b98",
-    ("b1z1", "cluttered"): "a10f27af52b2c5bc89158904218b49736dead335033d1becaaf564946fe855a6",
+    ("fetch", "noncluttered"): "9cc313475051a31a1f3d0f64338b33e4eec4e5ec0c07c4fb0fdcd2b400802c5a",
+    ("fetch", "cluttered"): "5deb3f7141e5869df58d82e8edf94efc53587b0fce0a56f63a1c5e9daef26a15",
+    ("b1z1", "noncluttered"): "eb95e504bc90fef4cedccff0d726bd98a8f02dea4b843ff22ecebbe2c3097e3f",
+    ("b1z1", "cluttered"): "338e283838c0bd0b71cafc57b2d7b939fdb14d160637c5f4c0390ae3e9f514db",
 }
 #: v0: (robot, kind) -> SHA-256 of its first PREFIX_SIZE episodes.
 V0_PREFIX_DIGESTS: dict[tuple[str, str], str] = {
-    ("fetch", "noncluttered"): "c96ae82db498a4e78ebb9abf054b59b322e83b77cd56864135d58b81cc3daa76",
-    ("fetch", "cluttered"): "75493e27ef977b1de921c9cc9f6c93c4a62935d562256efbc920a77478737069",
-    ("b1z1", "noncluttered"): "c310e1805fa04f818d9b04f58f991d71c655c09a1b79f99f099819425cf19bd3",
-    ("b1z1", "cluttered"): "00636886c19ff8b552ea3a798b30eb541c9e0062a8db7d73cbd40e6cd39390a3",
+    ("fetch", "noncluttered"): "1dbf7e9f2f61afd51df033ae593a564651faa9a27fccb9652fb1a528173fc72e",
+    ("fetch", "cluttered"): "3d43331742e6f94c9994e44bf438fa21ae74a0df175b7b813c087391f4026253",
+    ("b1z1", "noncluttered"): "31f84baa9470f8af3f932ea5770a2b1e00055ac645cf948943a4e544d86264da",
+    ("b1z1", "cluttered"): "fa0250e38dc49fbcd5d7f742b71cd12674daecbcc6de144c87a0bd7ad69b53aa",
 }
 
 
@@ -196,11 +198,15 @@ def set_file(version: str) -> Path:
 def _load_set_file(version: str) -> dict:
     path = set_file(version)
     if not path.exists():
-        return {"version": version, "sets": {}}
+        return {"version": version, "digest_quantum": DIGEST_QUANTUM, "sets": {}}
     with open(path) as f:
         data = json.load(f)
     if data.get("version") != version:
         raise ValueError(f"{path}: holds version {data.get('version')!r}, expected {version!r}")
+    if data.get("digest_quantum") != DIGEST_QUANTUM:
+        raise EpisodeDigestError(
+            f"{path}: its digests round to {data.get('digest_quantum')!r}, episode_digest to "
+            f"{DIGEST_QUANTUM}; rebuild or re-pin the file")
     return data
 
 
@@ -327,7 +333,8 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
     if not 1 <= n <= (EVAL_SET_SIZE if split == "eval" else TRAIN_SEED_LIMIT):
         raise ValueError(f"n: expected 1 <= n <= {EVAL_SET_SIZE}, got {n}")
     path = path or set_file(version)
-    data = json.loads(path.read_text()) if path.exists() else {"version": version, "sets": {}}
+    data = (json.loads(path.read_text()) if path.exists()
+            else {"version": version, "digest_quantum": DIGEST_QUANTUM, "sets": {}})
     built_with = {"numpy": numpy.__version__, "scipy": scipy.__version__,
                   "trimesh": trimesh.__version__}
     entry = data["sets"].setdefault(_set_key(robot, kind, split), {

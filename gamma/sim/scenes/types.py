@@ -2,7 +2,7 @@
 
 Everything is in the world frame (z up, metres, floor at z = 0). An ``Episode`` is pure data,
 produced deterministically from a seed by gamma.sim.scenes.generator and compiled into a MuJoCo
-model by gamma.sim.model; ``episode_digest`` hashes it bit for bit.
+model by gamma.sim.model; ``episode_digest`` fingerprints it.
 """
 
 from __future__ import annotations
@@ -161,12 +161,25 @@ class Episode:
         return self.static + tuple(g for r in self.receptacles for g in r.geoms)
 
 
+#: Grid every number of an episode is rounded to before it is hashed (metres for lengths,
+#: kg for masses, unitless for quaternions and yaw). The same draw computed on two CPUs differs
+#: in the last bits where a matrix product runs through BLAS (OpenBLAS picks its kernels by
+#: CPU: up to 1.4e-17 m measured between two kernels on one seed's hull vertices); the grid is
+#: ten orders of magnitude coarser than that and far finer than anything that changes a scene.
+DIGEST_QUANTUM = 1e-7
+
+
 def _feed(h, x) -> None:
-    h.update(np.ascontiguousarray(np.asarray(x, dtype=np.float64)).tobytes())
+    a = np.asarray(x, dtype=np.float64)
+    if not np.isfinite(a).all():
+        raise ValueError("episode_digest: an episode holds a non-finite number")
+    h.update(np.ascontiguousarray(np.rint(a / DIGEST_QUANTUM).astype(np.int64)).tobytes())
 
 
 def episode_digest(episode: Episode) -> str:
-    """SHA-256 of every number in an episode (geometry, meshes, poses, start), bit for bit."""
+    """SHA-256 of every number in an episode (geometry, meshes, poses, start), each rounded to
+    DIGEST_QUANTUM: equal for the same draw on any CPU, different where any number of a
+    scene moves by more than that."""
     h = hashlib.sha256()
     h.update(f"{episode.seed}|{episode.robot}|{episode.cluttered}|{episode.target}".encode())
     _feed(h, episode.room_size)
