@@ -1,5 +1,6 @@
 """The learning environment with worker processes: each worker's pipeline is batched over its
-environments, so the number of workers must not change any result (spawns workers: ~20 s)."""
+environments, so the number of workers must not change any result (spawns workers: ~20 s);
+and the gripper image, rendered only on the detector's steps, changes none either."""
 
 from dataclasses import replace
 
@@ -23,7 +24,9 @@ def _teacher_rollout(num_workers: int, steps: int = 95):
         obs, _ = env.reset(seed=2)
         for _ in range(steps):
             obs, reward, term, trunc, info = env.step(teacher.act(obs["state"].numpy()))
-            out.append({"grasps": obs["grasps"], "state": obs["state"], "reward": reward,
+            rendered = np.abs(env.env.obs["gripper_depth"]).reshape(3, -1).max(axis=1) > 0
+            out.append({"rendered": rendered, "grasps": obs["grasps"], "state": obs["state"],
+                        "reward": reward,
                         "term": term, "trunc": trunc, "n_valid": info["n_valid"],
                         **{f"final_{k}": v for k, v in info["final_obs"].items()},
                         **{f"term_{k}": v for k, v in info["terms"].items()}})
@@ -32,13 +35,32 @@ def _teacher_rollout(num_workers: int, steps: int = 95):
     return out
 
 
+def _same_steps(a, b, skip=()):
+    for sa, sb in zip(a, b, strict=True):
+        assert sa.keys() == sb.keys()
+        for k in sa.keys() - set(skip):
+            np.testing.assert_array_equal(np.asarray(sa[k]), np.asarray(sb[k]), err_msg=k)
+
+
 def test_the_workers_batched_pipelines_give_the_same_steps_for_any_number_of_workers():
     """One worker's pipeline serves all of its environments: 3 in one process and 2 + 1 in two
     workers must give the same observations, rewards, flags and final observations."""
     a, b = _teacher_rollout(0), _teacher_rollout(2)
     assert sum(float(np.sum(s["n_valid"] > 0)) for s in a) > 10  # grasps were fused
     assert sum(int((s["trunc"] | s["term"]).sum()) for s in a) >= 6  # resets in every env
-    for sa, sb in zip(a, b):
-        assert sa.keys() == sb.keys()
-        for k in sa:
-            np.testing.assert_array_equal(np.asarray(sa[k]), np.asarray(sb[k]), err_msg=k)
+    _same_steps(a, b)
+
+
+def test_rendering_the_gripper_image_only_for_the_detector_changes_nothing(monkeypatch):
+    """Without depth input the workers render the gripper camera only on the pipeline's
+    detector steps; rendering it on every step gives the same observations and rewards."""
+    from gamma.rl import env as rl_env
+
+    a = _teacher_rollout(0)
+    monkeypatch.setattr(rl_env._ExtensionWorker, "_schedule_gripper_images", lambda self: None)
+    b = _teacher_rollout(0)
+    assert sum(float(np.sum(s["n_valid"] > 0)) for s in a) > 10  # grasps were fused
+    drawn = np.mean([s["rendered"] for s in a])
+    assert 0.05 < drawn < 0.2  # one step in ten (and the resets' first observations)
+    assert np.mean([s["rendered"] for s in b]) > 0.9  # every step (the camera sees something)
+    _same_steps(a, b, skip=("rendered",))

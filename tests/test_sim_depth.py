@@ -109,3 +109,30 @@ def test_without_the_head_camera_its_image_is_zeros_and_the_gripper_image_unchan
         np.testing.assert_array_equal(a["gripper_depth"], b["gripper_depth"])
         assert a["head_depth"].max() > 0 and not b["head_depth"].any()
         a, b = both.step(action)[0], grip.step(action)[0]
+
+
+@pytest.mark.parametrize("head_camera", [True, False])
+def test_a_sim_told_not_to_render_the_gripper_leaves_its_image_zeros_but_at_reset(head_camera):
+    from dataclasses import replace
+
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickConfig, PickSim
+
+    robot, episode = get_robot("fetch"), eval_episode("fetch", "noncluttered", 0)
+    config = replace(PickConfig(), head_camera=head_camera)
+    every, some = PickSim(robot, config), PickSim(robot, config)
+    some.render_gripper = False
+    (a, _), (b, _) = every.reset(episode), some.reset(episode)
+    np.testing.assert_array_equal(a["gripper_depth"], b["gripper_depth"])  # a reset renders
+    assert a["gripper_depth"].max() > 0
+    action = np.zeros(every.action_dim)
+    action[0], action[3] = 0.5, 0.5
+    for t in range(4):
+        some.render_gripper = t == 2
+        a, b = every.step(action)[0], some.step(action)[0]
+        np.testing.assert_array_equal(a["head_depth"], b["head_depth"])
+        if t == 2:
+            np.testing.assert_array_equal(a["gripper_depth"], b["gripper_depth"])
+        else:
+            assert not b["gripper_depth"].any() and a["gripper_depth"].max() > 0

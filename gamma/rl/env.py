@@ -180,6 +180,18 @@ class _ExtensionWorker:
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
         self.controller = (EndEffectorController(sims[0].robot, config.end_effector)
                            if config.arm_control == "ee" else None)
+        self._schedule_gripper_images()
+
+    def _schedule_gripper_images(self) -> None:
+        """Render the gripper camera only for the steps that read it: every step for a policy
+        with depth input, else the detector's steps (none for a reachability or no grasp
+        state); about a fifth of a step's time without depth input."""
+        if self.c.use_depth:
+            return
+        detects = (self.pipe.detects_next() if self.pipe is not None
+                   else np.zeros(len(self.sims), bool))
+        for sim, flag in zip(self.sims, detects.tolist()):
+            sim.render_gripper = flag
 
     def _near(self, rows):
         return rows if self.c.nearest_grasp_state else None
@@ -234,6 +246,7 @@ class _ExtensionWorker:
             self.v["x_state"][e] = proprio_state(o, 0, self.max_steps, bool(reach[k]),
                                                  self._near(rows[k]))
             self.prev[j] = (float(g[k]), float(dgg[k]), _ee_to_goal(o))
+        self._schedule_gripper_images()
 
     def after_step(self, js: list[int], obs: list[dict], infos: list[dict],
                    dones: list[bool]) -> None:
@@ -256,6 +269,7 @@ class _ExtensionWorker:
             else:
                 v["x_grasps"][e] = rows[k]
                 v["x_state"][e] = state
+        self._schedule_gripper_images()
 
 
 class _NoDetector:

@@ -183,6 +183,11 @@ class PickSim:
                           else robot.episode_steps)
         self.episode: Episode | None = None
         self.model = self.data = self.index = None
+        self.render_gripper = True
+        """Render the gripper camera into the next steps' observations; False leaves their
+        ``gripper_depth`` all zeros (for a caller that reads it only on some steps, e.g. a
+        grasp detector every 10 steps beside a policy without depth input). A reset's
+        observation always renders it."""
 
     # -- episode ------------------------------------------------------------------------------
 
@@ -223,7 +228,7 @@ class PickSim:
         info = self._info()
         if self.config.grasps_in_info:
             info["target_grasps"] = self.target_grasps()
-        return self._obs(), info
+        return self._obs(always_gripper=True), info
 
     def target_grasps(self):
         """World-frame annotated grasps of the target at its current pose (GraspSet or None)."""
@@ -431,7 +436,7 @@ class PickSim:
 
     # -- observation --------------------------------------------------------------------------
 
-    def _obs(self) -> dict:
+    def _obs(self, always_gripper: bool = False) -> dict:
         d = self.data
         T_grip = self.gripper_pose()
         goal = self.goal()
@@ -439,11 +444,13 @@ class PickSim:
         goal_base = T_base[:3, :3].T @ (goal - T_base[:3, 3])
         goal_grip = T_grip[:3, :3].T @ (goal - T_grip[:3, 3])
         f32 = np.float32
-        if self.config.head_camera:
-            head = self.head.render(d)
-            grip = self.gripper.render(d, update=False) if self._raster else self.gripper.render(d)
+        blank = np.zeros((self.config.depth.height, self.config.depth.width), np.float32)
+        head = self.head.render(d) if self.config.head_camera else blank
+        if not (self.render_gripper or always_gripper):
+            grip = blank.copy()
+        elif self.config.head_camera and self._raster:
+            grip = self.gripper.render(d, update=False)  # the head's render placed the scene
         else:
-            head = np.zeros((self.config.depth.height, self.config.depth.width), np.float32)
             grip = self.gripper.render(d)
         return {
             "head_depth": head,
