@@ -172,11 +172,12 @@ class _ExtensionWorker:
         self.c, self.lo, self.sims, self.v, self.seed = config, lo, sims, views, seed
         self.max_steps = config.max_steps
         n = hi - lo
-        self.pipe = None
+        self.pipe = self.reach = None  # the pipeline, or the reachability rows alone
         if config.grasp_state in ("fused", "latest"):
             self.pipe = GraspabilityPipeline([_NoDetector()] * n, n, config.pipeline_config,
                                              seed * 1_000_003 + lo)
-        self.reach = GraspStateEncoder(config.pipeline.state, n, seed * 1_000_003 + lo)
+        else:
+            self.reach = GraspStateEncoder(config.pipeline.state, n, seed * 1_000_003 + lo)
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
         self.controller = (EndEffectorController(sims[0].robot, config.end_effector)
                            if config.arm_control == "ee" else None)
