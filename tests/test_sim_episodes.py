@@ -184,3 +184,13 @@ def test_pinned_episodes_regenerate_under_other_blas_kernels():
     (a, b) = runs
     assert [d for d, _ in a] == [d for d, _ in b]
     assert any(ra != rb for (_, ra), (_, rb) in zip(a, b))  # the kernels do differ
+
+
+def test_a_set_file_with_another_digest_grid_is_refused_for_loading_and_extending(tmp_path):
+    path = tmp_path / "v1.json"
+    path.write_text(json.dumps({"version": "v1", "digest_quantum": 1e-9, "sets": {}}))
+    with pytest.raises(EpisodeDigestError, match="round to 1e-09"):
+        episodes._read_set_file(path, "v1")
+    with pytest.raises(EpisodeDigestError, match="round to 1e-09"):
+        episodes.build_set("fetch", "noncluttered", 1, path=path, progress=False)
+    assert json.loads(path.read_text())["sets"] == {}  # nothing appended

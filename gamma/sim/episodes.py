@@ -194,9 +194,9 @@ def set_file(version: str) -> Path:
     return Path(str(resources.files("gamma.sim") / "sets" / f"{version}.json"))
 
 
-@cache
-def _load_set_file(version: str) -> dict:
-    path = set_file(version)
+def _read_set_file(path: Path, version: str) -> dict:
+    """A set file's contents (an empty one where it does not exist), its version and digest
+    grid checked."""
     if not path.exists():
         return {"version": version, "digest_quantum": DIGEST_QUANTUM, "sets": {}}
     with open(path) as f:
@@ -208,6 +208,11 @@ def _load_set_file(version: str) -> dict:
             f"{path}: its digests round to {data.get('digest_quantum')!r}, episode_digest to "
             f"{DIGEST_QUANTUM}; rebuild or re-pin the file")
     return data
+
+
+@cache
+def _load_set_file(version: str) -> dict:
+    return _read_set_file(set_file(version), version)
 
 
 def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
@@ -333,8 +338,7 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
     if not 1 <= n <= (EVAL_SET_SIZE if split == "eval" else TRAIN_SEED_LIMIT):
         raise ValueError(f"n: expected 1 <= n <= {EVAL_SET_SIZE}, got {n}")
     path = path or set_file(version)
-    data = (json.loads(path.read_text()) if path.exists()
-            else {"version": version, "digest_quantum": DIGEST_QUANTUM, "sets": {}})
+    data = _read_set_file(path, version)
     built_with = {"numpy": numpy.__version__, "scipy": scipy.__version__,
                   "trimesh": trimesh.__version__}
     entry = data["sets"].setdefault(_set_key(robot, kind, split), {

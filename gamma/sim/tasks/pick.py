@@ -444,10 +444,10 @@ class PickSim:
         goal_base = T_base[:3, :3].T @ (goal - T_base[:3, 3])
         goal_grip = T_grip[:3, :3].T @ (goal - T_grip[:3, 3])
         f32 = np.float32
-        blank = np.zeros((self.config.depth.height, self.config.depth.width), np.float32)
-        head = self.head.render(d) if self.config.head_camera else blank
+        size = (self.config.depth.height, self.config.depth.width)
+        head = self.head.render(d) if self.config.head_camera else np.zeros(size, f32)
         if not (self.render_gripper or always_gripper):
-            grip = blank.copy()
+            grip = np.zeros(size, f32)
         elif self.config.head_camera and self._raster:
             grip = self.gripper.render(d, update=False)  # the head's render placed the scene
         else:
