@@ -28,6 +28,11 @@ def test_records_are_consistent(records):
         assert set(r["pipeline_seconds_per_step"]) == {"backproject", "detect", "fuse", "encode"}
         # a cause exactly for a failed episode, and one of the documented causes
         assert (r["failure_cause"] is None) == r["grasp_success"]
+        # the matched grasp's errors exactly for a passed GraspSR test, within its tolerances
+        assert (r["grasp_match_distance"] is not None) == r["grasp_success"] == \
+            (r["grasp_match_angle_deg"] is not None)
+        assert r["grasp_match_distance"] is None or (
+            0 <= r["grasp_match_distance"] < 0.1 and 0 <= r["grasp_match_angle_deg"] < 10)
         assert r["failure_cause"] in (None, *FAILURE_CAUSES)
     assert "| servo |" in format_table(records)
 

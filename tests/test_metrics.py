@@ -103,6 +103,44 @@ def test_grasp_padding_mask_and_empty_sets():
                               mask[:1])
 
 
+def test_grasp_match_is_the_nearest_grasp_that_passes_both_tests():
+    # four grasps: A near and aligned, B nearer but rotated 30 deg, C aligned and farther,
+    # D aligned but padding; the gripper at the origin, identity orientation
+    quats = np.stack([_rot([0, 0, 1], 4), _rot([0, 0, 1], 30), [1.0, 0, 0, 0], [1.0, 0, 0, 0]])
+    pos = np.array([[0.03, 0, 0], [0.01, 0, 0], [0, 0.06, 0], [0.001, 0, 0]])
+    mask = np.array([[True, True, True, False]])
+    d, a = metrics.grasp_match([[0, 0, 0]], [[1.0, 0, 0, 0]], pos[None], quats[None], mask)
+    np.testing.assert_allclose(d, [0.03], atol=1e-12)
+    np.testing.assert_allclose(a, [4.0], atol=1e-6)
+    # brute force on random cases: the same grasp as a loop over the passing ones, NaN
+    # exactly where grasp_success fails
+    rng = np.random.default_rng(3)
+    outcomes = set()
+    for _ in range(20):
+        n = int(rng.integers(1, 6))
+        gpos = rng.normal(0, 0.08, (4, n, 3))
+        gq = from_scipy(Rotation.from_rotvec(rng.normal(0, 0.15, (4 * n, 3))))
+        gq = gq.reshape(4, n, 4)
+        m = rng.random((4, n)) < 0.8
+        grip_q = np.tile([1.0, 0, 0, 0], (4, 1))
+        d, a = metrics.grasp_match(np.zeros((4, 3)), grip_q, gpos, gq, m)
+        ok = metrics.grasp_success(np.zeros((4, 3)), grip_q, gpos, gq, m)
+        dist, ang = metrics.grasp_errors(np.zeros((4, 3)), grip_q, gpos, gq)
+        for e in range(4):
+            passing = [k for k in range(n) if m[e, k] and dist[e, k] < 0.1
+                       and ang[e, k] < math.radians(10)]
+            assert bool(passing) == ok[e] == np.isfinite(d[e]) == np.isfinite(a[e])
+            outcomes.add((bool(passing), len(passing) > 1))
+            if passing:
+                k = min(passing, key=lambda k: dist[e, k])
+                assert d[e] == dist[e, k] and a[e] == pytest.approx(np.degrees(ang[e, k]))
+    assert outcomes == {(False, False), (True, False), (True, True)}  # every case was drawn
+    # no grasps at all: NaN, as grasp_success's False
+    d, a = metrics.grasp_match([[0, 0, 0]], [[1.0, 0, 0, 0]], np.zeros((1, 0, 3)),
+                               np.zeros((1, 0, 4)))
+    assert np.isnan(d).all() and np.isnan(a).all()
+
+
 def test_grasp_matches_a_transformed_grasp_set():
     """A gripper placed exactly at a world-frame annotated grasp succeeds (GraspSet.transform)."""
     local = GraspSet([_rot([1, 1, 0], 40)], [[0.01, 0.02, 0.03]], [0.5])

@@ -96,6 +96,7 @@ def test_grasp_call_ends_episode_and_step_limit_truncates():
         _, r, term, trunc, info = sim.step(_action(sim))
         assert not term and r == pytest.approx(-0.01)
     assert trunc and not info["grasp_success"] and not info["grasp_called"]
+    assert np.isnan(info["grasp_match_distance"]) and np.isnan(info["grasp_match_angle_deg"])
     with pytest.raises(RuntimeError, match="reset"):
         sim.step(_action(sim))
     sim, _, _ = _sim()
@@ -121,10 +122,18 @@ def test_grasp_success_at_the_call_with_hand_made_grasps():
     sim2, _, _ = _sim(seed=3, source=_source_at(T))  # the same episode, a grasp at the gripper pose
     _, r, _, _, info = sim2.step(_action(sim2, grip=1.0))
     assert info["grasp_success"] and r == pytest.approx(10.0 - 0.01)
+    # the matched grasp's errors: the gripper stands on it
+    assert info["grasp_match_distance"] < 1e-6 and info["grasp_match_angle_deg"] < 1e-3
+    T_near = T.copy()
+    T_near[:3, 3] += [0.0, 0.0, 0.04]
+    sim_near, _, _ = _sim(seed=3, source=_source_at(T_near))
+    info = sim_near.step(_action(sim_near, grip=1.0))[4]
+    assert info["grasp_success"] and info["grasp_match_distance"] == pytest.approx(0.04)
     T_far = T.copy()
     T_far[:3, 3] += [0.0, 0.0, 0.12]
     sim3, _, _ = _sim(seed=3, source=_source_at(T_far))
-    assert not sim3.step(_action(sim3, grip=1.0))[4]["grasp_success"]
+    info = sim3.step(_action(sim3, grip=1.0))[4]
+    assert not info["grasp_success"] and np.isnan(info["grasp_match_distance"])
     # rotated 180 degrees about the approach axis: still the same parallel-jaw grasp
     T_flip = T @ np.diag([1.0, -1.0, -1.0, 1.0])
     sim4, _, _ = _sim(seed=3, source=_source_at(T_flip))

@@ -8,6 +8,7 @@ from scipy import stats
 
 from gamma.eval.tables import (
     format_failures,
+    format_lift_by_offset,
     format_table,
     read_records,
     success_rates,
@@ -107,3 +108,30 @@ def test_failures_table_counts_each_failed_episode_once():
     assert lines[0] == "| method | fetch cluttered |"
     assert lines[2] == "| a | 4 / 5: time 2, no-plan 1, lift-failed 1 |"
     assert lines[3] == "| b | 0 / 1 |"
+
+
+def test_lift_by_offset_bins_the_grasped_episodes_by_their_matched_distance():
+    def rec(method, grasped, lift, distance, angle=3.0, clutter="cluttered"):
+        return {"method": method, "robot": "b1z1", "clutter": clutter,
+                "grasp_success": grasped, "lift_success": lift,
+                "grasp_match_distance": distance if grasped else None,
+                "grasp_match_angle_deg": angle if grasped else None}
+
+    records = [rec("a", True, True, 0.005, 2.0), rec("a", True, True, 0.019, 4.0),
+               rec("a", True, False, 0.02, 6.0), rec("a", True, False, 0.07, 8.0),
+               rec("a", True, True, 0.049), rec("a", False, False, None),
+               rec("b", True, False, 0.099, 9.0),
+               rec("b", False, False, None, clutter="non-cluttered")]
+    lines = format_lift_by_offset(records).splitlines()
+    assert lines[0].startswith("| method | setting | lifted / grasped | < 2 cm | 2-5 cm | "
+                               ">= 5 cm |")
+    # a: 0.005 and 0.019 lifted (< 2 cm); 0.02 did not and 0.049 did (2-5 cm: the lower edge
+    # belongs to the bin); 0.07 did not; medians lifted (0.5, 1.9, 4.9 cm; 2, 4, 3 deg) / not
+    assert lines[2] == ("| a | b1z1 cluttered | 3 / 5 | 2 / 2 | 1 / 2 | 0 / 1 | "
+                        "1.9, 3.0 / 4.5, 7.0 |")
+    assert lines[3] == "| b | b1z1 cluttered | 0 / 1 | 0 / 0 | 0 / 0 | 0 / 1 | - / 9.9, 9.0 |"
+    assert len(lines) == 4  # b's non-cluttered episode was not grasped: no row
+    kinematic = [{**r, "lift_success": None} for r in records]
+    assert format_lift_by_offset(kinematic) is None
+    older = [{k: v for k, v in r.items() if not k.startswith("grasp_match")} for r in records]
+    assert format_lift_by_offset(older) is None

@@ -6,11 +6,12 @@ from gamma.sim.tasks.success import (
     gaze_errors,
     gaze_success,
     grasp_errors,
+    grasp_match,
     grasp_success,
     lift_success,
     pad_grasps,
     path_length,
 )
 
-__all__ = ["gaze_errors", "gaze_success", "grasp_errors", "grasp_success", "lift_success",
-           "pad_grasps", "path_length"]
+__all__ = ["gaze_errors", "gaze_success", "grasp_errors", "grasp_match", "grasp_success",
+           "lift_success", "pad_grasps", "path_length"]

@@ -15,7 +15,12 @@ import tyro
 
 from gamma.eval.methods import METHODS
 from gamma.eval.runner import EvalConfig, EvalSettings, config_dict, evaluate, summary_line
-from gamma.eval.tables import format_failures, format_table, paired_comparison
+from gamma.eval.tables import (
+    format_failures,
+    format_lift_by_offset,
+    format_table,
+    paired_comparison,
+)
 
 DEFAULT_METHODS = ["spa-fused", "spa-frame", "spa-reach", "scripted"]
 
@@ -296,6 +301,10 @@ def run_request(args: EvalRequest) -> int:
     table = format_table(records, methods=args.methods)
     table += ("\n\nFailed episodes by cause (gamma.baselines.scripted.FAILURE_CAUSES):\n\n"
               + format_failures(records, methods=args.methods))
+    lift = format_lift_by_offset(records, methods=args.methods)
+    if lift is not None:
+        table += ("\n\nEpisodes that passed GraspSR, lifted or not, by the distance from the "
+                  "gripper at the call to the grasp the test matched:\n\n" + lift)
     if {"spa-fused", "spa-frame"} <= set(args.methods):  # the value of fusion, paired
         table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
                   + paired_comparison(records, "spa-fused", "spa-frame"))

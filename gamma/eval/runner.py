@@ -263,6 +263,8 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "gaze_success": bool(info.get("gaze_success", False)),
         "grasp_success": bool(info.get("grasp_success", False)),
         "lift_success": info.get("lift_success"),
+        "grasp_match_distance": _finite_or_none(info.get("grasp_match_distance", math.nan)),
+        "grasp_match_angle_deg": _finite_or_none(info.get("grasp_match_angle_deg", math.nan)),
         "grasp_called": bool(terminated),
         "steps": int(info["steps"]),
         "collisions": int(info["collisions"]),

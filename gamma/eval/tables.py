@@ -8,15 +8,21 @@ A record is a dict (one JSON line per episode) with at least ``method``, ``robot
 from __future__ import annotations
 
 import json
+import math
+import statistics
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 from scipy import stats
 
 METRICS = (("gaze_success", "GazeSR"), ("grasp_success", "GraspSR"), ("lift_success", "LiftSR"))
 CLUTTER_ORDER = ("non-cluttered", "cluttered")
+#: Edges of the bins of ``format_lift_by_offset``: distance from the gripper at the call to
+#: the grasp GraspSR matched, m (the test admits up to 0.10).
+OFFSET_EDGES = (0.02, 0.05)
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -127,6 +133,51 @@ def format_failures(records: Iterable[dict], methods: list[str] | None = None) -
             text = ", ".join(f"{k} {v}" for k, v in causes.most_common())
             cells.append(f"{sum(causes.values())} / {len(rows)}" + (f": {text}" if text else ""))
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def format_lift_by_offset(records: Iterable[dict], methods: list[str] | None = None,
+                          edges: tuple[float, ...] = OFFSET_EDGES) -> str | None:
+    """Markdown table: of the episodes that passed GraspSR in physics mode, how many lifted,
+    per method and setting and by the distance from the gripper at the call to the grasp the
+    test matched (``grasp_match_distance``), e.g. ``< 2 cm: 30 / 41``; each row also gives
+    the median distance and angle of the grasps that lifted and of those that did not.
+    None when no record has both ``lift_success`` and ``grasp_match_distance`` (kinematic
+    runs, records made before the field existed)."""
+    rows = [r for r in records if r["grasp_success"] and r.get("lift_success") is not None
+            and r.get("grasp_match_distance") is not None]
+    if not rows:
+        return None
+    methods = [m for m in (methods or dict.fromkeys(r["method"] for r in rows))
+               if any(r["method"] == m for r in rows)]
+    cm = [f"{100 * e:g}" for e in edges]
+    bins = [f"< {cm[0]} cm", *(f"{a}-{b} cm" for a, b in pairwise(cm)), f">= {cm[-1]} cm"]
+    lines = ["| method | setting | lifted / grasped | " + " | ".join(bins)
+             + " | median distance, cm, and angle, deg: lifted / not |",
+             "|" + "---|" * (len(bins) + 4)]
+
+    def medians(xs):
+        if not xs:
+            return "-"
+        return (f"{100 * statistics.median(r['grasp_match_distance'] for r in xs):.1f}, "
+                f"{statistics.median(r['grasp_match_angle_deg'] for r in xs):.1f}")
+
+    for method in methods:
+        for robot, clutter in dict.fromkeys((r["robot"], r["clutter"]) for r in rows):
+            sel = [r for r in rows if (r["method"], r["robot"], r["clutter"])
+                   == (method, robot, clutter)]
+            if not sel:
+                continue
+            cells = []
+            for k in range(len(bins)):
+                lo = edges[k - 1] if k else -math.inf
+                hi = edges[k] if k < len(edges) else math.inf
+                b = [r for r in sel if lo <= r["grasp_match_distance"] < hi]
+                cells.append(f"{sum(r['lift_success'] for r in b)} / {len(b)}")
+            up = [r for r in sel if r["lift_success"]]
+            spread = f"{medians(up)} / {medians([r for r in sel if not r['lift_success']])}"
+            lines.append(f"| {method} | {robot} {clutter} | {len(up)} / {len(sel)} | "
+                         + " | ".join(cells) + f" | {spread} |")
     return "\n".join(lines)
 
 

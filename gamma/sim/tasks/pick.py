@@ -48,8 +48,10 @@ Privileged data (object names, target pose, annotated grasps, contacts) is only 
 
 Success flags (``info`` of the step that ends an episode): ``gaze_success``,
 ``grasp_success`` (against the target's feasible grasps, ``feasible_grasps``),
-``lift_success`` (physics mode), ``grasp_called``; every step also reports ``collided`` and
-the running ``collisions``, and a truncated episode ``truncated_by_limit``.
+``lift_success`` (physics mode), ``grasp_called``, and ``grasp_match_distance`` (m) and
+``grasp_match_angle_deg``, the gripper's errors to the grasp GraspSR matched at the call
+(``success.grasp_match``; NaN when it failed); every step also reports ``collided`` and the
+running ``collisions``, and a truncated episode ``truncated_by_limit``.
 
 Reward: the sparse terms of the paper's Sec. V-B, computed by gamma.rewards.task_reward from
 those flags (``PickConfig.reward``: r_success at a call that meets GraspSR by default, r_slack
@@ -391,7 +393,8 @@ class PickSim:
     # -- success ------------------------------------------------------------------------------
 
     def _failed_flags(self) -> dict:
-        flags = {"gaze_success": False, "grasp_success": False}
+        flags = {"gaze_success": False, "grasp_success": False,
+                 "grasp_match_distance": math.nan, "grasp_match_angle_deg": math.nan}
         if self.config.mode == "physics":
             flags["lift_success"] = False
         flags["grasps_available"] = self._grasps is not None if self._grasps_done else None
@@ -405,14 +408,15 @@ class PickSim:
                                     cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
         grasps = self.feasible_grasps()
         T = self.gripper_pose()
-        if grasps is None or len(grasps) == 0:
-            grasp = False
-        else:
-            grasp = success.grasp_success(
+        distance = angle = math.nan
+        if grasps is not None and len(grasps):
+            d, a = success.grasp_match(
                 T[None, :3, 3], matrix_to_quat(T[:3, :3])[None], grasps.positions[None],
                 grasps.quaternions[None], max_distance=cfg.grasp_max_distance,
-                max_angle_deg=cfg.grasp_max_angle_deg, symmetric=cfg.grasp_symmetric)[0]
-        flags = {"gaze_success": bool(gaze), "grasp_success": bool(grasp),
+                max_angle_deg=cfg.grasp_max_angle_deg, symmetric=cfg.grasp_symmetric)
+            distance, angle = float(d[0]), float(a[0])
+        flags = {"gaze_success": bool(gaze), "grasp_success": not math.isnan(distance),
+                 "grasp_match_distance": distance, "grasp_match_angle_deg": angle,
                  "grasps_available": grasps is not None}
         if cfg.mode == "physics":
             flags["lift_success"] = self._lift_check()

@@ -11,7 +11,7 @@ closing, height (GraspNet axes).
   grasp (the same grasp meeting both). A parallel-jaw gripper is unchanged by a half turn about
   its approach axis, so by default a grasp also matches its twin rotated by 180 degrees about
   approach (``symmetric=True``); the paper does not say, its public code has no orientation
-  check at all.
+  check at all. ``grasp_match``: the distance and angle to the grasp the test matched.
 - ``lift_success``: LiftSR (physics mode, beyond the paper): the object stayed lifted and in
   the gripper through the whole hold window.
 - ``path_length``: base path length.
@@ -119,6 +119,22 @@ def grasp_errors(gripper_pos, gripper_quat, grasp_pos, grasp_quat,
     return dist, grasp_angle(gq[:, None, :], aq, symmetric)
 
 
+def _grasp_matches(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask,
+                   max_distance: float, max_angle_deg: float, symmetric: bool):
+    """(distance (E, N) m, angle (E, N) rad, ok (E, N) bool): every annotated grasp's errors
+    and whether it passes the GraspSR test (valid and within both tolerances)."""
+    if max_distance <= 0 or not 0 < max_angle_deg <= 180:
+        raise ValueError("max_distance, max_angle_deg: must be positive (angle <= 180)")
+    dist, angle = grasp_errors(gripper_pos, gripper_quat, grasp_pos, grasp_quat, symmetric)
+    ok = (dist < max_distance) & (angle < math.radians(max_angle_deg))
+    if grasp_mask is not None:
+        mask = np.asarray(grasp_mask, dtype=bool)
+        if mask.shape != ok.shape:
+            raise ValueError(f"grasp_mask: expected shape {ok.shape}, got {mask.shape}")
+        ok &= mask
+    return dist, angle, ok
+
+
 def grasp_success(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=None,
                   max_distance: float = GRASP_MAX_DISTANCE,
                   max_angle_deg: float = GRASP_MAX_ANGLE_DEG,
@@ -134,16 +150,33 @@ def grasp_success(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=N
     Returns:
         (E,) bool.
     """
-    if max_distance <= 0 or not 0 < max_angle_deg <= 180:
-        raise ValueError("max_distance, max_angle_deg: must be positive (angle <= 180)")
-    dist, angle = grasp_errors(gripper_pos, gripper_quat, grasp_pos, grasp_quat, symmetric)
-    ok = (dist < max_distance) & (angle < math.radians(max_angle_deg))
-    if grasp_mask is not None:
-        mask = np.asarray(grasp_mask, dtype=bool)
-        if mask.shape != ok.shape:
-            raise ValueError(f"grasp_mask: expected shape {ok.shape}, got {mask.shape}")
-        ok &= mask
-    return ok.any(axis=1)
+    return _grasp_matches(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask,
+                          max_distance, max_angle_deg, symmetric)[2].any(axis=1)
+
+
+def grasp_match(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=None,
+                max_distance: float = GRASP_MAX_DISTANCE,
+                max_angle_deg: float = GRASP_MAX_ANGLE_DEG,
+                symmetric: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """How far the gripper is from the grasp the GraspSR test matched: of the valid grasps
+    within both tolerances, the nearest in position. The test admits 10 cm; whether closing
+    the fingers there holds the object depends on much less (LiftSR).
+
+    Args: as ``grasp_success``.
+
+    Returns:
+        distance: (E,) m to that grasp; NaN where none matches (``grasp_success`` False).
+        angle: (E,) its orientation error, degrees; NaN likewise.
+    """
+    dist, angle, ok = _grasp_matches(gripper_pos, gripper_quat, grasp_pos, grasp_quat,
+                                     grasp_mask, max_distance, max_angle_deg, symmetric)
+    if ok.shape[1] == 0:
+        return np.full(ok.shape[0], np.nan), np.full(ok.shape[0], np.nan)
+    best = np.argmin(np.where(ok, dist, np.inf), axis=1)
+    rows = np.arange(len(best))
+    hit = ok.any(axis=1)
+    return (np.where(hit, dist[rows, best], np.nan),
+            np.where(hit, np.degrees(angle[rows, best]), np.nan))
 
 
 def pad_grasps(grasp_sets) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
