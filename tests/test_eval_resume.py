@@ -153,3 +153,20 @@ def test_an_inline_episode_gives_the_same_record_and_feeds_its_hook():
     hooked = evaluate(cfg, progress=False, inline={1: lambda *a: calls.append(a)})
     assert [_episode(r) for r in hooked] == [_episode(r) for r in plain]
     assert len(calls) == hooked[1]["steps"]  # one call per pipeline step of episode 1 only
+
+
+def test_a_physics_run_pairs_lifts_and_bins_them_by_the_matched_grasp(tmp_path):
+    from gamma.cli import main
+
+    out = tmp_path / "physics"
+    assert main(["eval", "--robots", "b1z1", "--sets", "noncluttered", "--methods", "gamma",
+                 "scripted", "--mode", "physics", "-n", "1", "--workers", "1", "--no-progress",
+                 "--out", str(out)]) == 0
+    recs = _read(out / "records.jsonl")
+    table = (out / "table.md").read_text()
+    assert "LiftSR of gamma vs scripted on the same episodes" in table
+    scripted = [r for r in recs if r["method"] == "scripted"]
+    grasped = [r for r in scripted if r["grasp_success"]]
+    lifted = sum(r["lift_success"] for r in grasped)
+    assert grasped  # the privileged planner grasps this episode
+    assert f"| scripted | b1z1 non-cluttered | {lifted} / {len(grasped)} |" in table

@@ -309,9 +309,13 @@ def run_request(args: EvalRequest) -> int:
         table += ("\n\nGraspSR of spa-fused vs spa-frame on the same episodes:\n\n"
                   + paired_comparison(records, "spa-fused", "spa-frame"))
     if "gamma" in args.methods:  # the learned policy against every other row, paired
+        lifts = any(r.get("lift_success") is not None for r in records)
         for other in (m for m in args.methods if m != "gamma"):
             table += (f"\n\nGraspSR of gamma vs {other} on the same episodes:\n\n"
                       + paired_comparison(records, "gamma", other))
+            if lifts:
+                table += (f"\n\nLiftSR of gamma vs {other} on the same episodes:\n\n"
+                          + paired_comparison(records, "gamma", other, "lift_success"))
     run_settings = args.settings
     sampled = "; learned policies sample their actions" if run_settings.stochastic else ""
     resumed = len(records) - ran
