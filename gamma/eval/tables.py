@@ -148,8 +148,7 @@ def format_lift_by_offset(records: Iterable[dict], methods: list[str] | None = N
             and r.get("grasp_match_distance") is not None]
     if not rows:
         return None
-    methods = [m for m in (methods or dict.fromkeys(r["method"] for r in rows))
-               if any(r["method"] == m for r in rows)]
+    methods = methods or list(dict.fromkeys(r["method"] for r in rows))
     cm = [f"{100 * e:g}" for e in edges]
     bins = [f"< {cm[0]} cm", *(f"{a}-{b} cm" for a, b in pairwise(cm)), f">= {cm[-1]} cm"]
     lines = ["| method | setting | lifted / grasped | " + " | ".join(bins)
