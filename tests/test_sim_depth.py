@@ -42,6 +42,33 @@ def test_plane_reads_constant_z_depth_and_backprojects_onto_it(backend):
     np.testing.assert_allclose(flat, 2.0, atol=1e-5)
 
 
+ROUND_XML = """<mujoco><worldbody>
+<geom type="{type}" size="{size}" pos="0.3 0 0" euler="{euler}"/>
+<camera name="c" pos="0 0 0" xyaxes="0 -1 0 0 0 1" fovy="30"/>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("geom", [("capsule", "0.03 0.04", "0 90 0"),
+                                  ("capsule", "0.03 0.04", "90 0 0"),
+                                  ("capsule", "0.03 0.04", "0 45 0"),
+                                  ("cylinder", "0.03 0.04", "90 0 0")])
+def test_round_geoms_render_as_their_analytic_surface(geom):
+    """A capsule (end-on, side-on, at 45 degrees) and a cylinder, rasterised, against MuJoCo's
+    analytic ray casting: the 24-sided tessellation lies within 0.32 mm of the surface (r =
+    3 cm); the depths differ by that and by the slope across half a pixel near silhouettes.
+    A hexagonal capsule (6 sides) reads 1.3-3.7 mm too deep at the median."""
+    kind, size, euler = geom
+    model = mujoco.MjModel.from_xml_string(ROUND_XML.format(type=kind, size=size, euler=euler))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    depths = [make_cameras(model, [(0, 30.0, -1)], DepthConfig(160, 160, backend=b))[0]
+              .render(data) for b in ("raster", "raycast")]
+    both = (depths[0] > 0) & (depths[1] > 0)
+    assert both.sum() > 1000
+    err = np.abs(depths[0] - depths[1])[both]
+    assert np.median(err) < 4e-4 and np.percentile(err, 90) < 1e-3
+
+
 def test_max_depth_reads_zero():
     model = mujoco.MjModel.from_xml_string(WALL_XML)
     data = mujoco.MjData(model)

@@ -87,7 +87,9 @@ def _geom_triangles(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarr
         return v, np.array([[0, 1, 2], [0, 2, 3]], np.int64)
     if t == G.mjGEOM_CAPSULE:
         r, h = s[0], s[1]
-        m = trimesh.creation.capsule(height=2 * h, radius=r, count=[CYLINDER_SECTIONS, 6])
+        # trimesh's count is (profile segments over both caps, sides around the axis)
+        n = CYLINDER_SECTIONS
+        m = trimesh.creation.capsule(height=2 * h, radius=r, count=[n, n])
         return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
     # int keys: pybind enums do not hash like the ints that geom_type holds
     kind = {int(G.mjGEOM_BOX): "box", int(G.mjGEOM_CYLINDER): "cylinder",
