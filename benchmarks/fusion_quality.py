@@ -1,5 +1,6 @@
 """Quality of the fusion presets on the synthetic multi-view streams, and the measurement
-behind FusionConfig's defaults (tau_count = min_cluster_size, min_support, symmetric).
+behind FusionConfig's defaults (tau_count = min_cluster_size, min_support, symmetric, the merge
+angle).
 
     python benchmarks/fusion_quality.py [--seeds 40]
 
@@ -73,8 +74,8 @@ def main() -> int:
         ("paper (Sec. IV-B literally)", FusionConfig.paper()),
         ("paper + symmetric", FusionConfig.paper(symmetric=True)),
         ("paper + min_support=2", FusionConfig.paper(min_support=2)),
-        ("default (paper + min_support=2 + symmetric)", FusionConfig()),
-        ("default, merge angle 30 deg", FusionConfig(angle_threshold=math.radians(30))),
+        ("paper + min_support=2 + symmetric (45 deg)", FusionConfig(angle_threshold=math.pi / 4)),
+        ("default (the same, merge angle 30 deg)", FusionConfig()),
     ]
     for name, cfg in presets:
         for kind, sts in kinds.items():
@@ -82,12 +83,12 @@ def main() -> int:
             print(f"{name:<52} {kind:>13} {p:>9.3f} {worst:>9.3f} {r:>7.3f} {k:>8.2f} "
                   f"{ms:>8.3f}")
 
-    print("\nsweep of tau_count (min_cluster_size) and min_support, symmetric=True, project "
-          "streams")
+    print("\nsweep of tau_count (min_cluster_size) and min_support, symmetric=True, merge angle "
+          "45 deg (where the defaults of both were chosen), project streams")
     print(head)
     for ms_ in (1, 2, 3):
         for tc in (1, 2, 3, 4, 5):
-            cfg = FusionConfig(min_cluster_size=tc, min_support=ms_)
+            cfg = FusionConfig(min_cluster_size=tc, min_support=ms_, angle_threshold=math.pi / 4)
             p, r, k, t, worst = pooled(cfg, streams)
             print(f"{f'min_cluster_size={tc}, min_support={ms_}':<52} {'project':>13} "
                   f"{p:>9.3f} {worst:>9.3f} {r:>7.3f} {k:>8.2f} {t:>8.3f}")

@@ -147,3 +147,26 @@ def test_detector_image_resolves_by_detector_and_names_the_digest():
         EvalConfig(detector="antipodal", detector_image="perception"))
     assert config_digest(auto["antipodal"]) != config_digest(
         EvalConfig(detector="antipodal", detector_image="policy"))
+
+
+def test_a_learned_method_runs_with_its_checkpoints_fusion_settings():
+    """The shipped Fetch `gamma` was trained with a 45-degree merge angle: its episodes fuse
+    with that whatever the evaluation's pipeline says, and its records' digest follows the
+    settings it ran with; a planner takes the evaluation's."""
+    from dataclasses import replace
+
+    from gamma.eval.runner import config_digest, method_pipeline
+    from gamma.fusion import FusionConfig
+    from gamma.pipeline import PipelineConfig
+
+    other = PipelineConfig(fusion=FusionConfig(angle_threshold=math.radians(20)))
+    learned = EvalConfig(method="gamma", robot="fetch")
+    assert method_pipeline(learned).fusion.angle_threshold == pytest.approx(math.pi / 4)
+    assert method_pipeline(replace(learned, pipeline=other)).fusion == \
+        method_pipeline(learned).fusion
+    assert config_digest(replace(learned, pipeline=other)) == config_digest(learned)
+    planner = EvalConfig(method="spa-fused", robot="fetch")
+    assert method_pipeline(planner).fusion == FusionConfig()
+    assert method_pipeline(replace(planner, pipeline=other)).fusion == other.fusion
+    assert config_digest(replace(planner, pipeline=other)) != config_digest(planner)
+    assert method_pipeline(EvalConfig(method="spa-frame")).use_fusion is False

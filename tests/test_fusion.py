@@ -39,10 +39,29 @@ def open_map(**cfg):
     return GraspFusion(FusionConfig(**cfg), center=CENTER)
 
 
+#: tau_angle of Sec. IV-B (the default merges within 30 degrees).
+PAPER_TAU = math.pi / 4
+
+
+def test_the_default_merge_angle_keeps_two_frames_outliers_apart():
+    """Two wrong grasps of different frames 40 degrees apart in one voxel: within the
+    paper's 45 degrees they merge into one grasp supported by two frames, which passes
+    ``min_support=2``; within the default 30 degrees they stay two single-frame grasps,
+    neither valid. ``paper()`` keeps pi/4."""
+    assert FusionConfig().angle_threshold == pytest.approx(math.radians(30))
+    assert FusionConfig.paper().angle_threshold == pytest.approx(PAPER_TAU)
+    p = voxel_center(0, 0, 0)
+    for tau, n_valid in ((PAPER_TAU, 1), (FusionConfig().angle_threshold, 0)):
+        f = open_map(min_cluster_size=1, angle_threshold=tau)
+        f.update(gs(rot_z(0), p, 1.0))
+        f.update(gs(rot_z(40), p, 1.0))
+        assert len(f.valid()) == n_valid, tau
+
+
 # -- Eq. (3): merging ---------------------------------------------------------------------------
 
 def test_merge_follows_eq3():
-    f = open_map(min_support=1, min_cluster_size=1)
+    f = open_map(min_support=1, min_cluster_size=1, angle_threshold=PAPER_TAU)
     p1 = voxel_center(0, 0, 0) + [-0.005, 0.0, 0.0]
     p2 = voxel_center(0, 0, 0) + [0.007, 0.004, -0.002]
     f.update(gs(rot_z(0), p1, 1.0))
@@ -68,7 +87,7 @@ def test_angle_at_or_above_threshold_adds_a_grasp():
 
 
 def test_merges_into_the_nearest_fused_grasp_of_the_voxel():
-    f = open_map(min_support=1)
+    f = open_map(min_support=1, angle_threshold=PAPER_TAU)
     p = voxel_center(2, 0, -3)
     f.update(gs([rot_z(0), rot_z(90)], [p, p], [1.0, 1.0]))
     f.update(gs(rot_z(60), p, 1.0))  # 60 deg from A, 30 from B -> B
@@ -80,7 +99,7 @@ def test_merges_into_the_nearest_fused_grasp_of_the_voxel():
 
 
 def test_recursive_remerge_keeps_voxel_grasps_apart():
-    f = open_map(min_support=1)
+    f = open_map(min_support=1, angle_threshold=PAPER_TAU)
     p = voxel_center(0, 0, 0)
     f.update(gs([rot_z(0), rot_z(50)], [p, p], [1.0, 1.0]))
     assert len(f) == 2
@@ -180,7 +199,7 @@ def test_cluster_links_need_adjacent_voxels_and_close_angles():
     assert len(f.valid()) == 0
     # adjacent, 60 deg < 1.5 * 45 = 67.5 deg: linked; 70 deg: not linked
     for deg, expected in ((60, 2), (70, 0)):
-        f = open_map(min_cluster_size=2, min_support=1)
+        f = open_map(min_cluster_size=2, min_support=1, angle_threshold=PAPER_TAU)
         f.update(gs([q, rot_z(deg)], [voxel_center(0, 0, 0), voxel_center(1, 0, 0)], [1, 1]))
         assert len(f.valid()) == expected, deg
 

@@ -40,6 +40,10 @@ class Method:
     """Whether the method's pipeline fuses grasps (False: latest predictions only)."""
     description: str = ""
     """One line for ``gamma eval --help``."""
+    fusion: Callable | None = None
+    """``fusion(config) -> FusionConfig``: the fusion settings the method runs with whatever
+    the evaluation's (a learned method: those its checkpoint was trained with, as its state
+    was); None: the evaluation's ``pipeline.fusion``."""
 
 
 def privileged(make):
@@ -84,11 +88,20 @@ def _learned(name: str):
     return make
 
 
+def _checkpoint_fusion(name: str):
+    def fusion(config):
+        from gamma.rl.agent import checkpoint_fusion, default_checkpoint
+
+        return checkpoint_fusion(config.checkpoint or default_checkpoint(name, config.robot))
+
+    return fusion
+
+
 def _learned_methods() -> dict:
     from gamma.rl.methods import METHODS as PRESETS
 
     return {name: Method(_learned(name), preset.grasp_state != "latest",
-                         f"learned (PPO): {preset.description}")
+                         f"learned (PPO): {preset.description}", _checkpoint_fusion(name))
             for name, preset in PRESETS.items()}
 
 

@@ -186,6 +186,17 @@ def episode_failure_cause(policy, info: dict, called: bool) -> str | None:
     return failure_cause(outcome, info)
 
 
+def method_pipeline(config: EvalConfig) -> PipelineConfig:
+    """The pipeline an episode of ``config.method`` runs: ``config.pipeline`` with the
+    method's ``use_fusion`` and, for a method with its own fusion settings (a learned one:
+    its checkpoint's), those."""
+    method = METHODS[config.method]
+    cfg = replace(config.pipeline, use_fusion=method.use_fusion)
+    if method.fusion is not None:
+        cfg = replace(cfg, fusion=method.fusion(config))
+    return cfg
+
+
 def start_episode(config: EvalConfig, index: int, detector=None):
     """Reset the simulator to episode ``index`` of the configured set and build the method's
     pipeline (E = 1) and policy for it.
@@ -208,8 +219,7 @@ def start_episode(config: EvalConfig, index: int, detector=None):
     seed = config.seed * 1_000_003 + index
     if detector is None:
         detector = _make_detector(config, sim, seed)
-    pipe_cfg = replace(config.pipeline, use_fusion=method.use_fusion)
-    pipeline = GraspabilityPipeline(detector, 1, pipe_cfg, seed)
+    pipeline = GraspabilityPipeline(detector, 1, method_pipeline(config), seed)
     pipeline.reset([0], [sim.goal()])
     # only a privileged method (gamma.eval.methods.privileged) is given the simulator
     given = sim if getattr(method.make, "privileged", False) else None
@@ -310,6 +320,8 @@ def config_digest(config: EvalConfig) -> str:
     if config.perception_image:
         d["detector_image"] = "perception"
     d["set_version"] = DEFAULT_VERSION
+    # the fusion settings the episodes run with (a learned method's are its checkpoint's)
+    d["pipeline"]["fusion"] = asdict(method_pipeline(config).fusion)
     if config.checkpoint is not None:
         d["checkpoint_sha256"] = hashlib.sha256(open(config.checkpoint, "rb").read()).hexdigest()
     text = json.dumps(d, sort_keys=True, default=str)

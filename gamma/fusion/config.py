@@ -23,9 +23,13 @@ class FusionConfig:
     """Voxels per axis of the cube centred at p_goal (Sec. IV-B: 64^3, i.e. 1.92 m across);
     grasps outside it are dropped and counted."""
 
-    angle_threshold: float = math.pi / 4
-    """tau_angle in radians (Sec. IV-B: pi/4). A prediction whose nearest fused grasp of the same
-    voxel is closer than this is merged into it (Eq. (3)); otherwise it is added."""
+    angle_threshold: float = math.radians(30)
+    """tau_angle in radians (Sec. IV-B: pi/4; ``paper()`` keeps it). A prediction whose nearest
+    fused grasp of the same voxel is closer than this is merged into it (Eq. (3)); otherwise it
+    is added. 30 degrees: on streams that report each grasp once per frame, two outliers of
+    different frames within the symmetric 45 degrees of each other merge into one grasp with
+    the two frames' support, which then passes ``min_support``; 30 degrees keeps the same
+    recall on both stream kinds of ``gamma.fusion.synthetic`` (docs/fusion.md)."""
 
     cluster_angle_factor: float = 1.5
     """Grasps of the same or adjacent voxels are connected into a cluster when their angle is
@@ -79,9 +83,11 @@ class FusionConfig:
 
     @classmethod
     def paper(cls, **overrides) -> FusionConfig:
-        """Sec. IV-B literally: no temporal support, no symmetry, the accumulated score in D_gg.
-        tau_count, which the paper leaves open, keeps the default's measured value."""
-        return replace(cls(min_support=1, symmetric=False, dgg_score="fused"), **overrides)
+        """Sec. IV-B literally: tau_angle pi/4, no temporal support, no symmetry, the
+        accumulated score in D_gg. tau_count, which the paper leaves open, keeps the default's
+        measured value."""
+        return replace(cls(angle_threshold=math.pi / 4, min_support=1, symmetric=False,
+                           dgg_score="fused"), **overrides)
 
     def replace(self, **changes) -> FusionConfig:
         """A copy with some fields changed."""

@@ -10,6 +10,7 @@ and builds the same state vector (gamma.rl.state.proprio_state). It reads nothin
 
 from __future__ import annotations
 
+import functools
 from dataclasses import fields
 from pathlib import Path
 
@@ -19,6 +20,7 @@ import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
+from gamma.fusion.config import FusionConfig
 from gamma.grasps import GraspSet
 from gamma.rl.policy import ActorCritic, PolicyConfig
 from gamma.rl.state import proprio_state, state_size
@@ -44,6 +46,21 @@ def default_checkpoint(method: str, robot: str) -> Path:
             f"{', '.join(shipped) or 'none'}); train one with `gamma train --method {method} "
             f"--robot {robot}` and pass its policy.pt with --checkpoint")
     return path
+
+
+@functools.lru_cache(maxsize=16)
+def _checkpoint_fusion(path: str, mtime_ns: int) -> FusionConfig:
+    blob = torch.load(path, map_location="cpu", weights_only=False)
+    return _dataclass_from(FusionConfig, blob["config"]["env"]["pipeline"]["fusion"])
+
+
+def checkpoint_fusion(path: str | Path) -> FusionConfig:
+    """The fusion settings a ``policy.pt`` was trained with (its ``env.pipeline.fusion``):
+    its grasp state was fused so, and so it is evaluated."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint: {path} does not exist")
+    return _checkpoint_fusion(str(path.resolve()), path.stat().st_mtime_ns)
 
 
 def _dataclass_from(cls, d: dict):
