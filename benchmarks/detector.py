@@ -385,6 +385,8 @@ def main() -> int:
                              "(2024: the figures quoted in docs/perception.md; the detector's "
                              "defaults were chosen on 2024 7 99 5 11 13 and checked on 17 23 31 "
                              "37 41 43)")
+    parser.add_argument("--families", nargs="+", default=list(shapes.FAMILIES),
+                        choices=shapes.FAMILIES, help="shape families to measure (default: all)")
     parser.add_argument("--skip", nargs="*", default=[],
                         choices=["quality", "speed", "annotation", "oracle", "full",
                                  "baseline"],
@@ -401,7 +403,9 @@ def main() -> int:
         for fam in shapes.FAMILIES:
             for _ in range(N_SHAPES):
                 mesh = shapes.random_shape(fam, rng)
-                cases.append((fam, mesh, *scene(mesh, rng)))
+                view = scene(mesh, rng)
+                if fam in args.families:  # drawn either way: the other families stay the same
+                    cases.append((fam, mesh, *view))
     if "quality" not in args.skip:
         base = AntipodalConfig(visibility=VisibilityConfig(occlusion_check=False),
                                scoring=ScoringConfig(friction_max=1.0))
@@ -428,7 +432,7 @@ def main() -> int:
             if "baseline" in detectors["single"] else ""
         print(f"({what}{time.perf_counter() - t:.0f} s)")
     if "speed" not in args.skip:
-        speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)      # the first seed's
+        speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)      # first seed, first 4 families
     if "annotation" not in args.skip:
         meshes = [(f"{c[0]}-{i % N_SHAPES}", c[1]) for i, c in enumerate(cases[:4 * N_SHAPES])]
         annotation_coverage(meshes[::N_SHAPES] if args.quick else meshes[::max(1, N_SHAPES // 2)])

@@ -1,7 +1,7 @@
 """Test shapes for the detector, the annotation and their benchmarks (generated, no assets).
 
 Every shape is a watertight convex ``trimesh.Trimesh`` in metres, resting on the plane z = 0
-(its lowest vertex at z = 0) and centred on the z axis. Sizes span 4 to 12 cm,
+(its lowest vertex at z = 0) and centred on the z axis. Sizes span 3 to 12 cm,
 with at least one horizontal dimension narrow enough for an 8.5 cm gripper.
 """
 
@@ -10,8 +10,9 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-#: Shape families in the benchmark order.
-FAMILIES = ("box", "cylinder", "sphere", "convex")
+#: Shape families in the benchmark order (a new family goes last: a seed's shapes of the
+#: earlier families stay the same).
+FAMILIES = ("box", "cylinder", "sphere", "convex", "capsule")
 
 
 def _rest_on_plane(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -42,6 +43,25 @@ def sphere(radius: float, subdivisions: int = 3) -> trimesh.Trimesh:
     if radius <= 0:
         raise ValueError(f"radius: must be positive, got {radius}")
     return _rest_on_plane(trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius))
+
+
+def capsule(radius: float, length: float, yaw: float = 0.0, sections: int = 24
+            ) -> trimesh.Trimesh:
+    """A capsule lying on its side (as the simulator's capsules do), metres, resting on z = 0.
+
+    Args:
+        radius: of its cylinder and caps.
+        length: end to end, caps included (> 2 radius).
+        yaw: heading of its axis about z, radians (0: along x).
+        sections: sides about the axis and profile segments over the caps.
+    """
+    if radius <= 0 or length <= 2 * radius:
+        raise ValueError(f"radius, length: need 0 < 2 radius < length, got {radius}, {length}")
+    m = trimesh.creation.capsule(height=length - 2 * radius, radius=radius,
+                                 count=[sections, sections])
+    m.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    m.apply_transform(trimesh.transformations.rotation_matrix(yaw, [0, 0, 1]))
+    return _rest_on_plane(m)
 
 
 def random_convex(rng: np.random.Generator | int | None = None, n_points: int = 16,
@@ -79,7 +99,9 @@ def random_shape(family: str, rng: np.random.Generator | int | None = None) -> t
     """A random shape of one family (``FAMILIES``), 4 to 12 cm.
 
     Boxes and convex hulls take one horizontal side at most 7 cm; cylinders and spheres a
-    diameter of 4 to 7 cm, so each shape has a side the default gripper can close across.
+    diameter of 4 to 7 cm, so each shape has a side the default gripper can close across;
+    capsules lie on their side at a random heading, 3 to 7 cm across (the simulator's
+    objects: radius 1.5 to 3.5 cm) and up to 12 cm long.
     """
     rng = np.random.default_rng(rng)
     if family == "box":
@@ -92,4 +114,7 @@ def random_shape(family: str, rng: np.random.Generator | int | None = None) -> t
         return sphere(rng.uniform(0.02, 0.035))
     if family == "convex":
         return random_convex(rng, n_points=int(rng.integers(8, 25)))
+    if family == "capsule":
+        r = rng.uniform(0.015, 0.035)
+        return capsule(r, rng.uniform(2 * r + 0.01, 0.12), rng.uniform(0, 2 * np.pi))
     raise ValueError(f"family: expected one of {FAMILIES}, got {family!r}")
