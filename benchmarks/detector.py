@@ -432,7 +432,8 @@ def main() -> int:
             if "baseline" in detectors["single"] else ""
         print(f"({what}{time.perf_counter() - t:.0f} s)")
     if "speed" not in args.skip:
-        speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)      # first seed, first 4 families
+        # the first 4 * N cases: the first seed's box to convex (or its first --families)
+        speed(cases[:4 * N_SHAPES], 5 if args.quick else 15)
     if "annotation" not in args.skip:
         meshes = [(f"{c[0]}-{i % N_SHAPES}", c[1]) for i, c in enumerate(cases[:4 * N_SHAPES])]
         annotation_coverage(meshes[::N_SHAPES] if args.quick else meshes[::max(1, N_SHAPES // 2)])
