@@ -33,7 +33,8 @@ def test_reach_grasp_approaches_along_the_view():
 
 @pytest.mark.parametrize("field,value", [
     ("grasps", "all"), ("sweep_steps", 0), ("max_observe_steps", 0), ("track_tol", 0.0),
-    ("n_rolls", 0), ("gaze_elevation_deg", ()), ("stuck_steps", 0), ("min_grasps", 0)])
+    ("n_rolls", 0), ("gaze_elevation_deg", ()), ("stuck_steps", 0), ("min_grasps", 0),
+    ("max_support_backoff", -0.01)])
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=field):
         SPAConfig(**{field: value})
@@ -147,6 +148,34 @@ class _Nothing:
 
     def detect(self, points, camera_pose, *, scene_points=None):
         return GraspSet.empty()
+
+
+def test_grasps_touching_the_support_are_retreated_along_their_approach():
+    """A top-down grasp (approach -z, tips 2 cm past the grasp point) whose tips would sit
+    1 cm too low is raised by exactly 1 cm; one 3 cm too low, a side grasp whose fingers touch
+    the table, and any grasp with the retreat disabled are rejected; a clear one is kept
+    where it is."""
+    from types import SimpleNamespace
+
+    from gamma.geometry import quat_from_axis_angle
+
+    down = quat_from_axis_angle([0, 1.0, 0], np.pi / 2)  # approach -z, closing +y
+    side = np.array([1.0, 0, 0, 0])  # approach +x, closing +y, height +z
+    table, clearance = 0.7, 0.005
+    reach = SPAConfig().planner.motion.finger_reach
+    z_ok = table + clearance + reach  # tips exactly at the clearance
+    g = GraspSet([down, down, down, side],
+                 [[0, 0, z_ok + 0.002], [0, 0, z_ok - 0.01], [0, 0, z_ok - 0.03],
+                  [0, 0, table + 0.01]], np.ones(4))
+    fake = SimpleNamespace(spa=SPAConfig(support_clearance=clearance), _support_z=table)
+    lifted, ok = SensePlanActPolicy._clear_of_support(fake, g)
+    assert ok.tolist() == [True, True, False, False]
+    np.testing.assert_allclose(lifted.positions[:2, 2], [z_ok + 0.002, z_ok], atol=1e-9)
+    np.testing.assert_allclose(lifted.positions[:, :2], g.positions[:, :2], atol=1e-12)
+    np.testing.assert_array_equal(lifted.quaternions, g.quaternions)
+    fake.spa = SPAConfig(support_clearance=clearance, max_support_backoff=0.0)
+    _, ok = SensePlanActPolicy._clear_of_support(fake, g)
+    assert ok.tolist() == [True, False, False, False]
 
 
 def test_spa_acts_from_observations_only():

@@ -222,3 +222,42 @@ def test_clear_of_support_analytic():
     assert keep.tolist() == [True, True]
     low = clear_of_support(g, 0.035, 0.0, 0.02, 0.05, 0.01)
     assert low.tolist() == [False, True]  # tip at 0.03 < 0.035; side fingers bottom at 0.04
+
+
+def test_support_backoff_is_the_shortest_retreat_that_clears():
+    """Analytic cases (vertical and 60-degree approaches, a horizontal one, a clear grasp)
+    and, on random grasps, the round trip: retreated by the back-off a grasp is clear, a
+    little less and it is not."""
+    from gamma.geometry import quat_from_axis_angle
+    from gamma.grasps import GraspSet
+    from gamma.sim.tasks.grasps import clear_of_support, support_backoff
+
+    dims = dict(finger_reach=0.02, finger_half_span=0.05, finger_half_height=0.01)
+    down = quat_from_axis_angle([0, 1.0, 0], np.pi / 2)  # approach -z, closing +y
+    tilt = quat_from_axis_angle([0, 1.0, 0], np.pi / 3)  # approach 60 degrees below horizontal
+    side = np.array([1.0, 0, 0, 0])
+    g = GraspSet([down, tilt, side, down], [[0, 0, 0.03], [0, 0, 0.03], [0, 0, 0.005],
+                                            [0, 0, 0.2]], np.ones(4))
+    d = support_backoff(g, 0.0, 0.02, **dims)
+    s60, c60 = np.sin(np.pi / 3), np.cos(np.pi / 3)
+    # top-down: tip at 0.01, 1 cm short of 0.02; tilted: lowest corner 0.03 - 0.02 s60 -
+    # 0.01 c60 (tip, then the finger's height), lifted s60 per metre of retreat
+    low60 = 0.03 - 0.02 * s60 - 0.01 * c60
+    np.testing.assert_allclose(d[:2], [0.01, (0.02 - low60) / s60], rtol=1e-6)
+    assert d[2] == np.inf and d[3] == 0.0
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(200, 4))
+    g = GraspSet(q, rng.uniform(-0.05, 0.05, (200, 3)), np.ones(200))
+    d = support_backoff(g, 0.0, 0.003, **dims)
+    finite = np.isfinite(d)
+    assert finite.sum() > 50 and np.all(g.rotations[~finite, 2, 0] >= 0)
+    a = g.approach[finite]
+
+    def moved(t):
+        return GraspSet(g.quaternions[finite], g.positions[finite] - t[:, None] * a,
+                        g.scores[finite])
+
+    assert clear_of_support(moved(d[finite]), 0.0, 0.003, **dims).all()
+    short = d[finite] > 1e-6
+    assert not clear_of_support(moved(d[finite] * 0.999), 0.0, 0.003, **dims)[short].any()

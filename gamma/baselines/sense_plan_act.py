@@ -28,7 +28,8 @@ after which the measured joints stayed exactly where they were resets the target
    With no grasp at the end of the arc, it sweeps back while time allows.
 3. Plan and act (gamma.baselines.planner): take the grasps the pipeline offers (those approached
    from the robot's side first, then by score; fingers clear of the support surface estimated
-   from the depth) and execute the first one the arm reaches, or whose half-turn twin it
+   from the depth, retreated along their approach by up to ``max_support_backoff`` where
+   they would touch it) and execute the first one the arm reaches, or whose half-turn twin it
    reaches: first from where the base already stands, with the arm's straight joint-space
    moves collision-checked; else with the planner's base pose search, its route checked as it
    will be driven (the arm folds home on the way). Then pre-grasp, grasp and the grasp call.
@@ -46,7 +47,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import mujoco
@@ -60,7 +61,7 @@ from gamma.sim.depth import camera_pose_cv
 from gamma.sim.motion import ArmKinematics, drive_action, grasp_matrix, wrap_angle
 from gamma.sim.robot_model import build_robot_model, robot_qpos
 from gamma.sim.robots.base import RobotSpec
-from gamma.sim.tasks.grasps import clear_of_support
+from gamma.sim.tasks.grasps import support_backoff
 from gamma.sim.tasks.pick import PickConfig
 from gamma.sim.tasks.solvable import candidate_order
 
@@ -95,6 +96,12 @@ class SPAConfig:
     """Least height of the fingers above the observed support surface when choosing a grasp,
     metres (fused grasps carry a few millimetres of noise; the feasible annotated grasps keep
     MotionConfig.support_margin above the true support)."""
+    max_support_backoff: float = 0.015
+    """A grasp whose open fingers would come closer to the observed support than
+    ``support_clearance`` is retreated along its approach axis by up to this much, metres, to
+    clear it (a detector places grasps where the contacts are and knows no support; the tips
+    reach MotionConfig.finger_reach, 2 cm, past the grasp point, so 5 mm of finger still passes
+    the contacts); 0 rejects such grasps instead."""
     replan_budget: int = 150
     """With fewer than ``min_grasps`` grasps after the sweep, the arc is swept again (the other
     way) while more than this many steps remain."""
@@ -122,6 +129,9 @@ class SPAConfig:
             raise ValueError("SPAConfig.sweep_steps, max_observe_steps: must be >= 1")
         if self.track_tol <= 0:
             raise ValueError(f"SPAConfig.track_tol: must be positive, got {self.track_tol}")
+        if self.max_support_backoff < 0:
+            raise ValueError(f"SPAConfig.max_support_backoff: must be >= 0, got "
+                             f"{self.max_support_backoff}")
         for name in ("search_ik_iters", "stuck_steps", "min_grasps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"SPAConfig.{name}: must be >= 1, got {getattr(self, name)}")
@@ -398,15 +408,19 @@ class SensePlanActPolicy:
             k = int(np.argmax(self._support_hist))
             self._support_z = float(edges[k + 1])  # top of the densest bin
 
-    def _clear_of_support(self, grasps: GraspSet) -> np.ndarray:
-        """(N,) bool: fingers (MotionConfig's finger box) clear of the observed support surface
-        and not approached from below."""
+    def _clear_of_support(self, grasps: GraspSet) -> tuple[GraspSet, np.ndarray]:
+        """The grasps retreated along their approach until the open fingers (MotionConfig's
+        finger box) clear the observed support surface, and (N,) bool: those that needed at
+        most ``max_support_backoff`` and do not approach from below."""
         m = self.spa.planner.motion
         ok = grasps.rotations[:, 2, 0] <= m.max_approach_up
         if self._support_z is None:
-            return ok
-        return ok & clear_of_support(grasps, self._support_z, self.spa.support_clearance,
-                                     m.finger_reach, m.finger_half_span, m.finger_half_height)
+            return grasps, ok
+        d = support_backoff(grasps, self._support_z, self.spa.support_clearance, m.finger_reach,
+                            m.finger_half_span, m.finger_half_height)
+        ok &= d <= self.spa.max_support_backoff
+        d = np.where(ok, d, 0.0)
+        return replace(grasps, positions=grasps.positions - d[:, None] * grasps.approach), ok
 
     def _candidates(self) -> GraspSet:
         """Grasps to plan with, as a GraspSet whose scores are planning priorities: grasps
@@ -432,7 +446,8 @@ class SensePlanActPolicy:
     def _plan(self, grasps: GraspSet) -> PlanResult:
         """Plan with ``grasps`` (priorities as scores): from where the base stands first, then
         with the base pose search."""
-        ok = np.flatnonzero(self._clear_of_support(grasps))
+        grasps, ok = self._clear_of_support(grasps)
+        ok = np.flatnonzero(ok)
         if not len(ok):
             return PlanResult(None)
         order = ok[candidate_order(grasps.scores[ok], self.spa.planner.max_candidates)]

@@ -207,6 +207,14 @@ if __name__ == "__main__":
     print(f"{len(result)} instances in {time.perf_counter() - t0:.0f} s")
 
 
+def _lowest_finger_height(grasps: GraspSet, finger_reach: float, finger_half_span: float,
+                          finger_half_height: float) -> np.ndarray:
+    """(N,) world height of the lowest corner of each grasp's open finger box, m."""
+    R = grasps.rotations
+    return (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * finger_reach)
+            - np.abs(R[:, 2, 1]) * finger_half_span - np.abs(R[:, 2, 2]) * finger_half_height)
+
+
 def clear_of_support(grasps: GraspSet, support_z: float, margin: float, finger_reach: float,
                      finger_half_span: float, finger_half_height: float) -> np.ndarray:
     """(N,) bool: the lowest corner of each grasp's open fingers stays ``margin`` metres above
@@ -216,10 +224,25 @@ def clear_of_support(grasps: GraspSet, support_z: float, margin: float, finger_r
     axis, ``finger_half_span`` to each side along the closing axis and ``finger_half_height``
     along the height axis.
     """
-    R = grasps.rotations
-    low = (grasps.positions[:, 2] + np.minimum(0.0, R[:, 2, 0] * finger_reach)
-           - np.abs(R[:, 2, 1]) * finger_half_span - np.abs(R[:, 2, 2]) * finger_half_height)
+    low = _lowest_finger_height(grasps, finger_reach, finger_half_span, finger_half_height)
     return low > support_z + margin
+
+
+def support_backoff(grasps: GraspSet, support_z: float, margin: float, finger_reach: float,
+                    finger_half_span: float, finger_half_height: float) -> np.ndarray:
+    """(N,) the shortest retreat along each grasp's approach axis (the grasp point moved by
+    ``-d * approach``), m, after which its open fingers are ``clear_of_support`` with the same
+    arguments: 0 for a grasp already clear, ``inf`` for one whose approach does not descend
+    (retreating does not lift it). A retreat leaves the orientation as it is and shortens how
+    far the fingers reach past the object by ``d``."""
+    low = _lowest_finger_height(grasps, finger_reach, finger_half_span, finger_half_height)
+    need = support_z + margin - low
+    down = -grasps.rotations[:, 2, 0]  # how much a unit retreat lifts the fingers
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(down > 0, need / down, np.inf)
+    # the smallest step past the boundary, so that the strict test of clear_of_support holds
+    d = np.where(need < 0, 0.0, d * (1 + 1e-9) + 1e-12)
+    return d
 
 
 def lowest_point(mesh, pose) -> float:
