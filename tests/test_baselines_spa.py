@@ -168,13 +168,14 @@ def test_grasps_touching_the_support_are_retreated_along_their_approach():
                  [[0, 0, z_ok + 0.002], [0, 0, z_ok - 0.01], [0, 0, z_ok - 0.03],
                   [0, 0, table + 0.01]], np.ones(4))
     fake = SimpleNamespace(spa=SPAConfig(support_clearance=clearance), _support_z=table)
-    lifted, ok = SensePlanActPolicy._clear_of_support(fake, g)
+    lifted, ok, retreat = SensePlanActPolicy._clear_of_support(fake, g)
     assert ok.tolist() == [True, True, False, False]
+    np.testing.assert_allclose(retreat, [0.0, 0.01, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(lifted.positions[:2, 2], [z_ok + 0.002, z_ok], atol=1e-9)
     np.testing.assert_allclose(lifted.positions[:, :2], g.positions[:, :2], atol=1e-12)
     np.testing.assert_array_equal(lifted.quaternions, g.quaternions)
     fake.spa = SPAConfig(support_clearance=clearance, max_support_backoff=0.0)
-    _, ok = SensePlanActPolicy._clear_of_support(fake, g)
+    _, ok, _ = SensePlanActPolicy._clear_of_support(fake, g)
     assert ok.tolist() == [True, False, False, False]
 
 

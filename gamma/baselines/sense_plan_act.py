@@ -408,19 +408,20 @@ class SensePlanActPolicy:
             k = int(np.argmax(self._support_hist))
             self._support_z = float(edges[k + 1])  # top of the densest bin
 
-    def _clear_of_support(self, grasps: GraspSet) -> tuple[GraspSet, np.ndarray]:
+    def _clear_of_support(self, grasps: GraspSet) -> tuple[GraspSet, np.ndarray, np.ndarray]:
         """The grasps retreated along their approach until the open fingers (MotionConfig's
-        finger box) clear the observed support surface, and (N,) bool: those that needed at
-        most ``max_support_backoff`` and do not approach from below."""
+        finger box) clear the observed support surface; (N,) bool, those that needed at most
+        ``max_support_backoff`` and do not approach from below; (N,) the retreats, metres."""
         m = self.spa.planner.motion
         ok = grasps.rotations[:, 2, 0] <= m.max_approach_up
         if self._support_z is None:
-            return grasps, ok
+            return grasps, ok, np.zeros(len(grasps))
         d = support_backoff(grasps, self._support_z, self.spa.support_clearance, m.finger_reach,
                             m.finger_half_span, m.finger_half_height)
         ok &= d <= self.spa.max_support_backoff
         d = np.where(ok, d, 0.0)
-        return replace(grasps, positions=grasps.positions - d[:, None] * grasps.approach), ok
+        lifted = replace(grasps, positions=grasps.positions - d[:, None] * grasps.approach)
+        return lifted, ok, d
 
     def _candidates(self) -> GraspSet:
         """Grasps to plan with, as a GraspSet whose scores are planning priorities: grasps
@@ -444,13 +445,17 @@ class SensePlanActPolicy:
     # -- planning ---------------------------------------------------------------------------
 
     def _plan(self, grasps: GraspSet) -> PlanResult:
-        """Plan with ``grasps`` (priorities as scores): from where the base stands first, then
-        with the base pose search."""
-        grasps, ok = self._clear_of_support(grasps)
+        """Plan with ``grasps`` (priorities as scores; those clear of the support as they are
+        before those retreated to clear it): from where the base stands first, then with the
+        base pose search."""
+        grasps, ok, retreat = self._clear_of_support(grasps)
         ok = np.flatnonzero(ok)
         if not len(ok):
             return PlanResult(None)
-        order = ok[candidate_order(grasps.scores[ok], self.spa.planner.max_candidates)]
+        # grasps that need no retreat first: a retreated grasp reaches less far past its
+        # contacts (the priorities of _candidates lie in [0, 3])
+        priority = grasps.scores + 3.0 * (retreat == 0)
+        order = ok[candidate_order(priority[ok], self.spa.planner.max_candidates)]
         Ts = [grasp_matrix(grasps.rotations[k], grasps.positions[k]) for k in order]
         left = self.max_steps - self.step
         result = self.planner.plan(Ts, self.base, self._target, self.home, left, search=False)
