@@ -150,6 +150,77 @@ class _Nothing:
         return GraspSet.empty()
 
 
+class _Once:
+    """A detector that reports ``grasps`` on its first call with RoI points, then nothing:
+    one frame's support, which the fusion map's validity test never confirms
+    (FusionConfig.min_support = 2)."""
+
+    def __init__(self):
+        self.grasps, self.calls = GraspSet.empty(), 0
+
+    def detect(self, points, camera_pose, *, scene_points=None):
+        if len(points) < 100 or self.calls:
+            return GraspSet.empty()
+        self.calls += 1
+        return self.grasps
+
+
+@pytest.mark.parametrize("fallback", [True, False])
+def test_unconfirmed_grasps_are_planned_rather_than_giving_up(fallback):
+    """Grasps seen in one frame only (the feasible annotations, reported once) stay invalid in
+    the fusion map; rather than give up, the policy plans with them (its executed grasp is one
+    of the fused ones, or its half-turn twin, at most retreated along the approach), unless the
+    fallback is off (then no plan)."""
+    from dataclasses import replace
+
+    from gamma.eval.runner import EvalConfig, start_episode
+
+    once = _Once()
+    sim, _, pipe, policy, obs = start_episode(EvalConfig(method="spa-fused", robot="fetch"), 6,
+                                              once)
+    once.grasps = sim.feasible_grasps()
+    policy.spa = replace(policy.spa, unconfirmed_fallback=fallback)
+    done = False
+    while not done:
+        g = pipe.step(obs["gripper_depth"][None], obs["gripper_intrinsics"],
+                      obs["gripper_camera_pose"][None], obs["gripper_pose"][None])
+        obs, _, term, trunc, _ = sim.step(policy.act(obs, g))
+        done = term or trunc
+    assert once.calls == 1
+    fused = pipe.maps.grasps(0, valid_only=False)
+    assert len(pipe.maps.grasps(0)) == 0 and len(fused) > 0
+    if not fallback:
+        assert not policy.plan_ok and policy.outcome == "no-plan" and policy.phase == "failed"
+        return
+    assert policy.plan_ok and len(policy.candidates) == len(fused)
+    T = policy.T_grasp
+    for R, p in zip(fused.rotations, fused.positions):
+        back = (p - T[:3, 3]) @ R[:, 0]  # how far it was retreated along its approach
+        if ((np.allclose(R, T[:3, :3]) or np.allclose(R @ np.diag([1, -1, -1]), T[:3, :3]))
+                and -1e-9 <= back <= policy.spa.max_support_backoff + 1e-9
+                and np.allclose(T[:3, 3], p - back * R[:, 0], atol=1e-9)):
+            break
+    else:
+        raise AssertionError("the executed grasp is none of the fused grasps")
+
+
+def test_each_sweep_back_moves_to_the_next_elevation():
+    """The elevations cycle in the configured order from the one in use."""
+    from types import SimpleNamespace
+
+    fake = SimpleNamespace(spa=SPAConfig(gaze_elevation_deg=(45.0, 60.0, 30.0)),
+                           _elevation=math.radians(60.0))
+    seen = []
+    for _ in range(4):
+        SensePlanActPolicy._next_elevation(fake)
+        seen.append(round(math.degrees(fake._elevation), 6))
+    assert seen == [30.0, 45.0, 60.0, 30.0]
+    fake = SimpleNamespace(spa=SPAConfig(gaze_elevation_deg=(45.0,)),
+                           _elevation=math.radians(45.0))
+    SensePlanActPolicy._next_elevation(fake)
+    assert math.isclose(fake._elevation, math.radians(45.0))
+
+
 def test_grasps_touching_the_support_are_retreated_along_their_approach():
     """A top-down grasp (approach -z, tips 2 cm past the grasp point) whose tips would sit
     1 cm too low is raised by exactly 1 cm; one 3 cm too low, a side grasp whose fingers touch

@@ -25,7 +25,8 @@ after which the measured joints stayed exactly where they were resets the target
 2. Observe: the viewpoint travels an arc around the target (closed-loop IK every step, camera
    roll kept), advancing only while the arm keeps up, so the gripper camera stays on the target
    while the pipeline detects and fuses grasps (the detector runs every ``detect_every`` steps).
-   With no grasp at the end of the arc, it sweeps back while time allows.
+   With no grasp at the end of the arc, it sweeps back while time allows, the arc moved to
+   the next of the configured elevations (the target seen from another height).
 3. Plan and act (gamma.baselines.planner): take the grasps the pipeline offers (those approached
    from the robot's side first, then by score; fingers clear of the support surface estimated
    from the depth, retreated along their approach by up to ``max_support_backoff`` where
@@ -37,7 +38,9 @@ after which the measured joints stayed exactly where they were resets the target
    seen by then.
 
 Which grasps it plans with (``SPAConfig.grasps``):
-- ``"fused"``: the valid fused grasps (GAMMA's fusion module);
+- ``"fused"``: the valid fused grasps (GAMMA's fusion module); when none of them gives a plan
+  and no time is left to look again, the grasps of the fusion map that it has not confirmed,
+  rather than give up;
 - ``"frame"``: the latest detector call's predictions only (the pipeline without fusion);
 - ``"none"``: no grasp at all: a grasp at p_goal approached along the gripper camera's view
   direction (reachability only, like the paper's ReachMM input).
@@ -111,6 +114,14 @@ class SPAConfig:
     min_grasps: int = 1
     """Grasps needed to plan; with fewer when no time is left for another sweep, it gives up
     (and holds the grasp switch on, which ends the episode where the simulator lets it)."""
+    resweep_elevation: bool = True
+    """Each sweep back moves the arc to the next of ``gaze_elevation_deg`` (cycling), so that
+    the target is seen from another height; False: the same arc again."""
+    unconfirmed_fallback: bool = True
+    """With ``grasps="fused"``: when no valid fused grasp gives a plan and no time is left for
+    another sweep, plan with the grasps of the fusion map that its validity test (temporal
+    support, cluster size) has not confirmed, before giving up (giving up fails the episode
+    for certain). False: give up."""
     planner: PlannerConfig = field(
         default_factory=lambda: PlannerConfig(max_candidates=12, detour_bases=4))
     """Grasp planner and executor (fewer candidates and detours than the scripted policy's:
@@ -389,6 +400,13 @@ class SensePlanActPolicy:
                                             iters)
         return self._view_q
 
+    def _next_elevation(self) -> None:
+        """Move the arc to the next of ``gaze_elevation_deg`` after the one in use (cycling):
+        a sweep back then sees the target from another height."""
+        els = [math.radians(e) for e in self.spa.gaze_elevation_deg]
+        k = int(np.argmin([abs(e - self._elevation) for e in els]))
+        self._elevation = els[(k + 1) % len(els)]
+
     def _observe_support(self, obs) -> None:
         """Estimate the support surface's height from the gripper camera's RoI points: the
         most populated 5 mm height bin below p_goal (the table top is the largest horizontal
@@ -423,13 +441,21 @@ class SensePlanActPolicy:
         lifted = replace(grasps, positions=grasps.positions - d[:, None] * grasps.approach)
         return lifted, ok, d
 
-    def _candidates(self) -> GraspSet:
+    def _candidates(self, unconfirmed: bool = False) -> GraspSet:
         """Grasps to plan with, as a GraspSet whose scores are planning priorities: grasps
         approached from the robot's side of the target first (a grasp from the far side needs
-        a drive around the receptacle), then by score."""
+        a drive around the receptacle), then by score. The fusion map's valid grasps, or with
+        ``unconfirmed=True`` those its validity test has not confirmed (their fused scores
+        grow with their support)."""
         if self.spa.grasps == "none":
             return reach_grasp(self.goal, self.cam_pose[:3, 3])
         grasps = self.pipeline.maps.grasps(0)
+        if unconfirmed:
+            every = self.pipeline.maps.grasps(0, valid_only=False)
+            confirmed = {row.tobytes() for row in np.hstack([grasps.quaternions, grasps.positions])}
+            keep = [row.tobytes() not in confirmed
+                    for row in np.hstack([every.quaternions, every.positions])]
+            grasps = every[np.asarray(keep, dtype=bool)]
         if len(grasps) == 0:
             return grasps
         toward = self.goal[:2] - self.base[:2]
@@ -548,9 +574,17 @@ class SensePlanActPolicy:
         if len(grasps) < spa.min_grasps and budget_left > spa.replan_budget:
             self._sweep_dir = -self._sweep_dir  # nothing to plan with yet: sweep back
             self._observe_steps = 0
+            if spa.resweep_elevation:
+                self._next_elevation()
             return a
         self.candidates = grasps
         self.plan_ok = len(grasps) >= spa.min_grasps and self._adopt(self._plan(grasps))
+        if not self.plan_ok and spa.unconfirmed_fallback and spa.grasps == "fused":
+            # the last chance: the map's unconfirmed grasps (failing is certain otherwise)
+            unconfirmed = self._candidates(unconfirmed=True)
+            if len(unconfirmed):
+                self.candidates = unconfirmed
+                self.plan_ok = self._adopt(self._plan(unconfirmed))
         self.phase = "execute" if self.plan_ok else "failed"
         return None
 

@@ -8,7 +8,8 @@ its observations, its pipeline and its own robot.
 - ``scripted`` (**privileged**): the scripted planner with the simulator's whole state (the
   target's feasible annotated grasps, the full scene for collision tests): the benchmark's
   ceiling and a check of the environment and the metrics, not a baseline.
-- ``spa-fused``: sense-plan-act on the valid fused grasps (GAMMA's fusion, no learning).
+- ``spa-fused``: sense-plan-act on the valid fused grasps (GAMMA's fusion, no learning;
+  the unconfirmed ones too rather than give up).
 - ``spa-frame``: the same on the latest detector call's grasps (the paper's "without fusion").
 - ``spa-reach``: the same with no grasps, approaching p_goal along the camera's view
   (reachability only).
