@@ -327,6 +327,8 @@ def run_request(args: EvalRequest) -> int:
     pw, ph = PickConfig().perception_size
     image = (f"on the {pw}x{ph} perception image" if run_settings.perception_image
              else f"on the {w}x{h} gripper image")
+    if run_settings.detect_views > 1:
+        image += f" (the last {run_settings.detect_views} detection views together)"
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector "
               f"{run_settings.detector}{sampled} {image}, {run_settings.mode} mode, {w}x{h} "
               f"depth images for the policies; {counted}.")

@@ -63,6 +63,10 @@ class EvalSettings:
     "auto": "perception" for the built-in and learned detectors, "policy" for the oracle
     (its visibility radius is set for that image)."""
 
+    detect_views: int = 1
+    """The detector sees the views of the episode's last this many detection steps
+    (``PipelineConfig.detect_views``; 1: the current view only)."""
+
     @property
     def perception_image(self) -> bool:
         """The detector runs on the perception image (``detector_image`` resolved)."""
@@ -75,6 +79,10 @@ class EvalSettings:
         if w < 1 or h < 1:
             raise ValueError(f"depth_size: expected positive (width, height), got "
                              f"{self.depth_size}")
+        if isinstance(self.detect_views, bool) or not isinstance(self.detect_views, int) \
+                or self.detect_views < 1:
+            raise ValueError(f"detect_views: expected an integer >= 1, got "
+                             f"{self.detect_views!r}")
 
 
 @dataclass(frozen=True)
@@ -191,7 +199,8 @@ def method_pipeline(config: EvalConfig) -> PipelineConfig:
     method's ``use_fusion`` and, for a method with its own fusion settings (a learned one:
     its checkpoint's), those."""
     method = METHODS[config.method]
-    cfg = replace(config.pipeline, use_fusion=method.use_fusion)
+    cfg = replace(config.pipeline, use_fusion=method.use_fusion,
+                  detect_views=config.detect_views)
     if method.fusion is not None:
         cfg = replace(cfg, fusion=method.fusion(config))
     return cfg
@@ -266,6 +275,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "episode": index,
         "seed": int(episode.seed),
         "detector": config.detector,
+        "detect_views": config.detect_views,
         "mode": config.mode,
         "depth_size": list(config.depth_size),
         "detector_image": list(sim.config.perception_size if config.perception_image
@@ -322,6 +332,10 @@ def config_digest(config: EvalConfig) -> str:
     d["set_version"] = DEFAULT_VERSION
     # the fusion settings the episodes run with (a learned method's are its checkpoint's)
     d["pipeline"]["fusion"] = asdict(method_pipeline(config).fusion)
+    # one view is what runs before the option did: their digests stay as they were
+    if config.detect_views == 1:
+        d.pop("detect_views")
+    d["pipeline"].pop("detect_views")
     if config.checkpoint is not None:
         d["checkpoint_sha256"] = hashlib.sha256(open(config.checkpoint, "rb").read()).hexdigest()
     text = json.dumps(d, sort_keys=True, default=str)

@@ -135,7 +135,41 @@ class OcclusionGrid:
         metres (points in cells with no observation count as free)."""
         if self.keys.numel() == 0 or query.shape[0] == 0:
             return torch.zeros(query.shape[0], dtype=torch.bool, device=query.device)
+        found, depth, nearest = self._lookup(query)
+        return found & (depth > nearest + tol)
+
+    def observed(self, query: torch.Tensor, tol: float) -> torch.Tensor:
+        """(Q, 3) world points -> (Q,) bool: within ``tol`` metres of the nearest observed
+        surface along the viewing direction (on what this camera saw)."""
+        if self.keys.numel() == 0 or query.shape[0] == 0:
+            return torch.zeros(query.shape[0], dtype=torch.bool, device=query.device)
+        found, depth, nearest = self._lookup(query)
+        return found & ((depth - nearest).abs() <= tol)
+
+    def _lookup(self, query: torch.Tensor):
+        """(found, depth, nearest observed depth) of each query point's cell."""
         key, depth = self._keys(query)
         pos = torch.searchsorted(self.keys, key).clamp_max(self.keys.numel() - 1)
-        found = self.keys[pos] == key
-        return found & (depth > self.depth[pos] + tol)
+        return self.keys[pos] == key, depth, self.depth[pos]
+
+
+class MultiViewOcclusion:
+    """Space hidden from every one of several views: a point is known free where any camera
+    saw past it (``OcclusionGrid`` per view; the same ``occluded`` interface).
+
+    Args:
+        grids: one ``OcclusionGrid`` per view, at least one.
+    """
+
+    def __init__(self, grids):
+        self.grids = list(grids)
+        if not self.grids:
+            raise ValueError("grids: need at least one view")
+
+    def occluded(self, query: torch.Tensor, tol: float) -> torch.Tensor:
+        """(Q, 3) world points -> (Q,) bool: behind the observed surface by more than ``tol``
+        metres in every view."""
+        out = self.grids[0].occluded(query, tol)
+        for grid in self.grids[1:]:
+            out &= grid.occluded(query, tol)
+        return out

@@ -74,12 +74,14 @@ def orient_towards(normals: torch.Tensor, points: torch.Tensor,
     Args:
         normals: (N, 3) unit normals.
         points: (N, 3) their points, metres.
-        viewpoint: (3,) e.g. the camera position, same frame.
+        viewpoint: (3,) e.g. the camera position, or (N, 3) one per point (the camera that
+            observed it), same frame.
 
     Returns:
         (N, 3) normals with ``n . (viewpoint - p) >= 0``.
     """
-    sign = torch.where(((viewpoint[None] - points) * normals).sum(1) < 0, -1.0, 1.0)
+    sign = torch.where(((viewpoint.expand_as(points) - points) * normals).sum(1) < 0, -1.0,
+                       1.0)
     return normals * sign.to(normals.dtype)[:, None]
 
 

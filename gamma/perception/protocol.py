@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -28,6 +29,55 @@ class GraspDetector(Protocol):
             Grasps in the world frame, scores in [0, 1].
         """
         ...
+
+
+@dataclass(frozen=True)
+class View:
+    """One depth view of the target, for a detection on several views (``detect_views``).
+
+    Attributes:
+        points: (N, 3) the view's RoI points, world frame, metres.
+        camera_pose: (4, 4) ``T_world_camera`` of the view (OpenCV optical frame, metres).
+        scene_points: (M, 3) the view's other points, world frame, metres, or None.
+    """
+
+    points: Any
+    camera_pose: Any
+    scene_points: Any = None
+
+
+def detect_views(detector, views) -> GraspSet:
+    """Grasps from several views of one target, the last the current one.
+
+    A detector with its own ``detect_views`` (the built-in one: normals, occlusion and
+    single-view tests per view) is given the views; any other ``GraspDetector`` sees their
+    union as one cloud taken from the last view's camera.
+
+    Args:
+        detector: a ``GraspDetector``.
+        views: a non-empty sequence of ``View``, oldest first.
+
+    Returns:
+        The detector's grasps, world frame.
+
+    Raises:
+        ValueError: for no views.
+    """
+    views = list(views)
+    if not views:
+        raise ValueError("views: need at least one view")
+    own = getattr(detector, "detect_views", None)
+    if callable(own):
+        return own(views)
+    if len(views) == 1:
+        v = views[0]
+        return detector.detect(v.points, v.camera_pose, scene_points=v.scene_points)
+    scenes = [np.asarray(v.scene_points, dtype=np.float64).reshape(-1, 3) for v in views
+              if v.scene_points is not None]
+    return detector.detect(np.concatenate([np.asarray(v.points, dtype=np.float64).reshape(-1, 3)
+                                           for v in views]),
+                           views[-1].camera_pose,
+                           scene_points=np.concatenate(scenes) if scenes else None)
 
 
 def clean_points(points, name: str = "points") -> tuple[np.ndarray, int, int]:

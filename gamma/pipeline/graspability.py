@@ -9,6 +9,7 @@ the reachability state of Eq. (5), plus the graspability summary for the reward 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,7 @@ from gamma.geometry.camera import ROI_RADIUS, depth_to_world_points
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.geometry.transforms import check_pose
 from gamma.grasps import GraspSet
+from gamma.perception.protocol import View, detect_views
 
 STAGES = ("backproject", "detect", "fuse", "encode")
 
@@ -36,6 +38,13 @@ class PipelineConfig:
     (Sec. V-B implementation details: every 10 frames)."""
     min_roi_points: int = 30
     """Skip the detector when the RoI holds fewer points (nothing useful to detect on)."""
+    detect_views: int = 1
+    """The detector sees the views of the episode's last this many detection steps, the
+    current one last (``gamma.perception.protocol.detect_views``: the built-in detector
+    merges their RoI clouds, orients each normal to a camera that saw it and counts space
+    as hidden only where every view's surface hides it). 1: the current view only, as the
+    paper's GSNet. Each kept view holds its back-projected image (a 448x448 perception
+    image: up to ~5 MB)."""
     use_fusion: bool = True
     """False: the paper's "GAMMA without fusion" ablation, only the latest predictions."""
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -49,6 +58,11 @@ class PipelineConfig:
                              f"{self.detect_every}")
         if self.roi_radius <= 0:
             raise ValueError("PipelineConfig.roi_radius: must be positive")
+        if isinstance(self.detect_views, bool) or not isinstance(self.detect_views,
+                                                                 (int, np.integer)) \
+                or self.detect_views < 1:
+            raise ValueError(f"PipelineConfig.detect_views: expected an integer >= 1, got "
+                             f"{self.detect_views!r}")
 
 
 @dataclass(frozen=True)
@@ -141,6 +155,7 @@ class GraspabilityPipeline:
         self.encoder = GraspStateEncoder(self.config.state, n_envs, seed)
         self._goals = np.full((n_envs, 3), np.nan)
         self._steps = np.zeros(n_envs, dtype=np.int64)
+        self._views = [deque(maxlen=self.config.detect_views) for _ in range(n_envs)]
         self.total_seconds = dict.fromkeys(STAGES, 0.0)
         self.total_steps = 0
 
@@ -187,6 +202,8 @@ class GraspabilityPipeline:
             self.encoder.reset(int(e), goal, seed)
         self._goals[ids] = g
         self._steps[ids] = 0
+        for e in ids:
+            self._views[int(e)].clear()
 
     def detects_next(self) -> np.ndarray:
         """(E,) bool: the environments whose next ``step`` runs the detector (every
@@ -227,8 +244,8 @@ class GraspabilityPipeline:
         """Process one step of every environment, or of the environments ``env_ids``.
 
         Every input is validated, and every detector's output checked, before the maps, the
-        state sampler or the step counters change: a rejected call leaves the pipeline as it
-        was (detectors with internal state, e.g. a replay cursor, may have advanced).
+        state sampler, the kept views or the step counters change: a rejected call leaves the
+        pipeline as it was (detectors with internal state, e.g. a replay cursor, may have advanced).
 
         Args:
             depth: (E, H, W) gripper-camera z-depth images, metres (0 or non-finite: no return).
@@ -264,6 +281,7 @@ class GraspabilityPipeline:
         detected = np.zeros(n, dtype=bool)
         predictions: list[GraspSet | None] = [None] * E
         r2 = cfg.roi_radius ** 2
+        new_views = []
         for k in np.flatnonzero(detect_now):
             e = int(ids[k])
             t0 = time.perf_counter()
@@ -271,10 +289,18 @@ class GraspabilityPipeline:
             inside = np.sum((points - self._goals[e]) ** 2, axis=1) < r2  # Eq. (1)
             roi, scene = points[inside], points[~inside]
             n_roi[k] = len(roi)
+            if cfg.detect_views > 1:
+                # kept even when too small to detect on (what it saw past is free space),
+                # once every detector's output has passed its check
+                views = [*self._views[e], View(roi, cams[k], scene)][-cfg.detect_views:]
+                new_views.append((e, views[-1]))
             t1 = time.perf_counter()
             seconds["backproject"] += t1 - t0
             if len(roi) >= cfg.min_roi_points:
-                g = self.detectors[e].detect(roi, cams[k], scene_points=scene)
+                if cfg.detect_views > 1:
+                    g = detect_views(self.detectors[e], views)
+                else:
+                    g = self.detectors[e].detect(roi, cams[k], scene_points=scene)
                 if not isinstance(g, GraspSet):
                     raise TypeError(
                         f"detector: detectors[{e}] ({type(self.detectors[e]).__name__}).detect "
@@ -284,6 +310,8 @@ class GraspabilityPipeline:
                 n_pred[k] = len(g)
                 detected[k] = True
             seconds["detect"] += time.perf_counter() - t1
+        for e, view in new_views:
+            self._views[e].append(view)
         t0 = time.perf_counter()
         if cfg.use_fusion:
             if any(p is not None and len(p) for p in predictions):

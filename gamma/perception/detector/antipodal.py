@@ -20,7 +20,7 @@ from gamma.geometry.transforms import check_pose
 from gamma.grasps.grasp_set import GraspSet
 from gamma.grasps.gripper import GripperModel
 from gamma.perception.candidates import voxel_downsample
-from gamma.perception.collision import collision_free
+from gamma.perception.collision import MultiViewOcclusion, collision_free
 from gamma.perception.detector.config import AntipodalConfig
 from gamma.perception.detector.contacts import evaluate_groups
 from gamma.perception.detector.hidden_walls import unsupported_hidden_walls
@@ -33,7 +33,7 @@ from gamma.perception.detector.surface import (
     surface_normals,
 )
 from gamma.perception.detector.visibility import fingers_visible, occlusion_grid
-from gamma.perception.protocol import clean_points
+from gamma.perception.protocol import View, clean_points
 
 
 @dataclass
@@ -116,30 +116,70 @@ class AntipodalDetector:
             ValueError naming ``points``, ``camera_pose`` or ``scene_points``; ``last_info``
                 is left as it was.
         """
+        return self._threaded([View(points, camera_pose, scene_points)], "")
+
+    def detect_views(self, views) -> GraspSet:
+        """Detect grasps on the RoI clouds of several views of one target, the last the
+        current one (``gamma.perception.protocol.detect_views``).
+
+        The views' RoI points are one cloud; each normal faces a camera that observed its
+        point; space counts as hidden only where it lies behind the observed surface in
+        every view (so a finger may go where an earlier view saw past the target); every
+        view's points are obstacles. The pixel pitch, the normals' neighbourhood and the
+        single-view tests of unseen contact walls are those of the last view. One view is
+        ``detect``.
+
+        Args:
+            views: a non-empty sequence of ``gamma.perception.protocol.View`` (points (N, 3),
+                camera_pose (4, 4), scene_points (M, 3) or None; world frame, metres).
+
+        Returns:
+            As ``detect``; ``last_info.n_input`` counts the rows of every view.
+
+        Raises:
+            ValueError naming ``views[k].points``, ``.camera_pose`` or ``.scene_points``, or
+                for no views; ``last_info`` is left as it was.
+        """
+        views = list(views)
+        if not views:
+            raise ValueError("views: need at least one view")
+        return self._threaded(views, "views[{k}].")
+
+    def _threaded(self, views, prefix: str) -> GraspSet:
+        """``_detect`` with torch on ``compute.num_threads`` threads."""
         n = self.config.compute.num_threads
         if n is None:
-            return self._detect(points, camera_pose, scene_points)
+            return self._detect(views, prefix)
         previous = torch.get_num_threads()
         torch.set_num_threads(n)
         try:
-            return self._detect(points, camera_pose, scene_points)
+            return self._detect(views, prefix)
         finally:
             torch.set_num_threads(previous)
 
-    def _detect(self, points, camera_pose, scene_points) -> GraspSet:
-        """``detect`` with torch threads set."""
+    def _detect(self, views, prefix: str) -> GraspSet:
+        """``detect_views`` with torch threads set; ``prefix`` names a view in errors."""
         cfg, grip = self.config, self.gripper
         min_points = cfg.surface.min_points
         t_start = time.perf_counter()
         info = DetectionInfo()
         # Every input is checked before last_info changes: a rejected call leaves no trace.
-        pts, info.n_input, info.n_nonfinite = clean_points(points, "points")
-        pose = np.asarray(check_pose(camera_pose, "camera_pose"), dtype=np.float64)
-        if pose.shape != (4, 4):
-            raise ValueError(f"camera_pose: expected shape (4, 4), got {pose.shape}")
-        scene_clean = None if scene_points is None else clean_points(scene_points,
-                                                                    "scene_points")[0]
+        clouds, poses, scenes = [], [], []
+        for k, view in enumerate(views):
+            name = prefix.format(k=k)
+            pts, n_in, n_bad = clean_points(view.points, name + "points")
+            pose = np.asarray(check_pose(view.camera_pose, name + "camera_pose"),
+                              dtype=np.float64)
+            if pose.shape != (4, 4):
+                raise ValueError(f"{name}camera_pose: expected shape (4, 4), got {pose.shape}")
+            scenes.append(None if view.scene_points is None else
+                          clean_points(view.scene_points, name + "scene_points")[0])
+            clouds.append(pts)
+            poses.append(pose)
+            info.n_input += n_in
+            info.n_nonfinite += n_bad
         self.last_info = info
+        pts, pose = np.concatenate(clouds), poses[-1]
         if pts.shape[0] < min_points:
             return GraspSet.empty()
         t0 = t_start
@@ -147,23 +187,37 @@ class AntipodalDetector:
         info.n_points = P.shape[0]
         if P.shape[0] < min_points:
             return GraspSet.empty()
-        obstacles, scene = P, None
-        if scene_clean is not None:
-            scene = scene_clean
-            margin = cfg.collision.scene_margin
-            lo, hi = pts.min(0) - margin, pts.max(0) + margin
-            scene = scene[np.all((scene > lo) & (scene < hi), axis=1)]
-            if len(scene):
-                # Scene points only stop the gripper: a coarser grid is enough (a plane still
-                # puts a point in every finger-sized box) and keeps the check cheap.
-                obstacles = torch.cat([P, voxel_downsample(self._tensor(scene),
-                                                           2 * cfg.surface.voxel_size)])
+        # Scene points only matter near the RoI: as obstacles and in the z-buffers.
+        margin = cfg.collision.scene_margin
+        lo, hi = pts.min(0) - margin, pts.max(0) + margin
+        scenes = [None if s is None else s[np.all((s > lo) & (s < hi), axis=1)] for s in scenes]
+        near = [s for s in scenes if s is not None and len(s)]
+        obstacles = P
+        if near:
+            # Scene points only stop the gripper: a coarser grid is enough (a plane still
+            # puts a point in every finger-sized box) and keeps the check cheap.
+            obstacles = torch.cat([P, voxel_downsample(self._tensor(np.concatenate(near)),
+                                                       2 * cfg.surface.voxel_size)])
         t1 = time.perf_counter()
-        pitch = grid_pitch(pts, pose) if needs_pitch(cfg) else 0.0
-        radius = normal_radius(pts, pose, pitch, cfg)
+        pitches = [grid_pitch(c, p) if needs_pitch(cfg) else 0.0 for c, p in zip(clouds, poses)]
+        pitch = pitches[-1]
+        radius = normal_radius(clouds[-1], pose, pitch, cfg)
         info.pixel_pitch, info.normal_radius = pitch, radius
         camera = self._tensor(pose[:3, 3])
-        normals, normal_ok = surface_normals(P, radius, camera, cfg)
+        grids: list = []
+
+        def hidden_space():
+            # z-buffers are built when first needed (most single views never get there).
+            if not grids:
+                grids.extend(occlusion_grid(c, s, p, q, cfg, self.dtype)
+                             for c, s, p, q in zip(clouds, scenes, poses, pitches))
+            return grids[0] if len(grids) == 1 else MultiViewOcclusion(grids)
+
+        viewpoints = camera
+        if len(views) > 1:
+            hidden_space()
+            viewpoints = self._viewpoints(P, grids, poses)
+        normals, normal_ok = surface_normals(P, radius, viewpoints, cfg)
         t2 = time.perf_counter()
         groups = propose(P, normals, select_seeds(P, normal_ok, cfg), grip, cfg)
         t3 = time.perf_counter()
@@ -182,7 +236,8 @@ class AntipodalDetector:
                                                       dep, valid, camera, grip, cfg)
         info.n_valid = int(valid.sum())
         t4 = time.perf_counter()
-        idx = self._select(res, rot, dep, valid, obstacles, pts, scene, pose, pitch)
+        idx = self._select(res, rot, dep, valid, obstacles,
+                           hidden_space if cfg.visibility.occlusion_check else None)
         t5 = time.perf_counter()
         info.seconds = {"clean_downsample": t1 - t0, "normals": t2 - t1,
                         "candidates": t3 - t2, "evaluate": t4 - t3, "collision_nms": t5 - t4}
@@ -200,17 +255,17 @@ class AntipodalDetector:
             widths=res["widths"][idx].double().cpu().numpy(),
             heights=np.full(n, grip.finger_height), depths=dep[idx].double().cpu().numpy())
 
-    def _select(self, res, rot, dep, valid, obstacles, pts, scene, pose,
-                pitch: float) -> torch.Tensor:
+    def _select(self, res, rot, dep, valid, obstacles, hidden) -> torch.Tensor:
         """Indices of the returned grasps, best first: the valid candidates in score order,
         a batch of 2 ``top_k`` at a time, through occlusion (single views), collisions and
         NMS until ``top_k`` are kept. Collision and occlusion checks cost most per
-        candidate, so they run on the best candidates first."""
+        candidate, so they run on the best candidates first. ``hidden``: a function giving
+        the views' z-buffers (``OcclusionGrid`` or ``MultiViewOcclusion``), None without the
+        occlusion check."""
         cfg, grip = self.config, self.gripper
         sup = cfg.suppression
         order = torch.nonzero(valid)[:, 0]
         order = order[torch.argsort(res["scores"][order], descending=True, stable=True)]
-        grid = None
         pool = torch.zeros(0, dtype=torch.int64, device=order.device)
         keep = pool
         angle = math.radians(sup.nms_angle_deg)
@@ -222,9 +277,8 @@ class AntipodalDetector:
                 near = similar(res["positions"][idx], rot[idx], res["positions"][keep],
                                rot[keep], sup.nms_distance, angle).any(1)
                 idx = idx[~near]
-            if cfg.visibility.occlusion_check and idx.numel():
-                grid = grid or occlusion_grid(pts, scene, pose, pitch, cfg, self.dtype)
-                idx = idx[self._fingers_visible(grid, res["positions"][idx], rot[idx],
+            if hidden is not None and idx.numel():
+                idx = idx[self._fingers_visible(hidden(), res["positions"][idx], rot[idx],
                                                 res["widths"][idx], dep[idx],
                                                 res["hidden"][idx] == 0)]
             ok = collision_free(obstacles, res["positions"][idx], rot[idx], res["widths"][idx],
@@ -235,6 +289,18 @@ class AntipodalDetector:
             if keep.numel() >= sup.top_k:
                 break
         return keep
+
+    def _viewpoints(self, P: torch.Tensor, grids, poses) -> torch.Tensor:
+        """(V, 3) for each downsampled point the position of the latest camera whose image
+        holds it (on its observed surface, within a voxel), else the last camera's."""
+        tol = self.config.surface.voxel_size
+        out = self._tensor(poses[-1][:3, 3]).expand(P.shape[0], 3).clone()
+        seen = torch.zeros(P.shape[0], dtype=torch.bool, device=P.device)
+        for grid, pose in zip(reversed(grids), reversed(poses)):
+            new = grid.observed(P, tol) & ~seen
+            out[new] = self._tensor(pose[:3, 3])
+            seen |= new
+        return out
 
     def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
         """(V,) bool: ``fingers_visible`` with this detector's gripper and settings."""

@@ -82,7 +82,8 @@ def surface_normals(points: torch.Tensor, radius: int, camera_position: torch.Te
     Args:
         points: (V, 3) downsampled points, world frame, metres.
         radius: neighbourhood radius, voxels of ``voxel_size``.
-        camera_position: (3,) camera centre, world frame, metres (orients the normals when
+        camera_position: (3,) camera centre, or (V, 3) the camera that observed each point
+            (several views), world frame, metres (orients the normals when
             ``normal_orientation`` is 'camera').
         cfg: detector settings (``surface``).
 
