@@ -6,6 +6,8 @@ the noise of the oracle measured against the detector on the same views.
     python benchmarks/detector.py --skip annotation oracle speed full --perception --shapes 30 \
         --seed 17 23                           # single views at the perception image's density
     python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
+        --shapes 30 --seed 17 23 --arc 7       # also 7 views of each shape together
+    python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
         --shapes 10 --cgn                      # beside cgn-pytorch's Contact-GraspNet (optional)
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
@@ -17,8 +19,9 @@ Figures:
 - quality: fraction of the top-20 grasps that are antipodal (mu = 0.4, opening within the
   gripper) and collision-free with the true mesh and table, on single-view and full clouds per
   shape family (targets >= 80 % and >= 90 %), and the share of views that give at least one
-  such grasp (recall of views); baseline in the same run: the same detector without its
-  occlusion check and with GraspNet's full friction range (mu <= 1);
+  such grasp (recall of views); with ``--arc N`` also on N views of each shape together
+  (the single view and the N - 1 before it along an arc); baseline in the same run: the same
+  detector without its occlusion check and with GraspNet's full friction range (mu <= 1);
 - speed: a 2,000-point RoI on one core (torch.set_num_threads(1)), median ms (target
   <= 50 ms), grasps/s, the stage that dominates; baselines: float64, and a naive loop that
   scores one candidate per call;
@@ -52,6 +55,7 @@ from gamma.perception.detector import (
     VisibilityConfig,
 )
 from gamma.perception.oracle import OracleConfig, OracleDetector
+from gamma.perception.protocol import View, detect_views
 from gamma.perception.quality import MeshTruth
 
 TOP = 20
@@ -60,6 +64,12 @@ TOP = 20
 #: Single-view image width, pixels (height 3/4 of it; 45 degree vertical field of view, 0.45 m
 #: away: 240 gives ~2.1 mm between neighbouring points on the object); ``--width``.
 WIDTH = 240
+#: Views of the arc (``--arc``; 0: none): the single view and the views before it, every
+#: ``ARC_STEP_DEG`` in azimuth at its elevation and distance.
+ARC_VIEWS = 0
+#: Azimuth between the arc's views, degrees: the sense-plan-act sweep turns 60 degrees in 60
+#: steps and the pipeline detects every 10.
+ARC_STEP_DEG = 10.0
 #: Vertical field of view of the single views (gamma.perception.render's default), degrees.
 VIEW_FOVY_DEG = 45.0
 
@@ -92,14 +102,26 @@ class FullOpening:
 
 
 def scene(mesh, rng):
-    """One random single view and an 8-view full cloud of a shape on a table (world frame)."""
+    """One random single view, an 8-view full cloud of a shape on a table (world frame) and,
+    with ``ARC_VIEWS``, the views of an arc ending at the single view (``View`` list, oldest
+    first; empty without)."""
     centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
-    pose = render.orbit_poses(centre, 0.45, rng.uniform(30, 70), rng.uniform(0, 360))[0]
+    elevation, azimuth = rng.uniform(30, 70), rng.uniform(0, 360)
+    pose = render.orbit_poses(centre, 0.45, elevation, azimuth)[0]
     single = render.render_points(mesh, pose, width=WIDTH, height=WIDTH * 3 // 4,
                                   fovy_deg=VIEW_FOVY_DEG)
     ring = render.orbit_poses(centre, 0.45, [25, 60], np.arange(0, 360, 90) + rng.uniform(0, 90))
     full = np.concatenate([render.render_points(mesh, p, width=160, height=120) for p in ring])
-    return centre, pose, single, full
+    arc = []
+    for step in range(ARC_VIEWS - 1, 0, -1):
+        p = render.orbit_poses(centre, 0.45, elevation, azimuth - step * ARC_STEP_DEG)[0]
+        roi, rest = split(render.render_points(mesh, p, width=WIDTH, height=WIDTH * 3 // 4,
+                                               fovy_deg=VIEW_FOVY_DEG), centre)
+        arc.append(View(roi, p, rest))
+    if ARC_VIEWS:
+        roi, rest = split(single, centre)
+        arc.append(View(roi, pose, rest))
+    return centre, pose, single, full, arc
 
 
 def split(points, centre):
@@ -111,12 +133,15 @@ def quality(cases, detectors) -> dict:
     """{(detector name, cloud kind, family): (V, 4) per view (good, antipodal, free,
     returned)}."""
     out = {}
-    for fam, mesh, centre, pose, single, full in cases:
+    for fam, mesh, centre, pose, single, full, arc in cases:
         truth = MeshTruth(mesh)
-        for kind, cloud in (("single", single), ("full", full)):
-            roi, rest = split(cloud, centre)
-            for name, det in detectors[kind].items():
-                g = det.detect(roi, pose, scene_points=rest)[:TOP]
+        for kind, cloud in (("single", single), ("full", full), ("arc", arc)):
+            roi, rest = split(cloud, centre) if kind != "arc" else (None, None)
+            for name, det in detectors.get(kind, {}).items():
+                if kind == "arc":
+                    g = detect_views(det, arc)[:TOP]
+                else:
+                    g = det.detect(roi, pose, scene_points=rest)[:TOP]
                 t = truth.check(g)
                 out.setdefault((name, kind, fam), []).append(
                     [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)])
@@ -138,7 +163,7 @@ def print_quality(q, names):
     print(f"{'detector':<10} {'cloud':<7} {'family':<9} {'good':>6} {'antip.':>7} {'free':>6} "
           f"{'grasps/view':>12} {'views w/ grasps':>16} {'w/ a good one':>14} "
           f"{'95% CI (views)':>15}")
-    for kind in ("single", "full"):
+    for kind in ("single", "arc", "full"):
         for name in names:
             tot = np.zeros(4)
             per_family, n_views = [], 0
@@ -164,7 +189,7 @@ def print_quality(q, names):
             if not per_family:
                 continue
             n = max(tot[3], 1)
-            target = 0.8 if kind == "single" else 0.9
+            target = 0.9 if kind == "full" else 0.8
             print(f"{name:<10} {kind:<7} {'ALL':<9} {tot[0] / n:6.1%} {tot[1] / n:7.0%} "
                   f"{tot[2] / n:6.0%} {tot[3] / max(n_views, 1):12.1f}   target >= {target:.0%}"
                   f" (pooled grasps; mean of the {len(per_family)} families with grasps "
@@ -187,7 +212,7 @@ def speed(cases, repeats):
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
     rows = []
-    for fam, _mesh, centre, pose, single, _ in cases[::max(1, len(cases) // 4)]:
+    for fam, _mesh, centre, pose, single, *_ in cases[::max(1, len(cases) // 4)]:
         roi, rest = split(single, centre)
         roi = roi[rng.permutation(len(roi))[:2000]]
         for name, cfg in (("float32", AntipodalConfig()),
@@ -236,7 +261,7 @@ def naive_baseline(case):
         voxel_neighbours,
     )
 
-    _, _, centre, pose, single, _ = case
+    _, _, centre, pose, single, *_ = case
     roi, _ = split(single, centre)
     roi = roi[np.random.default_rng(0).permutation(len(roi))[:2000]]
     cfg = AntipodalConfig()
@@ -314,7 +339,7 @@ def oracle_noise(cases):
     print("\n## Oracle noise: built-in detector's top grasps vs the annotation, same views")
     pos_err, rot_err, outliers, recall, dups, n_det = [], [], 0, [], [], 0
     det = AntipodalDetector()
-    for _, mesh, centre, pose, single, _ in cases:
+    for _, mesh, centre, pose, single, *_ in cases:
         ann = annotate(mesh, seed=0)
         roi, rest = split(single, centre)
         g = det.detect(roi, pose, scene_points=rest)        # all of its top_k
@@ -365,7 +390,7 @@ N_SHAPES = 5
 
 
 def main() -> int:
-    global N_SHAPES, WIDTH
+    global N_SHAPES, WIDTH, ARC_VIEWS
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 shapes per family")
     parser.add_argument("--width", type=int, default=WIDTH,
@@ -377,6 +402,11 @@ def main() -> int:
     parser.add_argument("--cgn", action="store_true",
                         help="also the learned Contact-GraspNet of cgn-pytorch on the single "
                              "views (optional, gamma.perception.cgn; 3-4 s per view on one core)")
+    parser.add_argument("--arc", type=int, default=0, metavar="N",
+                        help="also detect on N views of each shape together (the single view "
+                             f"and the N - 1 before it, {ARC_STEP_DEG:g} degrees apart in "
+                             "azimuth: gamma.perception.protocol.detect_views, as the "
+                             "pipeline's detect_views); 0: off")
     parser.add_argument("--shapes", type=int, default=5,
                         help="shapes per family (5 is quick but noisy: a convex view yields "
                              "only a few grasps; use 30 or more for the convex figure)")
@@ -394,6 +424,9 @@ def main() -> int:
                              "baseline detector of the quality part")
     args = parser.parse_args()
     N_SHAPES = 2 if args.quick else args.shapes
+    if args.arc < 0:
+        parser.error(f"--arc: expected N >= 0, got {args.arc}")
+    ARC_VIEWS = args.arc
     WIDTH = perception_width() if args.perception else args.width
     print(f"hardware: {describe('torch')}; shapes seeds {args.seed}; single views "
           f"{WIDTH}x{WIDTH * 3 // 4} px")
@@ -415,6 +448,8 @@ def main() -> int:
                      "baseline": AntipodalDetector(dataclasses.replace(
                          FULL_CLOUD, scoring=ScoringConfig(friction_max=1.0)))},
         }
+        if args.arc:
+            detectors["arc"] = dict(detectors["single"])
         if "full" in args.skip:
             detectors["full"] = {}
         if "baseline" in args.skip:

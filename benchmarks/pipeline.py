@@ -2,8 +2,9 @@
 detection, fusion and encoding, for E = 1 and E = 16 environments, with the oracle on the
 policy's 64x64 gripper image and the built-in detector on that image and on the perception
 image (PickSim.perception_image, 448x448, rendered on detection steps only: its rendering is
-the "render" column); the simulator's own step (kinematic, both 64x64 cameras) is timed in
-the same run as the baseline.
+the "render" column), there alone and with the last 7 detection views together
+(``PipelineConfig.detect_views``); the simulator's own step (kinematic, both 64x64
+cameras) is timed in the same run as the baseline.
 
     python benchmarks/pipeline.py [--steps 100] [--robot b1z1]
 
@@ -80,7 +81,7 @@ def _image(o: dict, views: dict | None, t: int):
 
 
 def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int,
-                  views_per_env=None) -> dict[str, float]:
+                  views_per_env=None, detect_views: int = 1) -> dict[str, float]:
     from gamma.perception.detector import AntipodalDetector
     from gamma.perception.oracle import OracleDetector
 
@@ -89,7 +90,7 @@ def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int,
         detectors = [OracleDetector(g, seed=e) for e, g in enumerate(grasps)]
     else:
         detectors = [AntipodalDetector()] * E
-    pipe = GraspabilityPipeline(detectors, E, PipelineConfig(), seed=0)
+    pipe = GraspabilityPipeline(detectors, E, PipelineConfig(detect_views=detect_views), seed=0)
     # p_goal in the world from the observation (goal in the gripper frame, gripper pose)
     goals = [(o[0]["gripper_pose"] @ np.r_[o[0]["goal_gripper"], 1.0])[:3] for o in obs_per_env]
     pipe.reset(np.arange(E), np.array(goals))
@@ -120,26 +121,29 @@ def main() -> int:
     rows = []
     for E in (1, 16):
         obs, views, grasps, sim_t, render_t = rollout(args.robot, E, args.steps, seed=1)
-        for det, image in (("oracle", "64x64"), ("antipodal", "64x64"),
-                           ("antipodal", "448x448")):
+        for det, image, n_views in (("oracle", "64x64", 1), ("antipodal", "64x64", 1),
+                                    ("antipodal", "448x448", 1), ("antipodal", "448x448", 7)):
             v = views if image == "448x448" else None
             # warm-up (JIT, caches)
             time_pipeline(det, [o[:12] for o in obs], grasps, 12,
                           None if v is None else [{0: x[0]} for x in v])
-            t = time_pipeline(det, obs, grasps, args.steps, v)
+            t = time_pipeline(det, obs, grasps, args.steps, v, n_views)
             t["render"] = render_t if v is not None else 0.0
-            rows.append((E, det, image, t, sim_t))
+            rows.append((E, det, image, n_views, t, sim_t))
     stages = ("render", "backproject", "detect", "fuse", "encode")
-    print(f"{'E':>3} {'detector':<10} {'image':<8} " + " ".join(
+    print(f"{'E':>3} {'detector':<10} {'image':<8} {'views':>5} " + " ".join(
         f"{k:>12}" for k in (*stages, "total")) + f" {'sim step':>10} {'ratio':>6} {'calls':>6}")
-    for E, det, image, t, sim_t in rows:
+    for E, det, image, n_views, t, sim_t in rows:
         calls = t.pop("calls")
         total = sum(t.values())
-        print(f"{E:>3} {det:<10} {image:<8} " + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in stages)
+        print(f"{E:>3} {det:<10} {image:<8} {n_views:>5} "
+              + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in stages)
               + f" {1e3 * total:>10.3f}ms {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f} {calls:>6}")
     print("\ntimes are per environment step (mean over steps; the detector runs at most on one"
           " step in ten, when the RoI holds points); render = the perception image, rendered on"
-          " the detection steps only; calls = detector calls over all environments; ratio ="
+          " the detection steps only; views = PipelineConfig.detect_views, the detection"
+          " views the detector sees together; calls = detector calls over all environments;"
+          " ratio ="
           " pipeline (with render) / simulator step; target for the oracle: ratio < 1")
     return 0
 

@@ -34,6 +34,7 @@ def test_records_are_consistent(records):
         assert r["grasp_match_distance"] is None or (
             0 <= r["grasp_match_distance"] < 0.1 and 0 <= r["grasp_match_angle_deg"] < 10)
         assert r["failure_cause"] in (None, *FAILURE_CAUSES)
+        assert r["detect_views"] == 1
     assert "| servo |" in format_table(records)
 
 
@@ -170,3 +171,20 @@ def test_a_learned_method_runs_with_its_checkpoints_fusion_settings():
     assert method_pipeline(replace(planner, pipeline=other)).fusion == other.fusion
     assert config_digest(replace(planner, pipeline=other)) != config_digest(planner)
     assert method_pipeline(EvalConfig(method="spa-frame")).use_fusion is False
+
+
+def test_detect_views_reaches_the_pipeline_and_names_the_digest():
+    from gamma.eval.runner import config_digest, method_pipeline
+
+    one = EvalConfig(detector="antipodal")
+    seven = EvalConfig(detector="antipodal", detect_views=7)
+    assert method_pipeline(one).detect_views == 1
+    assert method_pipeline(seven).detect_views == 7
+    # one view is what ran before the setting existed: the digests of those records (as
+    # computed before it) stay valid for --resume
+    assert config_digest(one) == "6138e8e7af7aaa83"
+    assert config_digest(EvalConfig(method="gamma")) == "cdfb26c074068d3a"
+    assert config_digest(seven) != config_digest(one)
+    for bad in (0, -2, 2.0, True):
+        with pytest.raises(ValueError, match="detect_views"):
+            EvalConfig(detect_views=bad)

@@ -603,3 +603,33 @@ def test_kernel_dgg_matches_the_numpy_formula(config):
             scale=0.1, size=(5, 3))):
         expect = distance_to_grasps(valid, q, p, symmetric=config.symmetric, scores=scores)
         assert f.distance_to_grasps(q, p) == pytest.approx(expect, rel=1e-9)
+
+
+def test_unconfirmed_grasps_are_the_map_minus_its_valid_ones():
+    """With min_support=2, a grasp seen in one frame is unconfirmed until a second frame
+    supports it; the valid and unconfirmed grasps partition the map, in its order."""
+    f = open_map(min_support=2, min_cluster_size=1)
+    a, b = voxel_center(0, 0, 0), voxel_center(3, 0, 0)
+    f.update(gs(np.tile(rot_z(0), (2, 1)), np.stack([a, b]), [1.0, 0.8]))
+    assert len(f.valid()) == 0
+    np.testing.assert_array_equal(f.unconfirmed().positions, f.all().positions)
+    f.update(gs(rot_z(5), a, 1.0))                # a second frame supports the first grasp
+    valid, unconfirmed, every = f.valid(), f.unconfirmed(), f.all()
+    assert len(valid) == 1 and len(unconfirmed) == 1 and len(every) == 2
+    np.testing.assert_allclose(unconfirmed.positions, [b])
+    assert unconfirmed.support.tolist() == [1]
+    rows = {tuple(r) for r in np.hstack([every.quaternions, every.positions])}
+    assert rows == {tuple(r) for g in (valid, unconfirmed)
+                    for r in np.hstack([g.quaternions, g.positions])}
+    f.reset()
+    assert len(f.unconfirmed()) == 0
+
+
+def test_the_latest_predictions_are_never_unconfirmed():
+    from gamma.fusion.latest import LatestGrasps
+
+    maps = LatestGrasps(FusionConfig(), np.zeros((2, 3)))
+    maps.update([gs(rot_z(0), [0.01, 0, 0], 0.5), None])
+    assert len(maps.grasps(0)) == 1 and len(maps.unconfirmed_grasps(0)) == 0
+    with pytest.raises(ValueError, match="env"):
+        maps.unconfirmed_grasps(2)

@@ -286,3 +286,56 @@ def test_stepping_a_subset_equals_stepping_those_environments_alone():
     with pytest.raises(ValueError, match="depth"):
         batched.step(np.zeros((3, 64, 64)), K, np.eye(4)[None].repeat(2, 0),
                      np.eye(4)[None].repeat(2, 0), env_ids=[0, 2])
+
+
+class ViewsRecorder(LineDetector):
+    """A LineDetector that takes several views: records the camera positions of each call."""
+
+    def __init__(self):
+        super().__init__()
+        self.view_calls = []
+
+    def detect_views(self, views):
+        self.view_calls.append([v.camera_pose[:3, 3].tolist() for v in views])
+        return self.detect(views[-1].points, views[-1].camera_pose,
+                           scene_points=views[-1].scene_points)
+
+
+def test_the_detector_sees_the_last_detect_views_views_newest_last():
+    det = ViewsRecorder()
+    pipe = GraspabilityPipeline(det, n_envs=1, config=PipelineConfig(detect_every=2,
+                                                                     detect_views=3))
+    pipe.reset([0], [GOAL])
+    cams = [look_at(GOAL + [0.05 * k, -0.3, 0.2], GOAL) for k in range(10)]
+    for cam in cams:
+        pipe.step(sphere_depth(cam)[None], K, cam[None], np.eye(4)[None])
+    eyes = [c[:3, 3].tolist() for c in cams]
+    # detection steps 0, 2, 4, 6, 8: at most the three latest of them, the current last
+    assert det.view_calls == [[eyes[0]], [eyes[0], eyes[2]], [eyes[0], eyes[2], eyes[4]],
+                              [eyes[2], eyes[4], eyes[6]], [eyes[4], eyes[6], eyes[8]]]
+    pipe.reset([0], [GOAL])                   # a new episode starts with its own views
+    pipe.step(sphere_depth(cams[9])[None], K, cams[9][None], np.eye(4)[None])
+    assert det.view_calls[-1] == [eyes[9]]
+    # one view (the default): detect() as before
+    plain = ViewsRecorder()
+    pipe = GraspabilityPipeline(plain, n_envs=1, config=PipelineConfig(detect_every=1))
+    pipe.reset([0], [GOAL])
+    run(pipe, 2, cams[0])
+    assert plain.view_calls == [] and len(plain.calls) == 2
+
+
+def test_a_rejected_step_keeps_no_view():
+    pipe = GraspabilityPipeline([ViewsRecorder(), NoneDetector()], n_envs=2,
+                                config=PipelineConfig(detect_every=1, detect_views=4))
+    pipe.reset([0, 1], [GOAL, GOAL])
+    cam = look_at(GOAL + [0.0, -0.3, 0.2], GOAL)
+    with pytest.raises(TypeError, match="returned NoneType"):
+        pipe.step(sphere_depth(cam)[None].repeat(2, 0), K, cam[None].repeat(2, 0),
+                  np.eye(4)[None].repeat(2, 0))
+    assert [len(v) for v in pipe._views] == [0, 0]
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True])
+def test_detect_views_must_be_a_positive_integer(bad):
+    with pytest.raises(ValueError, match=r"PipelineConfig\.detect_views"):
+        PipelineConfig(detect_views=bad)

@@ -449,13 +449,8 @@ class SensePlanActPolicy:
         grow with their support)."""
         if self.spa.grasps == "none":
             return reach_grasp(self.goal, self.cam_pose[:3, 3])
-        grasps = self.pipeline.maps.grasps(0)
-        if unconfirmed:
-            every = self.pipeline.maps.grasps(0, valid_only=False)
-            confirmed = {row.tobytes() for row in np.hstack([grasps.quaternions, grasps.positions])}
-            keep = [row.tobytes() not in confirmed
-                    for row in np.hstack([every.quaternions, every.positions])]
-            grasps = every[np.asarray(keep, dtype=bool)]
+        maps = self.pipeline.maps
+        grasps = maps.unconfirmed_grasps(0) if unconfirmed else maps.grasps(0)
         if len(grasps) == 0:
             return grasps
         toward = self.goal[:2] - self.base[:2]

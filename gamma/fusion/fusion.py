@@ -427,18 +427,31 @@ class BatchedGraspFusion:
                              mean_score_sum=mean_sum)
 
     def grasps(self, env: int, *, valid_only: bool = True) -> GraspSet:
-        """Fused grasps of one map as a GraspSet (world frame).
+        """Fused grasps of one map as a GraspSet (world frame): the valid ones, or with
+        ``valid_only=False`` all of them, in the map's order.
 
         Scores are the fused (summed) scores, ``support`` the distinct frames; widths are
         present when every prediction fused since the last reset carried one.
         """
+        return self._rows(env, "valid" if valid_only else "all")
+
+    def unconfirmed_grasps(self, env: int) -> GraspSet:
+        """The fused grasps of one map that the validity test (temporal support, cluster
+        size) has not confirmed, as ``grasps``: the map's grasps minus its valid ones."""
+        return self._rows(env, "unconfirmed")
+
+    def _rows(self, env: int, which: str) -> GraspSet:
         if isinstance(env, bool) or not isinstance(env, (int, np.integer)):
             raise TypeError(f"env: expected an integer index, got {type(env).__name__}")
         if not 0 <= env < self.n_envs:
             raise ValueError(f"env: expected an index in [0, {self.n_envs}), got {env}")
         n = int(self._count[env])
         b = int(self._grasps.base[env])
-        sel = np.flatnonzero(self._valid_mask()[b:b + n]) if valid_only else np.arange(n)
+        if which == "all":
+            sel = np.arange(n)
+        else:
+            valid = self._valid_mask()[b:b + n]
+            sel = np.flatnonzero(valid if which == "valid" else ~valid)
         rows = b + sel
         ga = self._grasps.arrays
         return GraspSet(ga["q"][rows], ga["p"][rows], ga["s"][rows],
@@ -554,6 +567,10 @@ class GraspFusion:
     def all(self) -> GraspSet:
         """Every fused grasp, valid or not, world frame."""
         return self._maps.grasps(0, valid_only=False)
+
+    def unconfirmed(self) -> GraspSet:
+        """The fused grasps that are not valid (yet), world frame."""
+        return self._maps.unconfirmed_grasps(0)
 
     def summary(self) -> FusionSummary:
         """Number of valid grasps and their fused score sum, as scalars."""

@@ -69,6 +69,11 @@ class LatestGrasps:
         """The latest predictions of environment ``env`` (all count as valid), world frame."""
         return self._latest[int(check_env_ids([env], self.n_envs, "env")[0])]
 
+    def unconfirmed_grasps(self, env: int) -> GraspSet:
+        """None of the latest predictions is unconfirmed: an empty GraspSet."""
+        check_env_ids([env], self.n_envs, "env")
+        return GraspSet.empty()
+
     def summary(self) -> FusionSummary:
         """(E,) number of latest predictions and their score sums (every one is valid)."""
         n = np.array([len(g) for g in self._latest], dtype=np.int64)

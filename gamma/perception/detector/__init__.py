@@ -4,7 +4,8 @@ Stands in for GSNet (Sec. IV-A, Eq. (2)) where its weights are not available. Mo
 the order the data flows through ``AntipodalDetector.detect``:
 
 1. ``surface``: drop non-finite points (counted), voxel-downsample, PCA normals over
-   voxel-hashed neighbourhoods, oriented towards the camera; edges (blended normals) and
+   voxel-hashed neighbourhoods, oriented towards the camera (with several views, a camera
+   that observed the point); edges (blended normals) and
    lines of points (no normal) are unreliable: neither seeds nor contact walls;
 2. ``proposals``: seeds by farthest-point sampling, off the dominant plane (the table);
    single-view candidates (approach along the inward normal, closing axes turned about it)
@@ -18,11 +19,12 @@ the order the data flows through ``AntipodalDetector.detect``:
    holds the grasp (GraspNet-1Billion's convention); candidates needing more than
    ``friction_max`` are dropped; score = min(1, 1.1 - mu) times ``hidden_penalty`` per
    unseen side;
-5. ``hidden_walls`` (single views): unseen contact walls whose assumed direction what is
-   seen does not support are dropped;
-6. ``visibility`` (single views) and ``gamma.perception.collision``: fingers, palm and probes
-   beyond seen contacts must not lie in space hidden behind the observed surface; fingers,
-   palm and approach corridor must not hit any observed point (RoI and scene);
+5. ``hidden_walls`` (single views; with several, the last view's camera): unseen contact
+   walls whose assumed direction what is seen does not support are dropped;
+6. ``visibility`` and ``gamma.perception.collision``: fingers, palm and probes beyond seen
+   contacts must not lie in space hidden behind the observed surface (behind it in every
+   view, when ``detect_views`` is given several); fingers, palm and approach corridor must
+   not hit any observed point (RoI and scene);
 7. ``suppression``: non-maximum suppression, top-k.
 
 ``config`` holds the settings, one group per stage; ``antipodal`` the detector. Measured in
@@ -59,7 +61,11 @@ from gamma.perception.detector.proposals import (
 from gamma.perception.detector.scoring import antipodal_scores, friction_ok
 from gamma.perception.detector.suppression import nms, similar
 from gamma.perception.detector.surface import grid_pitch, normal_radius, surface_normals
-from gamma.perception.detector.visibility import fingers_visible, occlusion_grid
+from gamma.perception.detector.visibility import (
+    fingers_visible,
+    observing_cameras,
+    occlusion_grid,
+)
 
 __all__ = [
     "FULL_CLOUD",
@@ -87,6 +93,7 @@ __all__ = [
     "nms",
     "normal_radius",
     "oblique_fraction",
+    "observing_cameras",
     "occlusion_grid",
     "propose",
     "select_seeds",

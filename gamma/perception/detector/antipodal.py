@@ -32,7 +32,11 @@ from gamma.perception.detector.surface import (
     normal_radius,
     surface_normals,
 )
-from gamma.perception.detector.visibility import fingers_visible, occlusion_grid
+from gamma.perception.detector.visibility import (
+    fingers_visible,
+    observing_cameras,
+    occlusion_grid,
+)
 from gamma.perception.protocol import View, clean_points
 
 
@@ -216,7 +220,8 @@ class AntipodalDetector:
         viewpoints = camera
         if len(views) > 1:
             hidden_space()
-            viewpoints = self._viewpoints(P, grids, poses)
+            viewpoints = observing_cameras(P, grids, self._tensor(np.stack(
+                [p[:3, 3] for p in poses])), cfg.surface.voxel_size)
         normals, normal_ok = surface_normals(P, radius, viewpoints, cfg)
         t2 = time.perf_counter()
         groups = propose(P, normals, select_seeds(P, normal_ok, cfg), grip, cfg)
@@ -289,18 +294,6 @@ class AntipodalDetector:
             if keep.numel() >= sup.top_k:
                 break
         return keep
-
-    def _viewpoints(self, P: torch.Tensor, grids, poses) -> torch.Tensor:
-        """(V, 3) for each downsampled point the position of the latest camera whose image
-        holds it (on its observed surface, within a voxel), else the last camera's."""
-        tol = self.config.surface.voxel_size
-        out = self._tensor(poses[-1][:3, 3]).expand(P.shape[0], 3).clone()
-        seen = torch.zeros(P.shape[0], dtype=torch.bool, device=P.device)
-        for grid, pose in zip(reversed(grids), reversed(poses)):
-            new = grid.observed(P, tol) & ~seen
-            out[new] = self._tensor(pose[:3, 3])
-            seen |= new
-        return out
 
     def _fingers_visible(self, grid, positions, rotations, widths, depths, probe):
         """(V,) bool: ``fingers_visible`` with this detector's gripper and settings."""

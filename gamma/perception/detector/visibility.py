@@ -1,7 +1,8 @@
-"""Single views: the gripper must not reach into space hidden behind the observed surface.
+"""The gripper must not reach into space hidden behind the observed surface.
 
 Finger and palm samples are tested against a z-buffer of every observed point
-(``OcclusionGrid``); where both contact walls are seen, probes just beyond each contact must
+(``OcclusionGrid``; with several views ``MultiViewOcclusion``: hidden only where every view's
+surface hides it); where both contact walls are seen, probes just beyond each contact must
 not hide either (the object may widen there, out of sight).
 """
 
@@ -39,6 +40,30 @@ def occlusion_grid(points: np.ndarray, scene: np.ndarray | None, camera_pose: np
     if vis.occlusion_pixels > 0:
         cell = max(cell, vis.occlusion_pixels * pitch)
     return OcclusionGrid(cloud_t, pose_t, cell)
+
+
+def observing_cameras(points: torch.Tensor, grids, camera_positions: torch.Tensor,
+                      tol: float) -> torch.Tensor:
+    """For each point the position of the latest camera whose view holds it on its observed
+    surface (``OcclusionGrid.observed`` within ``tol``), else the last camera's: where the
+    normals of a cloud merged from several views face.
+
+    Args:
+        points: (V, 3) world frame, metres.
+        grids: one ``OcclusionGrid`` per view, oldest first.
+        camera_positions: (C, 3) the views' camera centres, same order, world frame, metres.
+        tol: metres.
+
+    Returns:
+        (V, 3) camera positions, world frame, metres.
+    """
+    out = camera_positions[-1].expand(points.shape[0], 3).clone()
+    seen = torch.zeros(points.shape[0], dtype=torch.bool, device=points.device)
+    for k in range(len(grids) - 1, -1, -1):
+        new = grids[k].observed(points, tol) & ~seen
+        out[new] = camera_positions[k]
+        seen |= new
+    return out
 
 
 def fingers_visible(grid: OcclusionGrid, positions: torch.Tensor, rotations: torch.Tensor,
