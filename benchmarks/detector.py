@@ -115,12 +115,10 @@ def scene(mesh, rng):
     arc = []
     for step in range(ARC_VIEWS - 1, 0, -1):
         p = render.orbit_poses(centre, 0.45, elevation, azimuth - step * ARC_STEP_DEG)[0]
-        roi, rest = split(render.render_points(mesh, p, width=WIDTH, height=WIDTH * 3 // 4,
-                                               fovy_deg=VIEW_FOVY_DEG), centre)
-        arc.append(View(roi, p, rest))
+        arc.append(roi_view(render.render_points(mesh, p, width=WIDTH, height=WIDTH * 3 // 4,
+                                                 fovy_deg=VIEW_FOVY_DEG), centre, p))
     if ARC_VIEWS:
-        roi, rest = split(single, centre)
-        arc.append(View(roi, pose, rest))
+        arc.append(roi_view(single, centre, pose))
     return centre, pose, single, full, arc
 
 
@@ -129,19 +127,23 @@ def split(points, centre):
     return points[inside], points[~inside]
 
 
+def roi_view(points, centre, pose) -> View:
+    """A cloud as a ``View``: its RoI around ``centre``, the rest as scene points."""
+    roi, rest = split(points, centre)
+    return View(roi, pose, rest)
+
+
 def quality(cases, detectors) -> dict:
     """{(detector name, cloud kind, family): (V, 4) per view (good, antipodal, free,
     returned)}."""
     out = {}
     for fam, mesh, centre, pose, single, full, arc in cases:
         truth = MeshTruth(mesh)
-        for kind, cloud in (("single", single), ("full", full), ("arc", arc)):
-            roi, rest = split(cloud, centre) if kind != "arc" else (None, None)
+        # one view is a detector's own detect (detect_views passes it on as it is)
+        for kind, views in (("single", [roi_view(single, centre, pose)]),
+                            ("full", [roi_view(full, centre, pose)]), ("arc", arc)):
             for name, det in detectors.get(kind, {}).items():
-                if kind == "arc":
-                    g = detect_views(det, arc)[:TOP]
-                else:
-                    g = det.detect(roi, pose, scene_points=rest)[:TOP]
+                g = detect_views(det, views)[:TOP]
                 t = truth.check(g)
                 out.setdefault((name, kind, fam), []).append(
                     [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)])

@@ -208,19 +208,20 @@ class AntipodalDetector:
         radius = normal_radius(clouds[-1], pose, pitch, cfg)
         info.pixel_pitch, info.normal_radius = pitch, radius
         camera = self._tensor(pose[:3, 3])
-        grids: list = []
+        hidden = None
 
         def hidden_space():
-            # z-buffers are built when first needed (most single views never get there).
-            if not grids:
-                grids.extend(occlusion_grid(c, s, p, q, cfg, self.dtype)
-                             for c, s, p, q in zip(clouds, scenes, poses, pitches))
-            return grids[0] if len(grids) == 1 else MultiViewOcclusion(grids)
+            # z-buffers are built once, when first needed (most single views never get there).
+            nonlocal hidden
+            if hidden is None:
+                grids = [occlusion_grid(c, s, p, q, cfg, self.dtype)
+                         for c, s, p, q in zip(clouds, scenes, poses, pitches)]
+                hidden = grids[0] if len(grids) == 1 else MultiViewOcclusion(grids)
+            return hidden
 
         viewpoints = camera
         if len(views) > 1:
-            hidden_space()
-            viewpoints = observing_cameras(P, grids, self._tensor(np.stack(
+            viewpoints = observing_cameras(P, hidden_space().grids, self._tensor(np.stack(
                 [p[:3, 3] for p in poses])), cfg.surface.voxel_size)
         normals, normal_ok = surface_normals(P, radius, viewpoints, cfg)
         t2 = time.perf_counter()
