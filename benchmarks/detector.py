@@ -8,6 +8,8 @@ the noise of the oracle measured against the detector on the same views.
     python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
         --shapes 30 --seed 17 23 --arc 7       # also 7 views of each shape together
     python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
+        --shapes 30 --seed 17 23 --prior        # beside the detector with its learned wall prior
+    python benchmarks/detector.py --skip annotation oracle speed full baseline --perception \
         --shapes 10 --cgn                      # beside cgn-pytorch's Contact-GraspNet (optional)
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 --seed 7
     python benchmarks/detector.py --skip annotation oracle speed --shapes 30 \
@@ -53,6 +55,7 @@ from gamma.perception.detector import (
     ComputeConfig,
     ScoringConfig,
     VisibilityConfig,
+    WallPriorConfig,
 )
 from gamma.perception.oracle import OracleConfig, OracleDetector
 from gamma.perception.protocol import View, detect_views
@@ -134,8 +137,8 @@ def roi_view(points, centre, pose) -> View:
 
 
 def quality(cases, detectors) -> dict:
-    """{(detector name, cloud kind, family): (V, 4) per view (good, antipodal, free,
-    returned)}."""
+    """{(detector name, cloud kind, family): (V, 6) per view (good, antipodal, free,
+    returned, and of them kept by the wall prior: good, returned)}."""
     out = {}
     for fam, mesh, centre, pose, single, full, arc in cases:
         truth = MeshTruth(mesh)
@@ -145,14 +148,19 @@ def quality(cases, detectors) -> dict:
             for name, det in detectors.get(kind, {}).items():
                 g = detect_views(det, views)[:TOP]
                 t = truth.check(g)
+                info = getattr(det, "last_info", None)
+                prior = np.zeros(len(g), dtype=bool)
+                if info is not None and len(getattr(info, "prior", [])) >= len(g):
+                    prior = ~np.isnan(info.prior[:len(g)])
                 out.setdefault((name, kind, fam), []).append(
-                    [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g)])
+                    [t.good.sum(), t.antipodal.sum(), t.collision_free.sum(), len(g),
+                     t.good[prior].sum(), prior.sum()])
     return {k: np.array(v, dtype=np.float64) for k, v in out.items()}
 
 
 def bootstrap_interval(views: np.ndarray, n_boot: int = 2000, seed: int = 0):
     """95 % interval of the pooled good share, resampling whole views: the grasps of one view
-    share its errors, so a per-grasp interval would be too narrow. ``views``: (V, 4)."""
+    share its errors, so a per-grasp interval would be too narrow. ``views``: (V, 6)."""
     rng = np.random.default_rng(seed)
     idx = rng.integers(0, len(views), size=(n_boot, len(views)))
     good, n = views[idx, 0].sum(1), views[idx, 3].sum(1)
@@ -167,7 +175,7 @@ def print_quality(q, names):
           f"{'95% CI (views)':>15}")
     for kind in ("single", "arc", "full"):
         for name in names:
-            tot = np.zeros(4)
+            tot = np.zeros(6)
             per_family, n_views = [], 0
             for fam in shapes.FAMILIES:
                 views = q.get((name, kind, fam))
@@ -196,6 +204,24 @@ def print_quality(q, names):
                   f"{tot[2] / n:6.0%} {tot[3] / max(n_views, 1):12.1f}   target >= {target:.0%}"
                   f" (pooled grasps; mean of the {len(per_family)} families with grasps "
                   f"{np.mean(per_family):.0%}, worst {min(per_family):.0%})")
+    print_prior(q, names)
+
+
+def print_prior(q, names):
+    """The top-20 grasps that the wall prior kept (detectors with ``wall_prior.learned``):
+    how many per view, the share good, and the views whose good grasps are all the prior's
+    (the views it gave a good grasp)."""
+    rows = [(k, v) for k, v in q.items() if k[0] in names and v[:, 5].sum() > 0]
+    if not rows:
+        return
+    print("\n## Of them, kept by the wall prior (candidates the hand-made tests dropped)")
+    print(f"{'detector':<10} {'cloud':<7} {'family':<9} {'kept/view':>10} {'good':>6} "
+          f"{'views whose good grasps are all its':>36}")
+    for (name, kind, fam), v in sorted(rows, key=lambda r: (r[0][0], r[0][1],
+                                                            shapes.FAMILIES.index(r[0][2]))):
+        only = int(((v[:, 0] > 0) & (v[:, 0] == v[:, 4])).sum())
+        print(f"{name:<10} {kind:<7} {fam:<9} {v[:, 5].mean():10.1f} "
+              f"{v[:, 4].sum() / v[:, 5].sum():6.1%} {only:>16d} of {len(v):<6d}")
 
 
 def median_ms(fn, repeats):
@@ -404,6 +430,10 @@ def main() -> int:
     parser.add_argument("--cgn", action="store_true",
                         help="also the learned Contact-GraspNet of cgn-pytorch on the single "
                              "views (optional, gamma.perception.cgn; 3-4 s per view on one core)")
+    parser.add_argument("--prior", action="store_true",
+                        help="also the built-in detector with its learned wall prior "
+                             "(WallPriorConfig(learned=True), the shipped weights) on the single "
+                             "views and arcs, named 'prior'")
     parser.add_argument("--arc", type=int, default=0, metavar="N",
                         help="also detect on N views of each shape together (the single view "
                              f"and the N - 1 before it, {ARC_STEP_DEG:g} degrees apart in "
@@ -450,6 +480,9 @@ def main() -> int:
                      "baseline": AntipodalDetector(dataclasses.replace(
                          FULL_CLOUD, scoring=ScoringConfig(friction_max=1.0)))},
         }
+        if args.prior:
+            detectors["single"]["prior"] = AntipodalDetector(
+                AntipodalConfig(wall_prior=WallPriorConfig(learned=True)))
         if args.arc:
             detectors["arc"] = dict(detectors["single"])
         if "full" in args.skip:
@@ -463,7 +496,7 @@ def main() -> int:
             detectors["single"]["cgn"] = FullOpening(ContactGraspNetDetector())
         t = time.perf_counter()
         q = quality(cases, detectors)
-        print_quality(q, [n for n in ("built-in", "baseline", "cgn")
+        print_quality(q, [n for n in ("built-in", "prior", "baseline", "cgn")
                           if n in detectors["single"]])
         what = "baseline: no occlusion check, friction up to 1.0; " \
             if "baseline" in detectors["single"] else ""

@@ -139,6 +139,9 @@ def test_detector_image_resolves_by_detector_and_names_the_digest():
     auto = {d: EvalConfig(detector=d) for d in ("oracle", "antipodal")}
     assert not auto["oracle"].perception_image and auto["antipodal"].perception_image
     assert EvalConfig(detector="cgn").perception_image
+    assert EvalConfig(detector="antipodal-prior").perception_image
+    assert config_digest(EvalConfig(detector="antipodal-prior")) != config_digest(
+        auto["antipodal"])
     assert EvalConfig(detector="oracle", detector_image="perception").perception_image
     assert not EvalConfig(detector="antipodal", detector_image="policy").perception_image
     # the digest follows the image the detector reads, not how it was asked for
@@ -188,3 +191,13 @@ def test_detect_views_reaches_the_pipeline_and_names_the_digest():
     for bad in (0, -2, 2.0, True):
         with pytest.raises(ValueError, match="detect_views"):
             EvalConfig(detect_views=bad)
+
+
+def test_the_prior_detector_is_the_built_in_one_with_its_wall_prior():
+    from gamma.eval.runner import _make_detector
+
+    plain = _make_detector(EvalConfig(detector="antipodal"), None, 0)
+    prior = _make_detector(EvalConfig(detector="antipodal-prior"), None, 0)
+    assert not plain.config.wall_prior.learned and plain.wall_prior is None
+    assert prior.config.wall_prior.learned and prior.wall_prior is not None
+    assert prior.config.scoring == plain.config.scoring

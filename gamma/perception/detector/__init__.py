@@ -20,7 +20,9 @@ the order the data flows through ``AntipodalDetector.detect``:
    ``friction_max`` are dropped; score = min(1, 1.1 - mu) times ``hidden_penalty`` per
    unseen side;
 5. ``hidden_walls`` (single views; with several, the last view's camera): unseen contact
-   walls whose assumed direction what is seen does not support are dropped;
+   walls whose assumed direction what is seen does not support are dropped; with
+   ``wall_prior.learned``, ``wall_prior``'s small PointNet, trained on generated shapes,
+   keeps those of them (up to ``prior_friction_max``) it judges likely good;
 6. ``visibility`` and ``gamma.perception.collision``: fingers, palm and probes beyond seen
    contacts must not lie in space hidden behind the observed surface (behind it in every
    view, when ``detect_views`` is given several); fingers, palm and approach corridor must
@@ -44,6 +46,7 @@ from gamma.perception.detector.config import (
     SuppressionConfig,
     SurfaceConfig,
     VisibilityConfig,
+    WallPriorConfig,
 )
 from gamma.perception.detector.contacts import evaluate_groups
 from gamma.perception.detector.hidden_walls import (
@@ -82,6 +85,7 @@ __all__ = [
     "SuppressionConfig",
     "SurfaceConfig",
     "VisibilityConfig",
+    "WallPriorConfig",
     "antipodal_scores",
     "contact_sides",
     "deep_unseen_wall",

@@ -9,8 +9,10 @@ hidden-wall tests (``hidden_walls``); then, best first and a batch at a time, oc
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +27,7 @@ from gamma.perception.detector.config import AntipodalConfig
 from gamma.perception.detector.contacts import evaluate_groups
 from gamma.perception.detector.hidden_walls import unsupported_hidden_walls
 from gamma.perception.detector.proposals import propose, select_seeds
+from gamma.perception.detector.scoring import friction_ok
 from gamma.perception.detector.suppression import nms, similar
 from gamma.perception.detector.surface import (
     grid_pitch,
@@ -37,6 +40,7 @@ from gamma.perception.detector.visibility import (
     observing_cameras,
     occlusion_grid,
 )
+from gamma.perception.detector.wall_prior import load_wall_prior, prior_inputs
 from gamma.perception.protocol import View, clean_points
 
 
@@ -68,6 +72,12 @@ class DetectionInfo:
     """(G,) contact walls of each returned grasp that were not observed (0 to 2)."""
     pair: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     """(G,) bool, returned grasps proposed by the pair mode (else single-view mode)."""
+    prior: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(G,) the wall prior's probability of a good grasp for the returned grasps it kept
+    (``wall_prior.learned``), NaN for the others (which passed the hand-made tests)."""
+    prior_inputs: tuple = ()
+    """The prior's inputs of the returned grasps it kept, (patch (P, K, 7), features (P, 8))
+    numpy arrays in their order (``wall_prior.prior_inputs``); () without the prior."""
 
 
 #: The default settings (frozen: one instance serves every detector).
@@ -80,10 +90,15 @@ class AntipodalDetector:
     Args:
         config: detector settings.
         gripper: gripper dimensions (default ``GripperModel()``).
+        wall_prior: with ``config.wall_prior.learned``, a function (patch (C, K, 7),
+            features (C, 8)) -> (C,) probabilities of a good grasp
+            (``wall_prior.WallPrior``) and its patch size, as ``(function, K)``; None: the
+            weights of ``config.wall_prior.prior_weights`` (default: shipped).
     """
 
     def __init__(self, config: AntipodalConfig = DEFAULT_CONFIG,
-                 gripper: GripperModel | None = None):
+                 gripper: GripperModel | None = None,
+                 wall_prior: tuple[Callable, int] | None = None):
         if not isinstance(config, AntipodalConfig):
             raise ValueError(f"config: expected an AntipodalConfig, got {type(config).__name__}")
         self.config = config
@@ -94,6 +109,12 @@ class AntipodalDetector:
                              f"{self.gripper.finger_depth}, got {depths}")
         self.dtype = getattr(torch, config.compute.dtype)
         self.last_info = DetectionInfo()
+        self.wall_prior = None
+        if config.wall_prior.learned:
+            if wall_prior is None:
+                prior = load_wall_prior(config.wall_prior.prior_weights)
+                wall_prior = (prior, prior.points)
+            self.wall_prior = wall_prior
 
     def _tensor(self, a) -> torch.Tensor:
         return torch.as_tensor(np.ascontiguousarray(a), dtype=self.dtype,
@@ -230,20 +251,49 @@ class AntipodalDetector:
         if not groups:
             return GraspSet.empty()
         n_depths = len(cfg.candidates.depths)
-        results = [evaluate_groups(P, normals, *g, grip, cfg, normal_ok, n_depths=n_depths)
+        use_prior = self.wall_prior is not None and cfg.visibility.occlusion_check
+        ecfg = cfg
+        if use_prior:
+            # The prior's candidates need their opening and contacts evaluated up to its
+            # friction limit; the hand-made limit is applied again below.
+            limit = max(cfg.scoring.hidden_friction_max, cfg.wall_prior.prior_friction_max)
+            ecfg = dataclasses.replace(cfg, scoring=dataclasses.replace(
+                cfg.scoring, hidden_friction_max=limit))
+        results = [evaluate_groups(P, normals, *g, grip, ecfg, normal_ok, n_depths=n_depths)
                    for g in groups]
         res = {k: torch.cat([r[k] for r in results]) for k in results[0]}
         rot = torch.cat([g.rotations.reshape(-1, 3, 3) for g in groups])
         dep = torch.cat([g.depths.reshape(-1) for g in groups])
         info.n_candidates = rot.shape[0]
         valid = res["valid"]
+        relaxed = valid & (res["hidden"] > 0)
+        if use_prior:
+            valid = valid & friction_ok(res["mu"], res["hidden"], cfg)
         if cfg.visibility.occlusion_check:
             valid = valid & ~unsupported_hidden_walls(P, normals, normal_ok, groups, res, rot,
                                                       dep, valid, camera, grip, cfg)
         info.n_valid = int(valid.sum())
+        prior = None
+        prior_p = torch.full((rot.shape[0],), float("nan"), dtype=self.dtype,
+                             device=rot.device)
+        if use_prior:
+            fn, k = self.wall_prior
+
+            def inputs(sel):
+                return prior_inputs(P, normals, normal_ok, res["positions"][sel], rot[sel],
+                                    res["widths"][sel], dep[sel], res["mu"][sel],
+                                    res["hidden"][sel], res["plus_unseen"][sel], camera, k,
+                                    grip)
+
+            def judge(sel):
+                prior_p[sel] = fn(*inputs(sel)).to(self.dtype).reshape(-1)
+                return prior_p[sel]
+
+            # Candidates the hand-made tests dropped go to the prior.
+            prior = (relaxed & ~valid, judge)
         t4 = time.perf_counter()
         idx = self._select(res, rot, dep, valid, obstacles,
-                           hidden_space if cfg.visibility.occlusion_check else None)
+                           hidden_space if cfg.visibility.occlusion_check else None, prior)
         t5 = time.perf_counter()
         info.seconds = {"clean_downsample": t1 - t0, "normals": t2 - t1,
                         "candidates": t3 - t2, "evaluate": t4 - t3, "collision_nms": t5 - t4}
@@ -255,22 +305,28 @@ class AntipodalDetector:
         info.mu = res["mu"][idx].double().cpu().numpy()
         info.hidden = res["hidden"][idx].cpu().numpy()
         info.pair = idx.cpu().numpy() >= n_single
+        info.prior = prior_p[idx].double().cpu().numpy()
+        if use_prior:
+            kept = idx[~torch.isnan(prior_p[idx])]
+            info.prior_inputs = tuple(t.double().cpu().numpy() for t in inputs(kept))
         return GraspSet.from_matrices(
             rot[idx].double().cpu().numpy(), res["positions"][idx].double().cpu().numpy(),
             res["scores"][idx].double().cpu().numpy(),
             widths=res["widths"][idx].double().cpu().numpy(),
             heights=np.full(n, grip.finger_height), depths=dep[idx].double().cpu().numpy())
 
-    def _select(self, res, rot, dep, valid, obstacles, hidden) -> torch.Tensor:
+    def _select(self, res, rot, dep, valid, obstacles, hidden, prior=None) -> torch.Tensor:
         """Indices of the returned grasps, best first: the valid candidates in score order,
-        a batch of 2 ``top_k`` at a time, through occlusion (single views), collisions and
-        NMS until ``top_k`` are kept. Collision and occlusion checks cost most per
-        candidate, so they run on the best candidates first. ``hidden``: a function giving
-        the views' z-buffers (``OcclusionGrid`` or ``MultiViewOcclusion``), None without the
-        occlusion check."""
+        a batch of 2 ``top_k`` at a time, through the wall prior, occlusion (single views),
+        collisions and NMS until ``top_k`` are kept. These checks cost most per candidate,
+        so they run on the best candidates first. ``hidden``: a function giving the views'
+        z-buffers (``OcclusionGrid`` or ``MultiViewOcclusion``), None without the occlusion
+        check. ``prior``: None, or (C,) bool candidates on probation and a function of their
+        indices giving their probabilities of a good grasp: those below
+        ``prior_threshold`` are dropped, the others' scores (in ``res``) multiplied by it."""
         cfg, grip = self.config, self.gripper
         sup = cfg.suppression
-        order = torch.nonzero(valid)[:, 0]
+        order = torch.nonzero(valid if prior is None else valid | prior[0])[:, 0]
         order = order[torch.argsort(res["scores"][order], descending=True, stable=True)]
         pool = torch.zeros(0, dtype=torch.int64, device=order.device)
         keep = pool
@@ -283,6 +339,14 @@ class AntipodalDetector:
                 near = similar(res["positions"][idx], rot[idx], res["positions"][keep],
                                rot[keep], sup.nms_distance, angle).any(1)
                 idx = idx[~near]
+            if prior is not None and idx.numel():
+                on = prior[0][idx]
+                if on.any():
+                    p = prior[1](idx[on])
+                    res["scores"][idx[on]] = res["scores"][idx[on]] * p
+                    keep_on = torch.ones_like(on)
+                    keep_on[on] = p >= cfg.wall_prior.prior_threshold
+                    idx = idx[keep_on]
             if hidden is not None and idx.numel():
                 idx = idx[self._fingers_visible(hidden(), res["positions"][idx], rot[idx],
                                                 res["widths"][idx], dep[idx],

@@ -1,6 +1,6 @@
 """Settings of the antipodal detector: one frozen group per stage, in data-flow order.
 
-``AntipodalConfig`` nests nine groups, each read mainly by one module of the detector:
+``AntipodalConfig`` nests ten groups, each read mainly by one module of the detector:
 
 =================  ==================================================  =================
 group              what it sets                                        read by
@@ -11,6 +11,8 @@ group              what it sets                                        read by
 ``contacts``       opening from the observed extent, contact angles    ``contacts``
 ``scoring``        friction limits and the score                       ``scoring``
 ``hidden_walls``   single views: is an unseen contact wall supported   ``hidden_walls``
+``wall_prior``     single views: a learned prior for candidates with   ``wall_prior``
+                   an unseen contact wall that the tests above drop
 ``visibility``     single views: fingers and probes against the        ``visibility``
                    occlusion z-buffer
 ``collision``      finger, palm and corridor boxes against the points  ``antipodal``
@@ -222,6 +224,29 @@ class HiddenWallConfig:
 
 
 @dataclass(frozen=True)
+class WallPriorConfig:
+    """Single views: a learned prior (``wall_prior``) for the candidates with an unseen contact
+    wall that ``hidden_walls`` or ``hidden_friction_max`` drop. With ``learned``, such a
+    candidate needing at most ``prior_friction_max`` is kept where the prior gives it a
+    probability of being a good grasp of at least ``prior_threshold``, its score multiplied by
+    that probability; the others are unchanged. Off by default."""
+
+    learned: bool = False
+    """Apply the prior (with ``visibility.occlusion_check``, as the tests it overrides)."""
+    prior_threshold: float = 0.5
+    """Smallest probability of a good grasp a dropped candidate needs to be kept."""
+    prior_friction_max: float = 0.6
+    """Largest friction coefficient a candidate with an unseen wall may need to be given to
+    the prior (``hidden_friction_max`` still applies without it)."""
+    prior_weights: str = ""
+    """File of the prior's weights (``wall_prior_training``); "": the shipped weights."""
+
+    def __post_init__(self):
+        _check_within(self, ("prior_threshold",), 0, 1)
+        _check_at_least(self, ("prior_friction_max",), 0)
+
+
+@dataclass(frozen=True)
 class VisibilityConfig:
     """Single views: the fingers, the palm and probes beyond the contacts against the space
     hidden behind the observed surface (``visibility``)."""
@@ -300,7 +325,7 @@ class ComputeConfig:
 GROUPS: dict[str, type] = {
     "surface": SurfaceConfig, "candidates": CandidateConfig, "contacts": ContactConfig,
     "scoring": ScoringConfig, "hidden_walls": HiddenWallConfig,
-    "visibility": VisibilityConfig, "collision": CollisionConfig,
+    "wall_prior": WallPriorConfig, "visibility": VisibilityConfig, "collision": CollisionConfig,
     "suppression": SuppressionConfig, "compute": ComputeConfig,
 }
 @dataclass(frozen=True)
@@ -317,6 +342,7 @@ class AntipodalConfig:
     contacts: ContactConfig = ContactConfig()
     scoring: ScoringConfig = ScoringConfig()
     hidden_walls: HiddenWallConfig = HiddenWallConfig()
+    wall_prior: WallPriorConfig = WallPriorConfig()
     visibility: VisibilityConfig = VisibilityConfig()
     collision: CollisionConfig = CollisionConfig()
     suppression: SuppressionConfig = SuppressionConfig()

@@ -49,7 +49,8 @@ def evaluate_groups(points, normals, positions, rotations, depths, neighbours,
     Returns:
         dict of flat (G * J) tensors: ``positions`` (., 3) re-centred grasp points,
         ``widths``, ``scores`` in [0, 1], ``mu`` (friction needed), ``hidden`` (unseen
-        contact walls, 0 to 2), ``valid`` (opening, inner points and friction; collisions
+        contact walls, 0 to 2), ``plus_unseen`` (bool: the wall on the +closing side is one
+        of them), ``valid`` (opening, inner points and friction; collisions
         with the whole scene are not yet checked).
     """
     g, j = depths.shape
@@ -98,6 +99,7 @@ def evaluate_groups(points, normals, positions, rotations, depths, neighbours,
     rows = torch.nonzero(ok.reshape(-1))[:, 0]
     mu = torch.full((g * j,), float("inf"), dtype=y.dtype, device=y.device)
     hidden = torch.zeros(g * j, dtype=torch.int64, device=y.device)
+    plus_unseen = torch.zeros(g * j, dtype=torch.bool, device=y.device)
     if rows.numel():
         rrows = torch.div(rows, nd, rounding_mode="floor")
 
@@ -108,21 +110,22 @@ def evaluate_groups(points, normals, positions, rotations, depths, neighbours,
         if normal_ok is not None:
             wall = wall & normal_ok.index_select(0, flat).reshape(g, 1, k)
         ins = inside.reshape(g * j, k).index_select(0, rows)
-        m_sub, h_sub = _contact_friction(pick(y), pick(z), pick(nb), ins, pick(wall) & ins,
-                                         ymax.reshape(-1)[rows], ymin.reshape(-1)[rows], hh,
-                                         cfg)
-        mu[rows], hidden[rows] = m_sub, h_sub
+        m_sub, h_sub, p_sub = _contact_friction(pick(y), pick(z), pick(nb), ins,
+                                                pick(wall) & ins, ymax.reshape(-1)[rows],
+                                                ymin.reshape(-1)[rows], hh, cfg)
+        mu[rows], hidden[rows], plus_unseen[rows] = m_sub, h_sub, p_sub
     ok = ok.reshape(-1) & friction_ok(mu, hidden, cfg)
     score = antipodal_scores(mu, hidden, cfg)
     ok_f = ok.to(mu.dtype)
     new_pos = positions.reshape(-1, 3) + (centre.reshape(-1) * ok_f)[:, None] * \
         rotations.reshape(-1, 3, 3)[:, :, 1]
     return {"positions": new_pos, "widths": width.reshape(-1) * ok_f, "scores": score * ok_f,
-            "mu": mu, "hidden": hidden, "valid": ok}
+            "mu": mu, "hidden": hidden, "plus_unseen": plus_unseen, "valid": ok}
 
 
 def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: AntipodalConfig):
-    """Friction needed and number of unseen contact walls, (C, K) rows -> (C,), (C,).
+    """Friction needed, number of unseen contact walls and whether the +y one is unseen,
+    (C, K) rows -> (C,), (C,), (C,) bool.
 
     Args:
         y, z: (C, K) closing and height coordinates of the points, metres.
@@ -142,7 +145,7 @@ def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: Antipo
     quarter = ((z + hh) * (2 / hh)).floor_().clamp_(0, 3).long()
     inside_f = inside.to(y.dtype)
     qi = torch.arange(4, dtype=y.dtype, device=y.device)
-    angles, hidden = [], torch.zeros(y.shape[0], dtype=torch.int64, device=y.device)
+    angles, unseen = [], []
     for ext, sign in ((ymax, 1.0), (ymin, -1.0)):
         sy = y if sign > 0 else -y
         near = (wall & (sy >= (sign * ext)[:, None] - cfg.contacts.extreme_tol)).to(y.dtype)
@@ -165,7 +168,8 @@ def _contact_friction(y, z, nb, inside, wall, ymax, ymin, hh: float, cfg: Antipo
         slope = torch.where(span > 0, (e_last - e_first) / span.clamp_min(1e-9),
                             torch.full_like(span, cfg.contacts.single_quarter_slope))
         angles.append(torch.where(seen, torch.arccos(best.clamp(0, 1)), torch.atan(slope.abs())))
-        hidden = hidden + (~seen).to(hidden.dtype)
-    return torch.tan(torch.maximum(angles[0], angles[1])), hidden
+        unseen.append(~seen)
+    hidden = unseen[0].to(torch.int64) + unseen[1].to(torch.int64)
+    return torch.tan(torch.maximum(angles[0], angles[1])), hidden, unseen[0]
 
 
