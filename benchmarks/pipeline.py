@@ -2,8 +2,9 @@
 detection, fusion and encoding, for E = 1 and E = 16 environments, with the oracle on the
 policy's 64x64 gripper image and the built-in detector on that image and on the perception
 image (PickSim.perception_image, 448x448, rendered on detection steps only: its rendering is
-the "render" column), there alone and with the last 7 detection views together
-(``PipelineConfig.detect_views``); the simulator's own step (kinematic, both 64x64
+the "render" column), there alone, with the last 7 detection views together
+(``PipelineConfig.detect_views``) and alone with the learned wall prior
+(``WallPriorConfig(learned=True)``); the simulator's own step (kinematic, both 64x64
 cameras) is timed in the same run as the baseline.
 
     python benchmarks/pipeline.py [--steps 100] [--robot b1z1]
@@ -82,12 +83,15 @@ def _image(o: dict, views: dict | None, t: int):
 
 def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int,
                   views_per_env=None, detect_views: int = 1) -> dict[str, float]:
-    from gamma.perception.detector import AntipodalDetector
+    from gamma.perception.detector import AntipodalConfig, AntipodalDetector, WallPriorConfig
     from gamma.perception.oracle import OracleDetector
 
     E = len(obs_per_env)
     if detector_name == "oracle":
         detectors = [OracleDetector(g, seed=e) for e, g in enumerate(grasps)]
+    elif detector_name == "antipodal-prior":
+        prior = AntipodalConfig(wall_prior=WallPriorConfig(learned=True))
+        detectors = [AntipodalDetector(prior)] * E
     else:
         detectors = [AntipodalDetector()] * E
     pipe = GraspabilityPipeline(detectors, E, PipelineConfig(detect_views=detect_views), seed=0)
@@ -122,7 +126,8 @@ def main() -> int:
     for E in (1, 16):
         obs, views, grasps, sim_t, render_t = rollout(args.robot, E, args.steps, seed=1)
         for det, image, n_views in (("oracle", "64x64", 1), ("antipodal", "64x64", 1),
-                                    ("antipodal", "448x448", 1), ("antipodal", "448x448", 7)):
+                                    ("antipodal", "448x448", 1), ("antipodal", "448x448", 7),
+                                    ("antipodal-prior", "448x448", 1)):
             v = views if image == "448x448" else None
             # warm-up (JIT, caches)
             time_pipeline(det, [o[:12] for o in obs], grasps, 12,
@@ -131,12 +136,12 @@ def main() -> int:
             t["render"] = render_t if v is not None else 0.0
             rows.append((E, det, image, n_views, t, sim_t))
     stages = ("render", "backproject", "detect", "fuse", "encode")
-    print(f"{'E':>3} {'detector':<10} {'image':<8} {'views':>5} " + " ".join(
+    print(f"{'E':>3} {'detector':<15} {'image':<8} {'views':>5} " + " ".join(
         f"{k:>12}" for k in (*stages, "total")) + f" {'sim step':>10} {'ratio':>6} {'calls':>6}")
     for E, det, image, n_views, t, sim_t in rows:
         calls = t.pop("calls")
         total = sum(t.values())
-        print(f"{E:>3} {det:<10} {image:<8} {n_views:>5} "
+        print(f"{E:>3} {det:<15} {image:<8} {n_views:>5} "
               + " ".join(f"{1e3 * t[k]:>10.3f}ms" for k in stages)
               + f" {1e3 * total:>10.3f}ms {1e3 * sim_t:>8.3f}ms {total / sim_t:>6.2f} {calls:>6}")
     print("\ntimes are per environment step (mean over steps; the detector runs at most on one"
