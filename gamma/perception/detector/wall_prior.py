@@ -111,6 +111,10 @@ class WallPrior:
 
     Args:
         path: a file written by ``wall_prior_training.save``.
+
+    Attributes:
+        meta: the file's metadata (training seeds, epochs, ...).
+        points: points per patch the network was trained with (``meta["patch_points"]``).
     """
 
     def __init__(self, path: str | Path):
@@ -125,7 +129,6 @@ class WallPrior:
         self.net.load_state_dict(blob["state_dict"])
         self.net.eval()
         self.points = int(self.meta["patch_points"])
-        """Points per patch the network was trained with."""
 
     def __call__(self, patch: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
