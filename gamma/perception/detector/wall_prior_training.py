@@ -11,7 +11,7 @@ shapes per seed, drawn in ``shapes.FAMILIES`` order) on a table, rendered at ``w
 the detector runs with the prior admitting every candidate with an unseen wall that the
 hand-made tests drop (probability 1, threshold 0), and each such candidate among its returned
 grasps is labelled good or not by ``MeshTruth.check`` on the true mesh. The default seeds
-(1000-1039) are disjoint from every seed of the detector benchmark (2024, 7, 99, 5, 11, 13,
+(1000-1059) are disjoint from every seed of the detector benchmark (2024, 7, 99, 5, 11, 13,
 17, 23, 31, 37, 41, 43). Deterministic for its arguments on one thread.
 """
 
