@@ -50,12 +50,12 @@ from gamma.perception import render, shapes
 from gamma.perception.annotation import AnnotationConfig, annotate
 from gamma.perception.detector import (
     FULL_CLOUD,
+    WITH_WALL_PRIOR,
     AntipodalConfig,
     AntipodalDetector,
     ComputeConfig,
     ScoringConfig,
     VisibilityConfig,
-    WallPriorConfig,
 )
 from gamma.perception.oracle import OracleConfig, OracleDetector
 from gamma.perception.protocol import View, detect_views
@@ -432,7 +432,7 @@ def main() -> int:
                              "views (optional, gamma.perception.cgn; 3-4 s per view on one core)")
     parser.add_argument("--prior", action="store_true",
                         help="also the built-in detector with its learned wall prior "
-                             "(WallPriorConfig(learned=True), the shipped weights) on the single "
+                             "(WITH_WALL_PRIOR, the shipped weights) on the single "
                              "views and arcs, named 'prior'")
     parser.add_argument("--arc", type=int, default=0, metavar="N",
                         help="also detect on N views of each shape together (the single view "
@@ -481,8 +481,7 @@ def main() -> int:
                          FULL_CLOUD, scoring=ScoringConfig(friction_max=1.0)))},
         }
         if args.prior:
-            detectors["single"]["prior"] = AntipodalDetector(
-                AntipodalConfig(wall_prior=WallPriorConfig(learned=True)))
+            detectors["single"]["prior"] = AntipodalDetector(WITH_WALL_PRIOR)
         if args.arc:
             detectors["arc"] = dict(detectors["single"])
         if "full" in args.skip:

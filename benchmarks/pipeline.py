@@ -4,7 +4,7 @@ policy's 64x64 gripper image and the built-in detector on that image and on the 
 image (PickSim.perception_image, 448x448, rendered on detection steps only: its rendering is
 the "render" column), there alone, with the last 7 detection views together
 (``PipelineConfig.detect_views``) and alone with the learned wall prior
-(``WallPriorConfig(learned=True)``); the simulator's own step (kinematic, both 64x64
+(``WITH_WALL_PRIOR``); the simulator's own step (kinematic, both 64x64
 cameras) is timed in the same run as the baseline.
 
     python benchmarks/pipeline.py [--steps 100] [--robot b1z1]
@@ -83,15 +83,14 @@ def _image(o: dict, views: dict | None, t: int):
 
 def time_pipeline(detector_name: str, obs_per_env, grasps, steps: int,
                   views_per_env=None, detect_views: int = 1) -> dict[str, float]:
-    from gamma.perception.detector import AntipodalConfig, AntipodalDetector, WallPriorConfig
+    from gamma.perception.detector import WITH_WALL_PRIOR, AntipodalDetector
     from gamma.perception.oracle import OracleDetector
 
     E = len(obs_per_env)
     if detector_name == "oracle":
         detectors = [OracleDetector(g, seed=e) for e, g in enumerate(grasps)]
     elif detector_name == "antipodal-prior":
-        prior = AntipodalConfig(wall_prior=WallPriorConfig(learned=True))
-        detectors = [AntipodalDetector(prior)] * E
+        detectors = [AntipodalDetector(WITH_WALL_PRIOR)] * E
     else:
         detectors = [AntipodalDetector()] * E
     pipe = GraspabilityPipeline(detectors, E, PipelineConfig(detect_views=detect_views), seed=0)

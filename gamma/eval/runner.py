@@ -43,7 +43,7 @@ class EvalSettings:
     detector: Literal["oracle", "antipodal", "antipodal-prior", "cgn"] = "oracle"
     """Grasp detector of the pipeline: the noisy oracle (fast), the built-in detector, the
     built-in detector with its learned prior for unseen contact walls
-    (``WallPriorConfig(learned=True)``, shipped weights), or the learned Contact-GraspNet of
+    (``WITH_WALL_PRIOR``, shipped weights), or the learned Contact-GraspNet of
     cgn-pytorch (optional, gamma.perception.cgn; 3-4 s a call on one core)."""
     mode: Literal["kinematic", "physics"] = "kinematic"
     """Simulator mode; "physics" also measures LiftSR."""
@@ -137,10 +137,10 @@ def _make_detector(config: EvalConfig, sim, seed: int):
         detector = _DETECTORS["cgn"]
         detector.seed = seed
         return detector
-    from gamma.perception.detector import AntipodalConfig, AntipodalDetector, WallPriorConfig
+    from gamma.perception.detector import WITH_WALL_PRIOR, AntipodalDetector
 
     if config.detector == "antipodal-prior":
-        return AntipodalDetector(AntipodalConfig(wall_prior=WallPriorConfig(learned=True)))
+        return AntipodalDetector(WITH_WALL_PRIOR)
     return AntipodalDetector()
 
 

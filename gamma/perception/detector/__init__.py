@@ -36,6 +36,7 @@ benchmarks/detector.py (quality against the true meshes, speed on one core).
 from gamma.perception.detector.antipodal import AntipodalDetector, DetectionInfo
 from gamma.perception.detector.config import (
     FULL_CLOUD,
+    WITH_WALL_PRIOR,
     AntipodalConfig,
     CandidateConfig,
     CollisionConfig,
@@ -72,6 +73,7 @@ from gamma.perception.detector.visibility import (
 
 __all__ = [
     "FULL_CLOUD",
+    "WITH_WALL_PRIOR",
     "AntipodalConfig",
     "AntipodalDetector",
     "CandidateConfig",

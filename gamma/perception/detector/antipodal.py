@@ -266,18 +266,18 @@ class AntipodalDetector:
         dep = torch.cat([g.depths.reshape(-1) for g in groups])
         info.n_candidates = rot.shape[0]
         valid = res["valid"]
-        relaxed = valid & (res["hidden"] > 0)
         if use_prior:
+            relaxed = valid & (res["hidden"] > 0)
             valid = valid & friction_ok(res["mu"], res["hidden"], cfg)
         if cfg.visibility.occlusion_check:
             valid = valid & ~unsupported_hidden_walls(P, normals, normal_ok, groups, res, rot,
                                                       dep, valid, camera, grip, cfg)
         info.n_valid = int(valid.sum())
-        prior = None
-        prior_p = torch.full((rot.shape[0],), float("nan"), dtype=self.dtype,
-                             device=rot.device)
+        prior = prior_p = None
         if use_prior:
             fn, k = self.wall_prior
+            prior_p = torch.full((rot.shape[0],), float("nan"), dtype=self.dtype,
+                                 device=rot.device)
 
             def inputs(sel):
                 return prior_inputs(P, normals, normal_ok, res["positions"][sel], rot[sel],
@@ -305,8 +305,9 @@ class AntipodalDetector:
         info.mu = res["mu"][idx].double().cpu().numpy()
         info.hidden = res["hidden"][idx].cpu().numpy()
         info.pair = idx.cpu().numpy() >= n_single
-        info.prior = prior_p[idx].double().cpu().numpy()
+        info.prior = np.full(n, np.nan)
         if use_prior:
+            info.prior = prior_p[idx].double().cpu().numpy()
             kept = idx[~torch.isnan(prior_p[idx])]
             info.prior_inputs = tuple(t.double().cpu().numpy() for t in inputs(kept))
         return GraspSet.from_matrices(

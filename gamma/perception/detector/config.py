@@ -360,3 +360,7 @@ class AntipodalConfig:
 #: check (there is no single camera).
 FULL_CLOUD = AntipodalConfig(surface=SurfaceConfig(normal_orientation="centroid"),
                              visibility=VisibilityConfig(occlusion_check=False))
+
+#: Single views with the learned prior for unseen contact walls (``wall_prior``, the shipped
+#: weights); ``gamma eval --detector antipodal-prior``.
+WITH_WALL_PRIOR = AntipodalConfig(wall_prior=WallPriorConfig(learned=True))
