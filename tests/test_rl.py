@@ -144,6 +144,35 @@ def test_ppo_updates_change_parameters_and_resume_exactly(tmp_path):
     assert len(lines) == 3
 
 
+def test_checkpoints_leave_the_episodes_running_and_a_resume_without_their_state_cuts_them(
+        tmp_path, monkeypatch):
+    from gamma.rl import train as rl_train
+    from gamma.rl.env import GammaVecEnv
+
+    resets = []
+    reset = GammaVecEnv.reset
+
+    def counted(self, **kwargs):
+        resets.append(kwargs.get("seed"))
+        return reset(self, **kwargs)
+
+    monkeypatch.setattr(GammaVecEnv, "reset", counted)
+    run = _tiny(tmp_path / "run", steps=80)  # 5 updates, a checkpoint after each
+    rl_train.train(run, progress=False, max_updates=3)
+    assert len(resets) == 1  # at the start only: the checkpoints did not restart episodes
+    rows = [json.loads(x) for x in (tmp_path / "run" / "train_log.jsonl").read_text()
+            .splitlines()]
+    assert [r["episodes_cut"] for r in rows] == [0, 0, 0]
+    rl_train.train(run, resume=True, progress=False, max_updates=4)
+    assert len(resets) == 1  # resumed from the saved environments
+    (tmp_path / "run" / rl_train.ENV_STATE).unlink()
+    rl_train.train(run, resume=True, progress=False, max_updates=5)
+    assert len(resets) == 2  # restarted explicitly, and the log says what was lost
+    rows = [json.loads(x) for x in (tmp_path / "run" / "train_log.jsonl").read_text()
+            .splitlines()]
+    assert [r["episodes_cut"] for r in rows] == [0, 0, 0, 0, 2]
+
+
 @pytest.mark.parametrize("arm_control", ["joint", "ee"])
 def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path, arm_control):
     from gamma.pipeline import GraspabilityPipeline

@@ -5,6 +5,7 @@ and the gripper image, rendered only on the detector's steps, changes none eithe
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from gamma.pipeline import PipelineConfig
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
@@ -64,3 +65,48 @@ def test_rendering_the_gripper_image_only_for_the_detector_changes_nothing(monke
     assert 0.05 < drawn < 0.2  # one step in ten (and the resets' first observations)
     assert np.mean([s["rendered"] for s in b]) > 0.9  # every step (the camera sees something)
     _same_steps(a, b, skip=("rendered",))
+
+
+@pytest.mark.parametrize("num_workers", [0, 2])
+def test_a_saved_state_continues_the_episodes_in_flight_exactly(num_workers):
+    """get_state in the middle of episodes (grasps fused, episodes of different ages), pickled,
+    set_state on a new environment: the next steps, through resets, are those the first
+    environment takes."""
+    import pickle
+
+    import torch
+
+    def make():
+        p = PipelineConfig()
+        return GammaVecEnv(LearningEnvConfig(
+            robot="fetch", num_envs=3, num_workers=num_workers, seed=3, use_depth=False,
+            pipeline=replace(p, state=replace(p.state, n_grasps=8)), arm_control="ee",
+            nearest_grasp_state=True, pick=PickConfig(head_camera=False, max_steps=45)))
+
+    teacher = ServoTeacher("fetch")
+    env = make()
+    try:
+        obs, _ = env.reset(seed=2)
+        for _ in range(38):
+            obs, *_ = env.step(teacher.act(obs["state"].numpy()))
+        blob = pickle.dumps(env.get_state())
+        first = []
+        for _ in range(30):  # every environment resets once on the way
+            obs, reward, _, _, info = env.step(teacher.act(obs["state"].numpy()))
+            first.append((obs, reward, info["n_valid"]))
+    finally:
+        env.close()
+    assert sum(float(np.sum(n > 0)) for _, _, n in first) > 5
+    env = make()
+    try:
+        obs = env.set_state(pickle.loads(blob))
+        for o, reward, n_valid in first:
+            obs, r, _, _, info = env.step(teacher.act(obs["state"].numpy()))
+            for k in o:
+                torch.testing.assert_close(obs[k], o[k], rtol=0, atol=0)
+            torch.testing.assert_close(r, reward, rtol=0, atol=0)
+            np.testing.assert_array_equal(info["n_valid"], n_valid)
+        with pytest.raises(ValueError, match="environments"):
+            env.set_state({**pickle.loads(blob), "num_envs": 4})
+    finally:
+        env.close()

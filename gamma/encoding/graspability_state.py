@@ -32,7 +32,6 @@ from typing import Literal
 
 import numpy as np
 
-from gamma.geometry.rot6d import matrix_to_rot6d
 from gamma.geometry.rotations import random_quaternions
 from gamma.geometry.transforms import check_pose
 from gamma.grasps import GraspSet
@@ -98,17 +97,32 @@ def grasp_features(grasps: GraspSet, frame_pose=None, score_feature: str = "fuse
     """
     if score_feature not in ("fused", "log1p"):
         raise ValueError(f"score_feature: expected 'fused' or 'log1p', got {score_feature!r}")
-    R = grasps.rotations
-    p = grasps.positions
+    T = None
     if frame_pose is not None:
         T = np.asarray(check_pose(frame_pose, "frame_pose"), dtype=np.float64)
         if T.shape != (4, 4):
             raise ValueError(f"frame_pose: expected shape (4, 4), got {T.shape}")
-        Rf = T[:3, :3]
-        p = (p - T[:3, 3]) @ Rf  # = Rf^T (p - t)
-        R = np.einsum("ji,njk->nik", Rf, R)  # Rf^T R
-    s = grasps.scores if score_feature == "fused" else np.log1p(grasps.scores)
-    return np.concatenate([p, matrix_to_rot6d(R), s[:, None]], axis=1).astype(np.float32)
+        T = T[None]
+    return _features(grasps.rotations[None], grasps.positions[None], grasps.scores[None], T,
+                     score_feature)[0]
+
+
+def _features(R: np.ndarray, p: np.ndarray, s: np.ndarray, T: np.ndarray | None,
+              score_feature: str) -> np.ndarray:
+    """(B, N, 10) float32 rows of B sets of N grasps: rotations R (B, N, 3, 3), positions
+    p (B, N, 3), scores s (B, N), world frame, expressed in the frames T (B, 4, 4) (rigid,
+    unchecked; None: world)."""
+    if T is not None:
+        Rf = T[:, :3, :3]
+        p = np.matmul(p - T[:, None, :3, 3], Rf)  # = Rf^T (p - t)
+        R = np.einsum("bji,bnjk->bnik", Rf, R)  # Rf^T R
+    s = s if score_feature == "fused" else np.log1p(s)
+    out = np.empty((*p.shape[:2], N_FEATURES), dtype=np.float32)
+    out[..., :3] = p
+    out[..., 3:6] = R[..., :, 0]
+    out[..., 6:9] = R[..., :, 1]
+    out[..., 9] = s
+    return out
 
 
 class GraspStateEncoder:
@@ -180,9 +194,40 @@ class GraspStateEncoder:
             gripper_pose: (4, 4) ``T_world_gripper``, needed when ``frame == "gripper"``.
             base_pose: (4, 4) ``T_world_base``, needed when ``frame == "base"``.
         """
-        rows, is_reach = self.select(env, valid, version)
         frame = {"gripper": gripper_pose, "base": base_pose, "world": None}[self.config.frame]
-        if self.config.frame != "world" and frame is None:
-            raise ValueError(f"{self.config.frame}_pose: required for frame="
-                             f"{self.config.frame!r}")
-        return grasp_features(rows, frame, self.config.score_feature), is_reach
+        if self.config.frame != "world":
+            if frame is None:
+                raise ValueError(f"{self.config.frame}_pose: required for frame="
+                                 f"{self.config.frame!r}")
+            name = f"{self.config.frame}_pose"
+            frame = np.asarray(check_pose(frame, name), dtype=np.float64)
+            if frame.shape != (4, 4):
+                raise ValueError(f"{name}: expected shape (4, 4), got {frame.shape}")
+            frame = frame[None]
+        rows, reach = self.encode_many([env], [valid], [version], frame)
+        return rows[0], bool(reach[0])
+
+    def encode_many(self, envs, valids, versions, frame_poses=None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The state rows of several environments at once (what ``encode`` gives each).
+
+        Args:
+            envs: (B,) environment indices.
+            valids: B valid-grasp sets (entries may be None where ``is_current``).
+            versions: (B,) the sets' versions (see ``select``).
+            frame_poses: (B, 4, 4) rigid ``T_world_frame`` of ``config.frame`` (the gripper's
+                or the base's; not checked here: the caller has), None for ``"world"``.
+
+        Returns:
+            (B, K, 10) float32 rows, (B,) bool reachability flags.
+        """
+        if self.config.frame != "world" and frame_poses is None:
+            raise ValueError(f"frame_poses: required for frame={self.config.frame!r}")
+        chosen = [self.select(e, v, ver) for e, v, ver in zip(envs, valids, versions)]
+        R = np.stack([g.rotations for g, _ in chosen])
+        p = np.stack([g.positions for g, _ in chosen])
+        s = np.stack([g.scores for g, _ in chosen])
+        T = (None if self.config.frame == "world"
+             else np.asarray(frame_poses, dtype=np.float64))
+        rows = _features(R, p, s, T, self.config.score_feature)
+        return rows, np.array([r for _, r in chosen], dtype=bool)

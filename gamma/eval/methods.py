@@ -101,7 +101,7 @@ def _checkpoint_fusion(name: str):
 def _learned_methods() -> dict:
     from gamma.rl.methods import METHODS as PRESETS
 
-    return {name: Method(_learned(name), preset.grasp_state != "latest",
+    return {name: Method(_learned(name), preset.grasp_state.use_fusion,
                          f"learned (PPO): {preset.description}", _checkpoint_fusion(name))
             for name, preset in PRESETS.items()}
 

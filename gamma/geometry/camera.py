@@ -8,6 +8,7 @@ look along -z with y up: convert their poses with ``opengl_to_opencv``.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -134,6 +135,17 @@ def pixel_rays(width: int, height: int, K) -> np.ndarray:
     return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
 
 
+@functools.lru_cache(maxsize=32)
+def _rays(width: int, height: int, K: bytes, K_dtype: str, dtype: str) -> np.ndarray:
+    """``pixel_rays`` (intrinsics given by their bytes and dtype) as a read-only array of
+    ``dtype``, kept for the cameras in use (an image's rays depend only on its size and
+    intrinsics)."""
+    K = np.frombuffer(K, dtype=K_dtype).reshape(3, 3)
+    rays = pixel_rays(width, height, K).astype(dtype)
+    rays.flags.writeable = False
+    return rays
+
+
 def depth_to_camera_points(depth, K) -> tuple[np.ndarray, np.ndarray]:
     """Back-project a z-depth image to camera-frame points.
 
@@ -149,7 +161,8 @@ def depth_to_camera_points(depth, K) -> tuple[np.ndarray, np.ndarray]:
     depth = _float_array(depth, "depth")
     if depth.ndim != 2:
         raise ValueError(f"depth: expected shape (H, W), got {depth.shape}")
-    rays = pixel_rays(depth.shape[1], depth.shape[0], K).astype(depth.dtype)
+    K = _check_intrinsics(K)
+    rays = _rays(depth.shape[1], depth.shape[0], K.tobytes(), K.dtype.str, depth.dtype.str)
     valid = np.isfinite(depth) & (depth > 0)
     return rays[valid] * depth[valid][:, None], valid
 

@@ -240,17 +240,17 @@ def _annotate(mesh, grip: GripperModel, seed: int, cfg: AnnotationConfig) -> Gra
     idx = idx[free]
     if idx.numel() == 0:
         return GraspSet.empty()
-    grasps = GraspSet.from_matrices(rot[idx].numpy(), res["positions"][idx].numpy(),
-                                    res["scores"][idx].numpy(),
-                                    widths=res["widths"][idx].numpy(),
+    grasps = GraspSet.from_matrices(rot[idx].cpu().numpy(), res["positions"][idx].cpu().numpy(),
+                                    res["scores"][idx].cpu().numpy(),
+                                    widths=res["widths"][idx].cpu().numpy(),
                                     heights=np.full(idx.numel(), grip.finger_height),
-                                    depths=dep[idx].numpy())
+                                    depths=dep[idx].cpu().numpy())
     # Duplicates first: the ground-truth test below is a per-grasp loop.
     # torch.tensor copies: GraspSet arrays are read-only, which torch cannot share.
     keep = nms(torch.tensor(grasps.positions), torch.tensor(grasps.rotations),
                torch.tensor(grasps.scores), cfg.nms_distance,
                math.radians(cfg.nms_angle_deg), cfg.max_grasps)
-    grasps = grasps[keep.numpy()]
+    grasps = grasps[keep.cpu().numpy()]
     truth = MeshTruth(mesh, density=cfg.truth_density, seed=seed, plane_z=None)
     # The fingers, palm and corridor were checked against the samples above.
     return grasps[truth.check(grasps, grip, friction=cfg.friction, collisions=False).good]

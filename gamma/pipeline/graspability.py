@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gamma.encoding.graspability_state import N_FEATURES, GraspStateConfig, GraspStateEncoder
+from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
 from gamma.fusion.config import FusionConfig
 from gamma.fusion.fusion import BatchedGraspFusion, check_centers, check_env_ids
 from gamma.fusion.latest import LatestGrasps
@@ -328,15 +328,13 @@ class GraspabilityPipeline:
         dgg = self.maps.distance_to_grasps(gq, gp)[ids]
         t1 = time.perf_counter()
         seconds["fuse"] += t1 - t0
-        state = np.empty((n, cfg.state.n_grasps, N_FEATURES), dtype=np.float32)
-        reach = np.zeros(n, dtype=bool)
         frames = self.maps.frames
-        for k, e in enumerate(ids.tolist()):
-            current = self.encoder.is_current(e, int(frames[e]))
-            valid = None if current else self.maps.grasps(e)
-            state[k], reach[k] = self.encoder.encode(
-                e, valid, int(frames[e]), gripper_pose=grips[k],
-                base_pose=None if bases is None else bases[k])
+        id_list = ids.tolist()
+        versions = [int(frames[e]) for e in id_list]
+        valids = [None if self.encoder.is_current(e, v) else self.maps.grasps(e)
+                  for e, v in zip(id_list, versions)]
+        frame = {"gripper": grips, "base": bases, "world": None}[cfg.state.frame]
+        state, reach = self.encoder.encode_many(id_list, valids, versions, frame)
         seconds["encode"] += time.perf_counter() - t1
         self._steps[ids] += 1
         self.total_steps += 1

@@ -5,7 +5,8 @@
 [-1, 1]) on one PickSim observation and the evaluation pipeline's map: it encodes the valid
 fused (or latest) grasps into its own K rows with the same encoder as in training
 (gamma.encoding.GraspStateEncoder, gripper frame), reachability rows when there are none,
-and builds the same state vector (gamma.rl.state.proprio_state). It reads nothing privileged.
+and builds the observation through the same contract (gamma.rl.contract.PolicyIO). It reads
+nothing privileged.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import functools
 from dataclasses import fields
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
@@ -22,10 +22,8 @@ from skrl.utils.spaces.torch import flatten_tensorized_space
 from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
 from gamma.fusion.config import FusionConfig
 from gamma.grasps import GraspSet
+from gamma.rl.contract import PolicyIO
 from gamma.rl.policy import ActorCritic, PolicyConfig
-from gamma.rl.state import proprio_state, state_size
-from gamma.sim.control import EndEffectorConfig, EndEffectorController, action_size
-from gamma.sim.robots import get_robot
 
 #: Where the shipped checkpoints live (package data): ``<method>-<robot>/policy.pt``.
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"
@@ -75,22 +73,8 @@ def load_policy(path: str | Path, device: str = "cpu"):
         raise FileNotFoundError(f"checkpoint: {path} does not exist")
     blob = torch.load(path, map_location=device, weights_only=False)
     cfg = blob["config"]
-    env = cfg["env"]
-    robot = get_robot(env["robot"])
-    K = env["pipeline"]["state"]["n_grasps"]
-    depth = env["pick"]["depth"]
-    spaces = {}
-    if env["grasp_state"] != "none":
-        spaces["grasps"] = gym.spaces.Box(-np.inf, np.inf, (K, 10), np.float32)
-    if env["use_depth"]:
-        spaces["depth"] = gym.spaces.Box(0.0, depth["max_depth"],
-                                         (2, depth["height"], depth["width"]), np.float32)
-    spaces["state"] = gym.spaces.Box(
-        -np.inf, np.inf, (state_size(robot.name, env.get("nearest_grasp_state", False)),),
-        np.float32)
-    obs_space = gym.spaces.Dict(spaces)
-    act_space = gym.spaces.Box(-1.0, 1.0, (action_size(robot, env.get("arm_control", "joint")),),
-                               np.float32)
+    io = PolicyIO.of_checkpoint(cfg["env"])
+    obs_space, act_space = io.observation_space, io.action_space
     policy_cfg = _dataclass_from(PolicyConfig, cfg["train"]["preset"]["policy"])
     model = ActorCritic(obs_space, act_space, device, policy_cfg)
     model.load_state_dict(blob["model"])
@@ -106,27 +90,20 @@ def load_policy(path: str | Path, device: str = "cpu"):
 
 
 class PolicyObservation:
-    """The learning environment's observation (gamma.rl.env) rebuilt from one PickSim
+    """The learning environment's observation (gamma.rl.contract.PolicyIO) of one PickSim
     observation and an evaluation pipeline's map (E = 1).
 
     Args:
         pipeline: the episode's GraspabilityPipeline (E = 1), reset; None for methods
-            without a grasp state.
-        grasp_state: ``"fused"``, ``"latest"``, ``"reach"`` or ``"none"`` (as in training).
+            without rows from a map.
+        io: the policy's PolicyIO (its grasp state, K, depth, state parts).
         state_config: the grasp rows' GraspStateConfig (K rows, reachability rows).
-        use_depth: include the (2, H, W) head and gripper depth.
-        nearest_grasp_state: append the nearest grasp row to the state.
-        max_steps: the episode step limit (the state's t / t_max).
         seed: seed of the row sampling.
     """
 
-    def __init__(self, pipeline, grasp_state: str, state_config: GraspStateConfig,
-                 use_depth: bool, nearest_grasp_state: bool, max_steps: int, seed: int = 0):
+    def __init__(self, pipeline, io: PolicyIO, state_config: GraspStateConfig, seed: int = 0):
         self.pipeline = pipeline
-        self.grasp_state = grasp_state
-        self.use_depth = use_depth
-        self.nearest = nearest_grasp_state
-        self.max_steps = max_steps
+        self.io = io
         self.encoder = GraspStateEncoder(state_config, 1, seed)
         self._goal = None
 
@@ -135,7 +112,7 @@ class PolicyObservation:
         if self._goal is None or not np.array_equal(goal, self._goal):
             self.encoder.reset(0, goal)
             self._goal = goal
-        if self.grasp_state in ("fused", "latest") and self.pipeline is not None:
+        if self.io.grasp_state.uses_map and self.pipeline is not None:
             version = int(self.pipeline.maps.frames[0])
             valid = None if self.encoder.is_current(0, version) else self.pipeline.maps.grasps(0)
         else:
@@ -143,16 +120,11 @@ class PolicyObservation:
         return self.encoder.encode(0, valid, version, gripper_pose=obs["gripper_pose"])
 
     def __call__(self, obs) -> dict[str, np.ndarray]:
-        """(1, ...) float32 arrays: ``"state"``, and ``"grasps"`` / ``"depth"`` as trained."""
+        """(1, ...) float32 arrays keyed as the policy's observation space."""
         rows, reach = self._rows(obs)
         step = int(np.asarray(obs["step"]).reshape(-1)[0])
-        near = rows if self.nearest else None
-        out = {"state": proprio_state(obs, step, self.max_steps, reach, near)[None]}
-        if self.grasp_state != "none":
-            out["grasps"] = rows[None]
-        if self.use_depth:
-            out["depth"] = np.stack([obs["head_depth"], obs["gripper_depth"]])[None]
-        return {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}
+        batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+        return self.io.observe(batch, [step], rows[None], np.array([reach]))
 
 
 class LearnedPolicy:
@@ -172,18 +144,13 @@ class LearnedPolicy:
                  deterministic: bool = True):
         self.model, self.scaler, self.config = load_policy(checkpoint, device)
         env = self.config["env"]
+        self.io = PolicyIO.of_checkpoint(env)
         self.observe = PolicyObservation(
-            pipeline, env["grasp_state"],
-            _dataclass_from(GraspStateConfig, env["pipeline"]["state"]), env["use_depth"],
-            env.get("nearest_grasp_state", False),
-            env["pick"]["max_steps"] or get_robot(env["robot"]).episode_steps, seed)
+            pipeline, self.io, _dataclass_from(GraspStateConfig, env["pipeline"]["state"]), seed)
         self.device = device
         self.deterministic = deterministic
         self._noise = torch.Generator().manual_seed(seed)
-        self.controller = None
-        if env.get("arm_control", "joint") == "ee":
-            ee = _dataclass_from(EndEffectorConfig, env.get("end_effector", {}))
-            self.controller = EndEffectorController(get_robot(env["robot"]), ee)
+        self.controller = self.io.controller()
 
     def observation(self, obs) -> dict[str, torch.Tensor]:
         """The policy's (1, ...) observation tensors of a PickSim observation."""

@@ -131,7 +131,7 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
                          "nearest_grasp_state=True in the learning environment")
     # a state that never holds grasps (reachability rows only, or no rows): the teacher
     # approaches p_goal, which its state holds in both
-    teacher_config = replace(config.teacher, goal_approach=ec.grasp_state in ("reach", "none"))
+    teacher_config = replace(config.teacher, goal_approach=not ec.grasp_state.uses_map)
     teacher = ServoTeacher(ec.robot, ec.end_effector, teacher_config)
     scaler = agent.checkpoint_modules.get("observation_preprocessor")
     E = env.num_envs
@@ -149,7 +149,7 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
             ended, success, called = 0, 0, 0
             for _ in range(per_round):
                 flat = flatten_tensorized_space(obs)
-                label = teacher.act(obs["state"].numpy())
+                label = teacher.act(obs["state"].cpu().numpy())
                 if r == 0:
                     action = label
                 else:
@@ -157,12 +157,12 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
                         x = scaler(flat) if scaler is not None else flat
                         mean = model.policy_mean(x)
                     noise = config.student_noise * torch.randn(mean.shape, generator=gen)
-                    action = (mean + noise).clamp(-1.0, 1.0).numpy()
+                    action = (mean + noise).clamp(-1.0, 1.0).cpu().numpy()
                 xs.append(flat.clone())
                 ys.append(torch.as_tensor(label, dtype=torch.float32))
                 obs, reward, term, trunc, info = env.step(action)
-                done = (term | trunc).numpy()
-                rewards.append(reward.numpy().astype(np.float64))
+                done = (term | trunc).cpu().numpy()
+                rewards.append(reward.cpu().numpy().astype(np.float64))
                 dones.append(done)
                 ended += int(done.sum())
                 success += int((info["grasp_success"][done] > 0.5).sum())

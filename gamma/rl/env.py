@@ -40,19 +40,20 @@ from typing import Literal
 import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
 from gamma.grasps import GraspSet
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
-from gamma.rl.state import proprio_state, state_size
-from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig, EndEffectorController, action_size
+from gamma.rl.contract import GraspStateKind, PolicyIO, grasp_state_kind
+from gamma.rl.state import STATE_FIELDS
+from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.pick import PickConfig
 from gamma.sim.vector import BatchedPickEnv
 
-GRASP_STATES = ("fused", "latest", "reach", "none")
+#: The grasp-state kinds' names (gamma.rl.contract.GraspStateKind).
+GRASP_STATES = tuple(k.value for k in GraspStateKind)
 _EMPTY = GraspSet.empty()
 REWARDS = ("observe_to_grasp", "goal_distance")
 
@@ -94,7 +95,7 @@ class LearningEnvConfig:
     seed: int = 0
     pick: PickConfig = field(default_factory=PickConfig)
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    grasp_state: Literal["fused", "latest", "reach", "none"] = "fused"
+    grasp_state: GraspStateKind = GraspStateKind.FUSED
     use_depth: bool = True
     reward: Literal["observe_to_grasp", "goal_distance"] = "observe_to_grasp"
     reward_config: RewardConfig = field(default_factory=RewardConfig)
@@ -108,12 +109,10 @@ class LearningEnvConfig:
         if self.arm_control not in ARM_CONTROLS:
             raise ValueError(f"arm_control: expected one of {ARM_CONTROLS}, got "
                              f"{self.arm_control!r}")
-        if self.grasp_state not in GRASP_STATES:
-            raise ValueError(f"grasp_state: expected one of {GRASP_STATES}, got "
-                             f"{self.grasp_state!r}")
+        object.__setattr__(self, "grasp_state", grasp_state_kind(self.grasp_state))
         if self.reward not in REWARDS:
             raise ValueError(f"reward: expected one of {REWARDS}, got {self.reward!r}")
-        if self.reward == "observe_to_grasp" and self.grasp_state in ("reach", "none"):
+        if self.reward == "observe_to_grasp" and not self.grasp_state.uses_map:
             raise ValueError("reward: the observe-to-grasp reward needs fused or latest grasps")
         if self.num_envs < 1 or self.num_workers < 0:
             raise ValueError("num_envs: must be >= 1; num_workers: must be >= 0")
@@ -128,7 +127,14 @@ class LearningEnvConfig:
     @property
     def pipeline_config(self) -> PipelineConfig:
         """The pipeline with fusion on or off as ``grasp_state`` says."""
-        return replace(self.pipeline, use_fusion=self.grasp_state != "latest")
+        return replace(self.pipeline, use_fusion=self.grasp_state.use_fusion)
+
+
+def episode_seed(seed: int, env: int, episode: int) -> int:
+    """The seed of the detector noise and the row sampling of an episode (scene seed
+    ``episode``) in environment ``env`` of a learning environment seeded ``seed``: set by the
+    episode, not by what came before it."""
+    return int(np.random.SeedSequence([seed, env, episode]).generate_state(1)[0])
 
 
 def _ee_to_goal(obs: dict) -> float:
@@ -143,7 +149,7 @@ class GraspabilityExtension:
         self.config = config
         c, K = config, config.pipeline.state.n_grasps
         h, w = c.pick.depth.height, c.pick.depth.width
-        n = state_size(c.robot, c.nearest_grasp_state)
+        n = PolicyIO.of_env(c).state_size
         self.fields = {
             "x_grasps": ((K, 10), np.float32), "x_state": ((n,), np.float32),
             "x_final_grasps": ((K, 10), np.float32), "x_final_state": ((n,), np.float32),
@@ -155,7 +161,7 @@ class GraspabilityExtension:
             "x_n_valid": ((), np.float64),
         }
         # the batch's action width: a twist policy's actions are converted in the workers
-        self.action_dim = (action_size(get_robot(c.robot), "ee") if c.arm_control == "ee"
+        self.action_dim = (PolicyIO.of_env(c).action_space.shape[0] if c.arm_control == "ee"
                            else None)
 
     def start(self, lo, hi, sims, views, seed):
@@ -170,17 +176,16 @@ class _ExtensionWorker:
         from gamma.encoding.graspability_state import GraspStateEncoder
 
         self.c, self.lo, self.sims, self.v, self.seed = config, lo, sims, views, seed
-        self.max_steps = config.max_steps
+        self.io = PolicyIO.of_env(config)
         n = hi - lo
         self.pipe = self.reach = None  # the pipeline, or the reachability rows alone
-        if config.grasp_state in ("fused", "latest"):
+        if config.grasp_state.uses_map:
             self.pipe = GraspabilityPipeline([_NoDetector()] * n, n, config.pipeline_config,
                                              seed * 1_000_003 + lo)
         else:
             self.reach = GraspStateEncoder(config.pipeline.state, n, seed * 1_000_003 + lo)
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
-        self.controller = (EndEffectorController(sims[0].robot, config.end_effector)
-                           if config.arm_control == "ee" else None)
+        self.controller = self.io.controller()
         self._schedule_gripper_images()
 
     def _schedule_gripper_images(self) -> None:
@@ -194,23 +199,37 @@ class _ExtensionWorker:
         for sim, flag in zip(self.sims, detects.tolist()):
             sim.render_gripper = flag
 
-    def _near(self, rows):
-        return rows if self.c.nearest_grasp_state else None
+    def get_state(self) -> dict:
+        """What the worker keeps between steps: the pipeline (maps, samplers, detectors with
+        their generators) or the reachability encoder, and the last step's (G, D_gg, D_ee)."""
+        return {"pipe": self.pipe, "reach": self.reach, "prev": list(self.prev)}
 
-    def before_step(self, j: int, action: np.ndarray) -> np.ndarray:
-        """The PickSim action of environment lo + j: twists -> joint increments at its
-        measured joints (``arm_control="ee"``)."""
+    def set_state(self, state: dict) -> None:
+        """Continue from ``get_state``."""
+        self.pipe, self.reach, self.prev = state["pipe"], state["reach"], list(state["prev"])
+
+    def _states(self, obs: list[dict], steps, rows: np.ndarray, reach: np.ndarray):
+        """(n, D) ``"state"`` of the observations ``obs`` (gamma.rl.contract.PolicyIO.state)."""
+        return self.io.state({k: np.stack([o[k] for o in obs]) for k in STATE_FIELDS}, steps,
+                             rows, reach)
+
+    def before_step(self, actions: np.ndarray) -> np.ndarray:
+        """The PickSim actions (n, A_sim) of the worker's environments from the batch's
+        ``actions`` (n, A): twists -> joint increments at the observed joints
+        (``arm_control="ee"``)."""
         if self.controller is None:
-            return action
-        return self.controller.joint_action(action, self.sims[j].arm_joints())
+            return actions
+        # the joints as the robot reports them (the observation's, float32), as in evaluation
+        joints = self.v["arm_joints"][self.lo:self.lo + len(self.sims)]
+        return self.controller.joint_actions(actions, joints)
 
     def _process(self, js: list[int], obs: list[dict]):
         """Pipeline step of the environments lo + js on their observations ``obs``: (rows
         (n, K, 10), reachability (n,), G (n,), D_gg (n,), n_valid (n,))."""
         n = len(js)
         if self.pipe is None:  # reachability rows only, or no grasp state at all
-            rows = np.stack([self.reach.encode(j, _EMPTY, 0, gripper_pose=o["gripper_pose"])[0]
-                             for j, o in zip(js, obs)])
+            grips = np.stack([o["gripper_pose"] for o in obs]).astype(np.float64)
+            rows, _ = self.reach.encode_many(js, [_EMPTY] * n, [0] * n, grips)
             return rows, np.ones(n, bool), np.zeros(n), np.full(n, np.inf), np.zeros(n, int)
         out = self.pipe.step(np.stack([o["gripper_depth"] for o in obs]),
                              np.stack([o["gripper_intrinsics"] for o in obs]),
@@ -227,9 +246,7 @@ class _ExtensionWorker:
         for j, o in zip(js, obs):
             e, sim = self.lo + j, self.sims[j]
             goal = np.asarray(o["goal_world"], dtype=np.float64)
-            # detector noise and row sampling seeded by the episode, not by what came before
-            seed = int(np.random.SeedSequence([self.seed, e, sim.episode.seed])
-                       .generate_state(1)[0])
+            seed = episode_seed(self.seed, e, sim.episode.seed)
             if self.pipe is not None:
                 feasible = sim.feasible_grasps()
                 self.pipe.detectors[j] = (in_loop_oracle(feasible, seed)
@@ -241,11 +258,11 @@ class _ExtensionWorker:
         if self.pipe is not None:
             self.pipe.reset(js, np.stack(goals), seeds)
         rows, reach, g, dgg, _ = self._process(js, obs)
+        states = self._states(obs, np.zeros(len(js)), rows, reach)
+        e = self.lo + np.asarray(js)
+        self.v["x_grasps"][e] = rows
+        self.v["x_state"][e] = states
         for k, (j, o) in enumerate(zip(js, obs)):
-            e = self.lo + j
-            self.v["x_grasps"][e] = rows[k]
-            self.v["x_state"][e] = proprio_state(o, 0, self.max_steps, bool(reach[k]),
-                                                 self._near(rows[k]))
             self.prev[j] = (float(g[k]), float(dgg[k]), _ee_to_goal(o))
         self._schedule_gripper_images()
 
@@ -253,23 +270,24 @@ class _ExtensionWorker:
                    dones: list[bool]) -> None:
         v = self.v
         rows, reach, g, dgg, n_valid = self._process(js, obs)
-        for k, (j, o, info, done) in enumerate(zip(js, obs, infos, dones)):
-            e = self.lo + j
-            state = proprio_state(o, int(info["steps"]), self.max_steps, bool(reach[k]),
-                                  self._near(rows[k]))
-            ee = _ee_to_goal(o)
-            v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = self.prev[j]
-            v["x_g"][e], v["x_dgg"][e], v["x_ee"][e] = g[k], dgg[k], ee
-            v["x_n_valid"][e] = n_valid[k]
-            self.prev[j] = (float(g[k]), float(dgg[k]), ee)
-            if done:
-                v["x_final_grasps"][e] = rows[k]
-                v["x_final_state"][e] = state
-                v["x_final_depth"][e, 0] = o["head_depth"]
-                v["x_final_depth"][e, 1] = o["gripper_depth"]
-            else:
-                v["x_grasps"][e] = rows[k]
-                v["x_state"][e] = state
+        states = self._states(obs, [info["steps"] for info in infos], rows, reach)
+        e = self.lo + np.asarray(js)
+        done = np.asarray(dones, dtype=bool)
+        ee = np.array([_ee_to_goal(o) for o in obs])
+        prev = np.array([self.prev[j] for j in js])
+        v["x_g_prev"][e], v["x_dgg_prev"][e], v["x_ee_prev"][e] = prev.T
+        v["x_g"][e], v["x_dgg"][e], v["x_ee"][e] = g, dgg, ee
+        v["x_n_valid"][e] = n_valid
+        for k, j in enumerate(js):
+            self.prev[j] = (float(g[k]), float(dgg[k]), float(ee[k]))
+        live = e[~done]
+        v["x_grasps"][live] = rows[~done]
+        v["x_state"][live] = states[~done]
+        for k in np.flatnonzero(done):
+            v["x_final_grasps"][e[k]] = rows[k]
+            v["x_final_state"][e[k]] = states[k]
+            v["x_final_depth"][e[k], 0] = obs[k]["head_depth"]
+            v["x_final_depth"][e[k], 1] = obs[k]["gripper_depth"]
         self._schedule_gripper_images()
 
 
@@ -300,19 +318,9 @@ class GammaVecEnv(gym.vector.VectorEnv):
         self.device = torch.device(device)
         self.num_envs = c.num_envs
         self.max_steps = c.max_steps
-        robot = get_robot(c.robot)
-        K, h, w = c.pipeline.state.n_grasps, c.pick.depth.height, c.pick.depth.width
-        obs_spaces = {}
-        if c.grasp_state != "none":
-            obs_spaces["grasps"] = spaces.Box(-np.inf, np.inf, (K, 10), np.float32)
-        if c.use_depth:
-            obs_spaces["depth"] = spaces.Box(0.0, c.pick.depth.max_depth, (2, h, w), np.float32)
-        obs_spaces["state"] = spaces.Box(-np.inf, np.inf,
-                                         (state_size(c.robot, c.nearest_grasp_state),),
-                                         np.float32)
-        self.single_observation_space = spaces.Dict(obs_spaces)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (action_size(robot, c.arm_control),),
-                                              np.float32)
+        self.io = PolicyIO.of_env(c)
+        self.single_observation_space = self.io.observation_space
+        self.single_action_space = self.io.action_space
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
                                                               c.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, c.num_envs)
@@ -321,14 +329,12 @@ class GammaVecEnv(gym.vector.VectorEnv):
         self.x = self.env.extra
 
     def _obs(self, final: bool = False) -> dict[str, torch.Tensor]:
-        x, o = self.x, self.env.obs
-        out = {}
-        if "grasps" in self.single_observation_space.spaces:
-            out["grasps"] = x["x_final_grasps" if final else "x_grasps"]
-        if "depth" in self.single_observation_space.spaces:
-            out["depth"] = (x["x_final_depth"] if final
-                            else np.stack([o["head_depth"], o["gripper_depth"]], axis=1))
-        out["state"] = x["x_final_state" if final else "x_state"]
+        x, io = self.x, self.io
+        depth = None
+        if io.use_depth:
+            depth = x["x_final_depth"] if final else io.depth(self.env.obs)
+        out = io.assemble(x["x_final_grasps" if final else "x_grasps"] if io.grasp_state.has_rows
+                          else None, depth, x["x_final_state" if final else "x_state"])
         return {k: torch.as_tensor(np.array(a), device=self.device) for k, a in out.items()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -391,6 +397,17 @@ class GammaVecEnv(gym.vector.VectorEnv):
         slack = np.full(self.num_envs, -c.reward_config.slack_penalty)
         return {"goal_distance": approach, "success": sparse - slack, "slack": slack,
                 "total": approach + sparse}
+
+    def get_state(self) -> dict:
+        """Every environment in flight (gamma.sim.vector.BatchedPickEnv.get_state: simulators,
+        pipelines, episode generators, the current observations), picklable: ``set_state``
+        on a GammaVecEnv of the same configuration continues exactly from here."""
+        return self.env.get_state()
+
+    def set_state(self, state: dict) -> dict[str, torch.Tensor]:
+        """Continue from ``get_state``; returns the observation there (as ``reset`` does)."""
+        self.env.set_state(state)
+        return self._obs()
 
     def close(self, **kwargs) -> None:
         """Stop the workers."""

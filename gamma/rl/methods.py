@@ -8,17 +8,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from gamma.rl.contract import GraspStateKind, grasp_state_kind
+
 
 @dataclass(frozen=True)
 class MethodPreset:
     """What a learned method observes and is rewarded for (gamma.rl.env.LearningEnvConfig)."""
 
-    grasp_state: Literal["fused", "latest", "reach", "none"]
+    grasp_state: GraspStateKind
     reward: Literal["observe_to_grasp", "goal_distance"]
     description: str
     needs_depth: bool = False
     """The method's only perception is depth (the Habitat baseline): depth images are in its
     observation whatever the training preset says."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "grasp_state", grasp_state_kind(self.grasp_state))
 
 
 METHODS: dict[str, MethodPreset] = {

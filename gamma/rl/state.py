@@ -58,35 +58,93 @@ def nearest_grasp(rows: np.ndarray, reachability: bool, beta1: float = 0.3,
     Of a grasp's two equivalent parallel-jaw poses the one closer to the gripper's is given,
     so that the rotation is the one to turn by.
     """
+    return nearest_grasps(np.asarray(rows)[None], np.array([reachability]), beta1, beta2)[0]
+
+
+def nearest_grasps(rows: np.ndarray, reachability: np.ndarray, beta1: float = 0.3,
+                   beta2: float = 0.2) -> np.ndarray:
+    """(B, 11) ``nearest_grasp`` of B environments: rows (B, K, 10), reachability (B,) bool."""
     rows = np.asarray(rows, dtype=np.float64)
-    p = rows[:, :3]
-    dist = np.linalg.norm(p, axis=1)
-    if reachability:
-        i = 0
-        return np.concatenate([p[i], _IDENTITY_6D, [dist[i], 0.0]])
-    R = rot6d_to_matrix(rows[:, 3:9])
-    d0, d1, d2 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]  # column dots with the gripper's axes
-    angle = np.arccos(np.clip((symmetric_trace(d0, d1, d2) - 1.0) / 2.0, -1.0, 1.0))
-    i = int(np.argmin(beta1 * dist + beta2 * angle))
-    Ri = R[i] @ HALF_TURN_MATRIX if d1[i] + d2[i] < 0 else R[i]  # the twin is nearer
-    return np.concatenate([p[i], matrix_to_rot6d(Ri), [dist[i], angle[i]]])
+    reach = np.asarray(reachability, dtype=bool)
+    B = rows.shape[0]
+    p = rows[:, :, :3]
+    dist = np.linalg.norm(p, axis=2)
+    out = np.empty((B, NEAREST_SIZE))
+    grasp = np.flatnonzero(~reach)
+    if len(grasp):
+        R = rot6d_to_matrix(rows[grasp, :, 3:9])  # (b, K, 3, 3)
+        d0, d1, d2 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]  # dots with the gripper's axes
+        angle = np.arccos(np.clip((symmetric_trace(d0, d1, d2) - 1.0) / 2.0, -1.0, 1.0))
+        i = np.argmin(beta1 * dist[grasp] + beta2 * angle, axis=1)
+        b = np.arange(len(grasp))
+        Ri = R[b, i]
+        twin = (d1[b, i] + d2[b, i]) < 0  # the twin is nearer
+        Ri[twin] = Ri[twin] @ HALF_TURN_MATRIX
+        out[grasp, :3] = p[grasp, i]
+        out[grasp, 3:9] = matrix_to_rot6d(Ri)
+        out[grasp, 9] = dist[grasp, i]
+        out[grasp, 10] = angle[b, i]
+    if reach.any():
+        out[reach, :3] = p[reach, 0]
+        out[reach, 3:9] = _IDENTITY_6D
+        out[reach, 9] = dist[reach, 0]
+        out[reach, 10] = 0.0
+    return out
+
+
+#: The PickSim observation fields the state vector is built from.
+STATE_FIELDS = ("gripper_pose", "base_pose", "arm_joints", "goal_base", "goal_gripper")
 
 
 def proprio_state(obs: dict, step: int, max_steps: int, reachability: bool,
                   rows: np.ndarray | None = None) -> np.ndarray:
     """The ``"state"`` vector (see the module docstring) of one PickSim observation; with
     the grasp rows (K, 10) given, their ``nearest_grasp`` is appended."""
-    T_grip = np.asarray(obs["gripper_pose"], dtype=np.float64)
-    x, y, yaw = np.asarray(obs["base_pose"], dtype=np.float64)
+    batch = {k: np.asarray(obs[k])[None] for k in STATE_FIELDS}
+    return proprio_states(batch, np.array([step]), max_steps, np.array([reachability]),
+                          None if rows is None else np.asarray(rows)[None])[0]
+
+
+def proprio_states(obs: dict, steps: np.ndarray, max_steps: int, reachability: np.ndarray,
+                   rows: np.ndarray | None = None) -> np.ndarray:
+    """(B, D) float32 ``proprio_state`` of B environments.
+
+    Args:
+        obs: the ``STATE_FIELDS`` of B PickSim observations, stacked: ``gripper_pose``
+            (B, 4, 4), ``base_pose`` (B, 3), ``arm_joints`` (B, n_arm), ``goal_base`` (B, 3),
+            ``goal_gripper`` (B, 3).
+        steps: (B,) steps taken in each episode.
+        max_steps: the episode step limit.
+        reachability: (B,) bool, the grasp rows are reachability rows.
+        rows: (B, K, 10) grasp rows for the nearest-grasp part, or None.
+    """
+    T = np.asarray(obs["gripper_pose"], dtype=np.float64)
+    base = np.asarray(obs["base_pose"], dtype=np.float64)
+    B = T.shape[0]
+    yaw = base[:, 2]
     c, s = np.cos(yaw), np.sin(yaw)
-    R_base = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    p = R_base.T @ (T_grip[:3, 3] - np.array([x, y, 0.0]))
-    r6 = matrix_to_rot6d(R_base.T @ T_grip[:3, :3])
-    parts = [obs["arm_joints"], obs["goal_base"], obs["goal_gripper"], p, r6,
-             [step / max_steps, float(reachability)]]
+    R_base = np.zeros((B, 3, 3))
+    R_base[:, 0, 0], R_base[:, 0, 1], R_base[:, 1, 0], R_base[:, 1, 1] = c, -s, s, c
+    R_base[:, 2, 2] = 1.0
+    Rt = np.swapaxes(R_base, 1, 2)
+    offset = T[:, :3, 3].copy()
+    offset[:, :2] -= base[:, :2]
+    p = np.matmul(Rt, offset[:, :, None])[:, :, 0]
+    R = np.matmul(Rt, T[:, :3, :3])
+    n_arm = np.asarray(obs["arm_joints"]).shape[1]
+    D = n_arm + 17 + (NEAREST_SIZE if rows is not None else 0)
+    out = np.empty((B, D), dtype=np.float32)
+    out[:, :n_arm] = obs["arm_joints"]
+    out[:, n_arm:n_arm + 3] = obs["goal_base"]
+    out[:, n_arm + 3:n_arm + 6] = obs["goal_gripper"]
+    out[:, n_arm + 6:n_arm + 9] = p
+    out[:, n_arm + 9:n_arm + 15] = matrix_to_rot6d(R)
+    out[:, n_arm + 15] = np.asarray(steps, dtype=np.float64) / max_steps
+    out[:, n_arm + 16] = np.asarray(reachability, dtype=np.float64)
     if rows is not None:
-        parts.append(nearest_grasp(rows, reachability))
-    return np.concatenate(parts).astype(np.float32)
+        out[:, n_arm + 17:] = nearest_grasps(rows, reachability)
+    return out
 
 
-__all__ = ["NEAREST_SIZE", "nearest_grasp", "proprio_state", "state_layout", "state_size"]
+__all__ = ["NEAREST_SIZE", "STATE_FIELDS", "nearest_grasp", "nearest_grasps", "proprio_state",
+           "proprio_states", "state_layout", "state_size"]

@@ -185,12 +185,16 @@ class ServoPolicy:
                  end_effector: EndEffectorConfig | None = None):
         from gamma.encoding.graspability_state import GraspStateConfig
         from gamma.rl.agent import PolicyObservation
+        from gamma.rl.contract import GraspStateKind, PolicyIO
         from gamma.sim.control import EndEffectorController
 
         spec = get_robot(robot) if isinstance(robot, str) else robot
         self.teacher = ServoTeacher(spec.name, end_effector, config)
-        self.observe = PolicyObservation(pipeline, "fused", GraspStateConfig(n_grasps=n_grasps),
-                                         False, True, spec.episode_steps, seed)
+        io = PolicyIO(spec.name, GraspStateKind.FUSED, n_grasps, use_depth=False,
+                      depth_size=(1, 1), max_depth=1.0, nearest_grasp_state=True,
+                      arm_control="ee", end_effector=end_effector or EndEffectorConfig(),
+                      max_steps=spec.episode_steps)
+        self.observe = PolicyObservation(pipeline, io, GraspStateConfig(n_grasps=n_grasps), seed)
         self.controller = EndEffectorController(spec, end_effector)
 
     def act(self, obs, graspability=None) -> np.ndarray:

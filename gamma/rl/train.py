@@ -7,19 +7,26 @@ bootstrap), update every ``rollouts`` steps. Written in the output folder:
 
 - ``config.json``: the whole configuration (method, preset, robot, seeds, versions);
 - ``checkpoint.pt``: everything to resume (network, optimizer, observation and value
-  scalers, step counters, torch RNG), written atomically every ``checkpoint_every`` updates;
+  scalers, step counters, torch RNG), written atomically every ``checkpoint_every`` updates,
+  with ``env_state.pkl`` beside it: the environments in flight (simulators, pipelines,
+  episode generators, observations; gamma.rl.env.GammaVecEnv.get_state) and the running
+  returns of their episodes;
 - ``policy.pt``: what evaluation needs (network, observation scaler, configuration);
 - ``train_log.jsonl``: one line per update (env steps, wall time, steps/s, episodes ended,
   GraspSR / GazeSR of the ended episodes, return, episode length, every reward term's mean,
-  losses, approximate KL);
+  losses, approximate KL, ``episodes_cut``: episodes that ended without an outcome, 0 but
+  where a run resumed without its environments' state);
 - ``tb/``: TensorBoard scalars (skrl's and the same per-update values).
 
-Resuming is exact: at every checkpoint the environments restart their episodes from a seed
-derived from the update count (episodes in flight are cut there, counted as time-outs and
-bootstrapped), so a run resumed from a checkpoint repeats what the uninterrupted run did
-after it (with in-process environments, ``num_workers=0``; with workers, up to the order in
-which numba and MuJoCo finish floating-point sums, which does not change here). A kill
-loses at most ``checkpoint_every`` updates.
+A checkpoint does not touch the environments: their episodes carry on, and every episode is
+counted in the log when it ends (by a grasp call or the step limit). Resuming is exact: the
+resumed run restores the environments from ``env_state.pkl`` and repeats what the
+uninterrupted run did after the checkpoint (with in-process environments,
+``num_workers=0``; with workers, up to the order in which numba and MuJoCo finish
+floating-point sums, which does not change here). A checkpoint without its environments'
+state (written before they were saved) restarts them explicitly from a seed of the update
+count, and the first log row after the resume counts the E episodes cut there. A kill loses
+at most ``checkpoint_every`` updates.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -43,6 +51,7 @@ from gamma.rl.presets import METHODS, PRESETS, TrainPreset
 from gamma.sim.tasks.pick import PickConfig
 
 CHECKPOINT = "checkpoint.pt"
+ENV_STATE = "env_state.pkl"
 POLICY = "policy.pt"
 LOG = "train_log.jsonl"
 WARM_START_LOG = "warm_start_log.jsonl"
@@ -127,6 +136,24 @@ def _atomic_save(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _atomic_pickle(obj, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def _load_env_state(path: Path, updates: int) -> dict | None:
+    """The environments' state saved with the checkpoint of ``updates`` updates, or None
+    when there is none for it (a checkpoint written without it, or before a warm start's PPO
+    began). The file is this run's own output (pickle: load run folders you trust)."""
+    if not path.exists():
+        return None
+    with open(path, "rb") as fh:
+        state = pickle.load(fh)
+    return state if state.get("updates") == updates else None
+
+
 def _plain(x):
     """JSON-able copy of a config (tuples to lists, dataclasses to dicts)."""
     def default(o):
@@ -190,6 +217,7 @@ class _EpisodeStats:
         self.clear()
 
     def clear(self):
+        self.cut_episodes = 0
         self.ended, self.success, self.gaze, self.called = [], [], [], []
         self.returns, self.lengths, self.terms = [], [], {}
 
@@ -208,15 +236,24 @@ class _EpisodeStats:
         self.length[done] = 0
 
     def cut(self):
-        """Episodes in flight end (the environments restart at a checkpoint)."""
+        """The episodes in flight end without an outcome (their environments restart)."""
+        self.cut_episodes += int(np.count_nonzero(self.length))
         self.ret[:] = 0.0
         self.length[:] = 0
+
+    def running(self) -> dict:
+        """The running sums of the episodes in flight (saved with a checkpoint)."""
+        return {"ret": self.ret.copy(), "length": self.length.copy()}
+
+    def restore(self, running: dict) -> None:
+        self.ret, self.length = np.array(running["ret"]), np.array(running["length"])
 
     def row(self) -> dict:
         def mean(x):
             return float(np.mean(x)) if len(x) else None
 
-        return {"episodes": len(self.success), "grasp_sr": mean(self.success),
+        return {"episodes": len(self.success), "episodes_cut": self.cut_episodes,
+                "grasp_sr": mean(self.success),
                 "gaze_sr": mean(self.gaze), "called": mean(self.called),
                 "return": mean(self.returns), "episode_length": mean(self.lengths),
                 **{f"term/{k}": float(np.mean(v)) for k, v in self.terms.items()}}
@@ -334,7 +371,14 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     if max_updates is not None:
         total_updates = min(total_updates, max_updates)
     stats = _EpisodeStats(E)
-    obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
+    env_state = _load_env_state(out / ENV_STATE, updates) if ckpt is not None else None
+    if env_state is not None:  # the episodes in flight at the checkpoint carry on
+        obs = env.set_state(env_state["env"])
+        stats.restore(env_state["running"])
+    else:
+        obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
+        if ckpt is not None and updates > 0:  # resumed without them: their episodes are cut
+            stats.cut_episodes = E
     bar = tqdm(total=warm_steps + total_updates * rollouts * E, initial=env_steps, unit="step",
                disable=not progress, desc=f"train {config.method} {config.robot}")
     log = open(out / LOG, "a")
@@ -352,7 +396,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                 te = time.perf_counter()
                 next_obs, reward, term, trunc, info = env.step(actions)
                 t_env += time.perf_counter() - te
-                done = (term | trunc).numpy()
+                done = (term | trunc).cpu().numpy()
                 final = info["final_obs"]
                 boot = {k: torch.where(torch.as_tensor(done).reshape(-1, *[1] * (v.dim() - 1)),
                                        final[k], v) for k, v in next_obs.items()}
@@ -363,7 +407,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                         next_observations=flatten_tensorized_space(boot),
                         next_states=None, terminated=term.reshape(-1, 1),
                         truncated=trunc.reshape(-1, 1), infos=info, timestep=t, timesteps=T)
-                stats.add(reward.numpy().astype(np.float64), done, info)
+                stats.add(reward.cpu().numpy().astype(np.float64), done, info)
                 tu = time.perf_counter()
                 agent.post_interaction(timestep=t, timesteps=T)  # PPO update after a rollout
                 obs = next_obs
@@ -396,14 +440,13 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
             bar.set_postfix(sps=f"{row['steps_per_second']:.0f}",
                             grasp_sr=row["grasp_sr"] if row["grasp_sr"] is not None else "-")
             if updates % preset.checkpoint_every == 0 or updates == total_updates:
+                # the environments first: a checkpoint is only used with its own env state
+                _atomic_pickle({"updates": updates, "env": env.get_state(),
+                                "running": stats.running()}, out / ENV_STATE)
                 _atomic_save({"modules": _state(agent), "updates": updates,
                               "env_steps": env_steps, "wall_seconds": wall,
                               "torch_rng": torch.get_rng_state(), "config": cfg_dict}, ckpt_path)
                 save_policy(agent, model, cfg_dict, out / POLICY)
-                # restart every environment from a seed of the update count: a resumed run
-                # continues from here exactly as this one does
-                obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
-                stats.cut()
     finally:
         log.close()
         bar.close()

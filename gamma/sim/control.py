@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from gamma.geometry.rotations import rotation_log
-from gamma.sim.ik import dls_twist
+from gamma.sim.ik import dls_twists
 from gamma.sim.robots.base import RobotSpec
 
 ARM_CONTROLS = ("joint", "ee")
@@ -88,16 +88,33 @@ class EndEffectorController:
     def joint_increments(self, arm_joints, twist) -> np.ndarray:
         """(n_arm,) joint increments, rad, realising the twist (6,) in [-1, 1] from joints
         ``arm_joints`` (n_arm,), rad, scaled so that none exceeds max_joint_step."""
+        tw = np.asarray(twist, dtype=np.float64).reshape(6)
+        q = np.asarray(arm_joints, dtype=np.float64).reshape(1, -1)
+        return self.joint_increments_many(q, tw[None])[0]
+
+    def joint_increments_many(self, arm_joints, twists) -> np.ndarray:
+        """(B, n_arm) ``joint_increments`` of B arm states (B, n_arm), rad, and twists (B, 6)
+        in [-1, 1]: the Jacobians one by one on the robot model, the damped least-squares
+        steps together."""
         m, d, ix, c = self.model, self.data, self.index, self.config
-        tw = np.clip(np.asarray(twist, dtype=np.float64).reshape(6), -1.0, 1.0)
-        d.qpos[ix.arm_qpos] = np.asarray(arm_joints, dtype=np.float64)
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        R = d.site_xmat[ix.ee_site].reshape(3, 3)  # grasp frame in the robot's base frame
-        dq = dls_twist(m, d, ix.ee_site, ix.arm_dof, R @ (c.max_translation * tw[:3]),
-                       R @ (c.max_rotation * tw[3:]), c.damping, c.rot_weight)
-        peak = np.abs(dq).max() / self.robot.max_joint_step
-        return dq / peak if peak > 1.0 else dq
+        tw = np.clip(np.asarray(twists, dtype=np.float64), -1.0, 1.0)
+        q = np.asarray(arm_joints, dtype=np.float64)
+        B = q.shape[0]
+        jacp = np.zeros((B, 3, m.nv))
+        jacr = np.zeros((B, 3, m.nv))
+        R = np.empty((B, 3, 3))  # grasp frame in the robot's base frame
+        for b in range(B):
+            d.qpos[ix.arm_qpos] = q[b]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            R[b] = d.site_xmat[ix.ee_site].reshape(3, 3)
+            mujoco.mj_jacSite(m, d, jacp[b], jacr[b], ix.ee_site)
+        dp = np.matmul(R, (c.max_translation * tw[:, :3])[:, :, None])[:, :, 0]
+        drot = np.matmul(R, (c.max_rotation * tw[:, 3:])[:, :, None])[:, :, 0]
+        dq = dls_twists(jacp[:, :, ix.arm_dof], jacr[:, :, ix.arm_dof], dp, drot, c.damping,
+                        c.rot_weight)
+        peak = np.abs(dq).max(axis=1) / self.robot.max_joint_step
+        return np.where((peak > 1.0)[:, None], dq / np.maximum(peak, 1.0)[:, None], dq)
 
     def joint_action(self, action, arm_joints) -> np.ndarray:
         """PickSim's (3 + n_arm + 1,) joint action of an (3 + 6 + 1,) twist action in [-1, 1],
@@ -106,8 +123,17 @@ class EndEffectorController:
         if a.shape != (10,):
             raise ValueError(f"action: expected shape (10,) (base 3, twist 6, switch 1), got "
                              f"{a.shape}")
-        dq = self.joint_increments(arm_joints, a[3:9])
-        return np.concatenate([a[:3], dq / self.robot.max_joint_step, a[9:]])
+        return self.joint_actions(a[None], np.asarray(arm_joints, dtype=np.float64)[None])[0]
+
+    def joint_actions(self, actions, arm_joints) -> np.ndarray:
+        """(B, 3 + n_arm + 1) ``joint_action`` of B twist actions (B, 10) at the measured
+        joints (B, n_arm), rad."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] != 10:
+            raise ValueError(f"actions: expected shape (B, 10) (base 3, twist 6, switch 1), "
+                             f"got {a.shape}")
+        dq = self.joint_increments_many(arm_joints, a[:, 3:9])
+        return np.concatenate([a[:, :3], dq / self.robot.max_joint_step, a[:, 9:]], axis=1)
 
     def pose(self, arm_joints) -> np.ndarray:
         """(4, 4) the grasp frame in the robot's base frame at ``arm_joints``."""

@@ -39,13 +39,35 @@ def dls_twist(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jacp, jacr, site_id)
-    err = [np.asarray(dp, dtype=np.float64)]
-    rows = [jacp[:, dof]]
-    if drot is not None:
-        err.append(rot_weight * np.asarray(drot, dtype=np.float64))
-        rows.append(rot_weight * jacr[:, dof])
-    J, e = np.vstack(rows), np.concatenate(err)
-    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(J.shape[0]), e)
+    return dls_twists(jacp[None][:, :, dof], None if drot is None else jacr[None][:, :, dof],
+                      np.asarray(dp, dtype=np.float64)[None],
+                      None if drot is None else np.asarray(drot, dtype=np.float64)[None],
+                      damping, rot_weight)[0]
+
+
+def dls_twists(jacp: np.ndarray, jacr: np.ndarray | None, dp: np.ndarray,
+               drot: np.ndarray | None, damping: float = 0.05,
+               rot_weight: float = 0.3) -> np.ndarray:
+    """``dls_twist`` of B sites from their Jacobians.
+
+    Args:
+        jacp: (B, 3, n) translational Jacobians of the site over the joints that may move.
+        jacr: (B, 3, n) rotational Jacobians, or None (with ``drot``) for position only.
+        dp: (B, 3) translations, world frame, m.
+        drot: (B, 3) rotation vectors, world frame, rad, or None.
+        damping, rot_weight: as ``dls_twist``.
+
+    Returns:
+        (B, n) joint increments, not clipped.
+    """
+    if drot is None:
+        J, e = jacp, dp
+    else:
+        J = np.concatenate([jacp, rot_weight * jacr], axis=1)
+        e = np.concatenate([dp, rot_weight * drot], axis=1)
+    Jt = np.swapaxes(J, 1, 2)
+    A = np.matmul(J, Jt) + damping**2 * np.eye(J.shape[1])
+    return np.matmul(Jt, np.linalg.solve(A, e[:, :, None]))[:, :, 0]
 
 
 def dls_step(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,

@@ -22,6 +22,7 @@ import itertools
 import multiprocessing as mp
 import multiprocessing.connection
 import os
+import pickle
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 
@@ -49,8 +50,10 @@ class WorkerExtension:
     dones)`` (every environment of the worker stepped, js = 0 .. hi - lo - 1; ``obs`` are the
     step's observations, an ended episode's last one where ``dones`` is True, before the
     automatic reset, which follows as one ``after_reset`` of the ended environments), and
-    optionally ``before_step(j, action) -> action`` (turns the batch's action of environment
-    lo + j, ``action_dim`` wide, into its PickSim's action, e.g. an arm controller's). Both
+    optionally ``before_step(actions) -> actions`` (turns the batch's actions (hi - lo,
+    ``action_dim``) of the worker's environments into their PickSims' actions, e.g. an arm
+    controller's) and ``get_state() -> picklable`` / ``set_state(state)`` (what it keeps
+    between steps, for ``BatchedPickEnv.get_state``). Both
     hooks see all of the worker's environments at once, so that per-step work can be batched.
     It must be picklable.
     """
@@ -113,10 +116,12 @@ class _Worker:
         self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
         self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
                      for i in range(lo, hi)]
+        self.draws = [None] * (hi - lo)  # the training-pool seed of each current episode
         self.seed_limit = training_seed_limit(robot_name, cluttered)
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
         self._convert = getattr(self.ext, "before_step", None)
+        self._info_fields = [(k, f"_info_{k}") for k in INFO_KEYS]
 
     def _write_obs(self, i, obs):
         for k, val in obs.items():
@@ -127,6 +132,7 @@ class _Worker:
         first = []
         for j in js:
             seed = int(self.rngs[j].integers(self.seed_limit))
+            self.draws[j] = seed
             obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
             self._write_obs(self.lo + j, obs)
             first.append(obs)
@@ -147,14 +153,16 @@ class _Worker:
     def step(self):
         v = self.v
         stepped, infos, dones = [], [], []
+        actions = v["_action"][self.lo:self.hi]
+        if self._convert is not None:
+            actions = self._convert(actions)
         for j, sim in enumerate(self.sims):
             i = self.lo + j
-            a = v["_action"][i] if self._convert is None else self._convert(j, v["_action"][i])
-            obs, rew, term, trunc, info = sim.step(a)
+            obs, rew, term, trunc, info = sim.step(actions[j])
             v["_reward"][i], v["_terminated"][i], v["_truncated"][i] = rew, term, trunc
-            for k in INFO_KEYS:
+            for k, name in self._info_fields:
                 val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
-                v[f"_info_{k}"][i] = np.nan if val is None else float(val)
+                v[name][i] = np.nan if val is None else float(val)
             stepped.append(obs)
             infos.append(info)
             dones.append(bool(term or trunc))
@@ -166,6 +174,30 @@ class _Worker:
         self._reset_many([j for j, done in enumerate(dones) if done])
 
 
+    def get_state(self) -> bytes:
+        """The worker's environments in flight, pickled: episode draws and their generators,
+        each simulator's state (PickSim.get_state) and the extension's."""
+        get = getattr(self.ext, "get_state", None)
+        if self.ext is not None and get is None:
+            raise TypeError(f"get_state: the extension {type(self.ext).__name__} has no "
+                            "get_state()")
+        return pickle.dumps({"rngs": self.rngs, "draws": self.draws,
+                             "sims": [sim.get_state() for sim in self.sims],
+                             "ext": None if self.ext is None else get()})
+
+    def set_state(self, blob: bytes) -> None:
+        """Continue from a ``get_state`` of a worker with the same environments."""
+        state = pickle.loads(blob)
+        if len(state["sims"]) != len(self.sims):
+            raise ValueError(f"set_state: {len(state['sims'])} environments saved, this worker "
+                             f"has {len(self.sims)}")
+        self.rngs, self.draws = state["rngs"], state["draws"]
+        for sim, draw, s in zip(self.sims, self.draws, state["sims"]):
+            sim.set_state(training_episode(self.robot_name, draw, self.cluttered), s)
+        if self.ext is not None:
+            self.ext.set_state(state["ext"])
+
+
 def _worker_main(conn, shm_name, layout, args, extension=None):
     shm = shared_memory.SharedMemory(name=shm_name)
     worker = None
@@ -173,14 +205,14 @@ def _worker_main(conn, shm_name, layout, args, extension=None):
         worker = _Worker(*args, views=_views(shm.buf, layout), extension=extension)
         conn.send("ready")
         while True:
-            cmd = conn.recv()
+            cmd, arg = conn.recv()
             if cmd == "close":
                 break
             try:
-                getattr(worker, cmd)()
-                conn.send(None)
+                out = getattr(worker, cmd)(*arg)
+                conn.send(("ok", out))
             except Exception as err:  # report to the parent instead of dying silently
-                conn.send(repr(err))
+                conn.send(("error", repr(err)))
     finally:
         worker = None  # drop the array views before closing the block
         shm.close()
@@ -279,19 +311,44 @@ class BatchedPickEnv:
         if self._shm is None:
             raise RuntimeError("BatchedPickEnv: the environment is closed")
 
-    def _call(self, cmd: str) -> None:
+    def _call(self, cmd: str, args=None) -> list:
+        """Run ``cmd`` in every worker (worker k with ``args[k]`` when given); their results."""
         if self._local is not None:
-            getattr(self._local, cmd)()
-            return
+            return [getattr(self._local, cmd)(*([] if args is None else [args[0]]))]
         for k, c in enumerate(self._conns):
             try:
-                c.send(cmd)
+                c.send((cmd, () if args is None else (args[k],)))
             except OSError:  # BrokenPipeError, ConnectionResetError: the worker is gone
                 self._died(k, cmd)
-        errors = [self._recv(k, cmd) for k in range(len(self._conns))]
-        errors = [e for e in errors if e is not None]
+        answers = [self._recv(k, cmd) for k in range(len(self._conns))]
+        errors = [out for kind, out in answers if kind == "error"]
         if errors:
             raise RuntimeError(f"worker error during {cmd}: {errors[0]}")
+        return [out for _, out in answers]
+
+    def get_state(self) -> dict:
+        """Every environment in flight, to continue exactly where it is (``set_state``):
+        the shared arrays (observations, flags, the extension's fields) and each worker's
+        episodes, generators and simulator states. Picklable; a few MB per environment's
+        images at most."""
+        self._check_open()
+        return {"num_envs": self.num_envs,
+                "shared": bytes(self._shm.buf[:self._layout.nbytes]),
+                "workers": self._call("get_state")}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from ``get_state`` of an environment built with the same arguments (the
+        number of workers included)."""
+        self._check_open()
+        n = len(self._conns) if self._local is None else 1
+        if state["num_envs"] != self.num_envs or len(state["workers"]) != n:
+            raise ValueError(f"set_state: saved with {state['num_envs']} environments on "
+                             f"{len(state['workers'])} workers, this one has {self.num_envs} "
+                             f"on {n}")
+        if len(state["shared"]) != self._layout.nbytes:
+            raise ValueError("set_state: the saved shared arrays have another layout")
+        self._call("set_state", state["workers"])
+        self._shm.buf[:self._layout.nbytes] = state["shared"]
 
     def reset(self, mask=None, seed: int | None = None) -> dict:
         """Start new episodes where ``mask`` (E,) bool is True (all when None); returns obs.
@@ -342,7 +399,7 @@ class BatchedPickEnv:
         """Stop the workers and free the shared memory."""
         for c in self._conns:
             try:
-                c.send("close")
+                c.send(("close", ()))
             except (BrokenPipeError, OSError):
                 pass
         for p in self._procs:

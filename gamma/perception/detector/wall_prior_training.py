@@ -155,7 +155,7 @@ def predict(net: WallPriorNet, data: dict) -> np.ndarray:
     """(P,) probabilities of a good grasp of ``collect``'s rows."""
     with torch.no_grad():
         return torch.sigmoid(net(torch.tensor(data["patch"]),
-                                 torch.tensor(data["features"]))).numpy()
+                                 torch.tensor(data["features"]))).cpu().numpy()
 
 
 def save(net: WallPriorNet, path: str | Path, meta: dict) -> None:

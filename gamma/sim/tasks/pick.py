@@ -185,6 +185,9 @@ class PickSim:
                           else robot.episode_steps)
         self.episode: Episode | None = None
         self.model = self.data = self.index = None
+        #: the reward of a step without a grasp call (r_slack): the same every step
+        self._step_reward = float(task_reward(ee_to_goal=[np.inf], grasp_called=[False],
+                                              grasp_success=[False], config=self.config.reward)[0])
         self.render_gripper = True
         """Render the gripper camera into the next steps' observations; False leaves their
         ``gripper_depth`` all zeros (for a caller that reads it only on some steps, e.g. a
@@ -216,6 +219,12 @@ class PickSim:
         self._raster = self.config.depth.backend == "raster"
         self._target_geoms = ix.object_geom_owner == episode.target
         self._blocking = ix.static_geom | ((ix.object_geom_owner >= 0) & ~self._target_geoms)
+        self._gripper_geoms = np.isin(m.geom_bodyid, ix.gripper_bodies)
+        self._target_body = ix.object_body[episode.target]
+        self._object_names = tuple(o.name for o in episode.objects)
+        f32 = np.float32
+        self._intrinsics = (self.head.K.astype(f32), self.gripper.K.astype(f32))
+        self._no_image = np.zeros((self.config.depth.height, self.config.depth.width), f32)
         self.steps = 0
         self.collisions = 0
         self.path_length = 0.0
@@ -253,6 +262,39 @@ class PickSim:
             bottom = lowest_point(self.episode.target_object.mesh, self.target_pose())
             self._feasible = grasps[support_clear(grasps, bottom)]
         return self._feasible
+
+    # -- saving and restoring an episode in flight ---------------------------------------------
+
+    def get_state(self) -> dict:
+        """What ``set_state`` needs to continue the current episode exactly: MuJoCo's
+        integration state (``mj_getState``, mjSTATE_INTEGRATION: time, qpos, qvel, act,
+        controls, ...), the arm targets and the episode's counters (plain numpy and Python
+        values, picklable; the episode itself is not included)."""
+        if self.data is None:
+            raise RuntimeError("get_state: call reset() first")
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return {"mujoco": state, "arm_target": self.controller.arm_target.copy(),
+                "steps": self.steps, "collisions": self.collisions,
+                "path_length": self.path_length, "start_collision": self._start_collision,
+                "done": self.done, "render_gripper": self.render_gripper}
+
+    def set_state(self, episode: Episode, state: dict) -> None:
+        """Continue ``episode`` from a ``get_state`` of it: the model is rebuilt from the
+        episode, then its state and the counters are restored. The feasible grasps are
+        computed again at the restored target pose (the pose they were first computed at in
+        kinematic mode, where objects do not move)."""
+        self.reset(episode)
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        mujoco.mj_setState(self.model, self.data, np.asarray(state["mujoco"]), spec)
+        self.controller.arm_target = np.array(state["arm_target"], dtype=np.float64)
+        self.steps, self.collisions = int(state["steps"]), int(state["collisions"])
+        self.path_length = float(state["path_length"])
+        self._start_collision = bool(state["start_collision"])
+        self.done = bool(state["done"])
+        self.render_gripper = bool(state["render_gripper"])
+        self.controller.forward()
 
     # -- state accessors ----------------------------------------------------------------------
 
@@ -324,11 +366,11 @@ class PickSim:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (self.action_dim,):
             raise ValueError(f"action: expected shape ({self.action_dim},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError("action: contains NaN or infinite values")
-        a = np.clip(a, -1.0, 1.0)
+        a = a.clip(-1.0, 1.0)
         self.steps += 1
-        ee_to_goal = float(np.linalg.norm(self.gripper_pose()[:3, 3] - self.goal()))
+        ee_to_goal = float(np.linalg.norm(self.data.site_xpos[self.index.ee_site] - self.goal()))
         limit = self.config.grasp_call_max_distance
         ignored = bool(a[-1] > 0 and limit is not None and ee_to_goal >= limit)
         if a[-1] > 0 and not ignored:
@@ -341,8 +383,7 @@ class PickSim:
             info.update(flags, grasp_called=True, truncated_by_limit=False,
                         grasp_call_ignored=False)
             return self._obs(), reward, True, False, info
-        reward = float(task_reward(ee_to_goal=[np.inf], grasp_called=[False],
-                                   grasp_success=[False], config=self.config.reward)[0])
+        reward = self._step_reward
         before = self.base_pose()
         if self.config.mode == "kinematic":
             collided = self.controller.kinematic_step(a)
@@ -374,21 +415,27 @@ class PickSim:
 
     def _colliding(self) -> bool:
         """Does the robot penetrate a wall, receptacle, obstacle or non-target object?"""
-        geom, dist = self._robot_contacts()
-        if len(dist) == 0:
+        n = self.data.ncon
+        if n == 0:
             return False
-        other = np.where(self.index.robot_geom[geom[:, 0]], geom[:, 1], geom[:, 0])
-        return bool(np.any(self._blocking[other] & (dist < -PENETRATION_TOL)))
+        dist = self.data.contact.dist[:n]
+        deep = dist < -PENETRATION_TOL
+        if not deep.any():  # touching only: nothing blocks
+            return False
+        geom = self.data.contact.geom[:n][deep]
+        rob = self.index.robot_geom[geom]
+        keep = rob[:, 0] ^ rob[:, 1]
+        other = np.where(rob[:, 0], geom[:, 1], geom[:, 0])
+        return bool((self._blocking[other] & keep).any())
 
     def _target_in_gripper_contact(self) -> bool:
         n = self.data.ncon
         if n == 0:
             return False
         geom = self.data.contact.geom[:n]
-        bodies = self.model.geom_bodyid[geom]
-        grip = np.isin(bodies, self.index.gripper_bodies)
+        grip = self._gripper_geoms[geom]
         tgt = self._target_geoms[geom]
-        return bool(np.any((grip[:, 0] & tgt[:, 1]) | (grip[:, 1] & tgt[:, 0])))
+        return bool(((grip[:, 0] & tgt[:, 1]) | (grip[:, 1] & tgt[:, 0])).any())
 
     # -- success ------------------------------------------------------------------------------
 
@@ -448,10 +495,9 @@ class PickSim:
         goal_base = T_base[:3, :3].T @ (goal - T_base[:3, 3])
         goal_grip = T_grip[:3, :3].T @ (goal - T_grip[:3, 3])
         f32 = np.float32
-        size = (self.config.depth.height, self.config.depth.width)
-        head = self.head.render(d) if self.config.head_camera else np.zeros(size, f32)
+        head = self.head.render(d) if self.config.head_camera else self._no_image.copy()
         if not (self.render_gripper or always_gripper):
-            grip = np.zeros(size, f32)
+            grip = self._no_image.copy()
         elif self.config.head_camera and self._raster:
             grip = self.gripper.render(d, update=False)  # the head's render placed the scene
         else:
@@ -459,8 +505,8 @@ class PickSim:
         return {
             "head_depth": head,
             "gripper_depth": grip,
-            "head_intrinsics": self.head.K.astype(f32),
-            "gripper_intrinsics": self.gripper.K.astype(f32),
+            "head_intrinsics": self._intrinsics[0].copy(),
+            "gripper_intrinsics": self._intrinsics[1].copy(),
             "head_camera_pose": self.head.pose(d).astype(f32),
             "gripper_camera_pose": self.gripper.pose(d).astype(f32),
             "arm_joints": self.arm_joints().astype(f32),
@@ -485,7 +531,7 @@ class PickSim:
             "collisions": self.collisions,
             "path_length": self.path_length,
             "start_in_collision": self._start_collision,
-            "object_names": tuple(o.name for o in ep.objects),
+            "object_names": self._object_names,
             "robot_contacts": len(self._robot_contacts()[1]),
             "target_in_gripper_contact": self._target_in_gripper_contact(),
         }
