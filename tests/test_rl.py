@@ -300,3 +300,14 @@ def test_a_checkpoint_from_before_the_arm_and_state_options_resumes(tmp_path):
     # the same checkpoint does not resume a run with twist actions
     with pytest.raises(ValueError, match="another configuration"):
         train(_tiny(tmp_path, arm_control="ee"), resume=True, progress=False, max_updates=3)
+
+
+def test_the_paper_reward_preset_trains_on_the_reward_as_written():
+    from gamma.rewards import RewardConfig
+    from gamma.rl.train import TrainConfig
+
+    paper = TrainConfig(preset="cpu-paper").env_config().reward_config
+    assert paper == RewardConfig.paper()
+    assert (paper.approach_weight, paper.gg_weight, paper.graspability_cap) == (0.0, 1.0, None)
+    assert (paper.graspability, paper.success_on) == ("score_sum", "distance")
+    assert TrainConfig(preset="cpu").env_config().reward_config == RewardConfig()

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
+from gamma.rl.rollout import Rollout
 from gamma.rl.teacher import ServoConfig, ServoTeacher
 
 
@@ -141,33 +142,33 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
     row: dict = {}
     bar = tqdm(total=config.env_steps(E), unit="step", disable=not progress,
                desc="warm start (DAgger)")
-    obs, _ = env.reset(seed=seed)
+    rollout = Rollout(env)
+    rollout.reset(seed=seed)
     log = open(log_path, "a") if log_path is not None else None
     try:
         for r in range(config.rounds):
             t0 = time.perf_counter()
-            ended, success, called = 0, 0, 0
+            rollout.stats.clear()
             for _ in range(per_round):
+                obs = rollout.obs
                 flat = flatten_tensorized_space(obs)
                 label = teacher.act(obs["state"].cpu().numpy())
                 if r == 0:
-                    action = label
+                    action = torch.as_tensor(label, dtype=torch.float32, device=flat.device)
                 else:
                     with torch.no_grad():
                         x = scaler(flat) if scaler is not None else flat
                         mean = model.policy_mean(x)
                     noise = config.student_noise * torch.randn(mean.shape, generator=gen)
-                    action = (mean + noise).clamp(-1.0, 1.0).cpu().numpy()
+                    action = (mean + noise.to(mean.device)).clamp(-1.0, 1.0)
                 xs.append(flat.clone())
-                ys.append(torch.as_tensor(label, dtype=torch.float32))
-                obs, reward, term, trunc, info = env.step(action)
-                done = (term | trunc).cpu().numpy()
-                rewards.append(reward.cpu().numpy().astype(np.float64))
-                dones.append(done)
-                ended += int(done.sum())
-                success += int((info["grasp_success"][done] > 0.5).sum())
-                called += int((info["grasp_called"][done] > 0.5).sum())
+                ys.append(torch.as_tensor(label, dtype=torch.float32, device=flat.device))
+                step = rollout.step(action)
+                rewards.append(step.reward.cpu().numpy().astype(np.float64))
+                dones.append(step.done)
                 bar.update(E)
+            episodes = rollout.stats.row()
+            ended = episodes["episodes"]
             if scaler is not None:  # running mean / var: every state once
                 new = torch.cat(xs[-per_round:])
                 for i in range(0, new.shape[0], 4096):
@@ -176,8 +177,8 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
             loss = _fit(model, scaler, x, y, config, gen)
             row = {"round": r, "actor": "teacher" if r == 0 else "student",
                    "samples": int(x.shape[0]), "episodes": ended,
-                   "grasp_sr": success / ended if ended else None,
-                   "called": called / ended if ended else None, "bc_loss": loss,
+                   "grasp_sr": episodes["grasp_sr"], "called": episodes["called"],
+                   "bc_loss": loss,
                    "seconds": time.perf_counter() - t0}
             bar.set_postfix(round=r, grasp_sr=row["grasp_sr"], loss=f"{loss:.4f}")
             if log is not None:

@@ -33,8 +33,8 @@ class TrainRequest:
     """Environment steps (all environments together)."""
     preset: Literal[tuple(sorted(PRESETS))] = "cpu"
     """Training preset (gamma.rl.presets): cpu (PPO from scratch on this machine),
-    cpu-dagger (DAgger warm start from the servo teacher, then PPO), paper (the paper's PPO
-    values)."""
+    cpu-paper (cpu with the paper's reward as written), cpu-dagger (DAgger warm start from
+    the servo teacher, then PPO), paper (the paper's PPO values)."""
     envs: int | None = None
     """E, environments stepped together (None: the preset's)."""
     workers: int | None = None

@@ -22,6 +22,9 @@ Training presets:
   KL of 0.05, torch on one thread; the paper's other PPO values. These are choices for this
   machine, not tuned by learning curves; docs/learning.md gives what a run with them
   measured.
+- ``cpu-paper``: ``cpu`` with the paper's reward as Sec. V-B writes it
+  (``RewardConfig.paper()``: G the uncapped sum of fused scores, r_gg unscaled, no approach
+  term, r_success at D_ee < 15 cm): PPO from the paper's reward alone, no teacher;
 - ``cpu-dagger``: ``cpu`` with end-effector twist actions, the nearest grasp in the state, a
   warm start by DAgger from the observation-only servo teacher (gamma.rl.bc,
   gamma.rl.teacher; 5 rounds of 16,384 steps) and then PPO at a learning rate of 1e-4 (the
@@ -33,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
+from gamma.rewards import RewardConfig
 from gamma.rl.bc import WarmStartConfig
 from gamma.rl.methods import METHODS, MethodPreset
 from gamma.rl.policy import PolicyConfig
@@ -88,6 +92,9 @@ class TrainPreset:
     """Append the grasp row nearest to the gripper to the state (gamma.rl.state.nearest_grasp):
     with twist actions, the arm command that reaches it is then a linear function of the
     state."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The reward's weights and terms (gamma.rewards.RewardConfig): this project's defaults,
+    or ``RewardConfig.paper()`` (Sec. V-B as written)."""
     warm_start: WarmStartConfig | None = None
     """DAgger from the observation-only servo teacher before PPO (gamma.rl.bc); needs
     ``arm_control="ee"`` and ``nearest_grasp_state`` (for ``reachmm`` and ``hb``, whose state
@@ -101,6 +108,7 @@ PRESETS: dict[str, TrainPreset] = {
                        policy=PolicyConfig(pointnet=(32, 64, 128), trunk=(128, 128)),
                        num_envs=32, num_workers=2, n_grasps=32, use_depth=False),
 }
+PRESETS["cpu-paper"] = replace(PRESETS["cpu"], reward=RewardConfig.paper())
 PRESETS["cpu-dagger"] = replace(
     PRESETS["cpu"], ppo=replace(PRESETS["cpu"].ppo, learning_rate=1e-4), arm_control="ee",
     nearest_grasp_state=True, warm_start=WarmStartConfig())

@@ -44,14 +44,18 @@ import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.pipeline import PipelineConfig
+from gamma.rewards import RewardConfig
 from gamma.rl.bc import warm_start
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
 from gamma.rl.presets import METHODS, PRESETS, TrainPreset
+from gamma.rl.rollout import Rollout
 from gamma.sim.tasks.pick import PickConfig
 
 CHECKPOINT = "checkpoint.pt"
 ENV_STATE = "env_state.pkl"
+#: A write interval skrl never reaches: its writer is opened, ``train`` writes the scalars.
+_NEVER = 2**62
 POLICY = "policy.pt"
 LOG = "train_log.jsonl"
 WARM_START_LOG = "warm_start_log.jsonl"
@@ -121,13 +125,15 @@ class TrainConfig:
             num_workers=p.num_workers, seed=self.seed, pick=PickConfig(head_camera=use_depth),
             pipeline=pipeline,
             grasp_state=m.grasp_state, use_depth=use_depth, reward=m.reward,
-            arm_control=p.arm_control, nearest_grasp_state=p.nearest_grasp_state)
+            reward_config=p.reward, arm_control=p.arm_control,
+            nearest_grasp_state=p.nearest_grasp_state)
 
 
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
 #: checkpoint's run had.
 _PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False,
-                        "warm_start": None}
+                        "warm_start": None,
+                        "reward": json.loads(json.dumps(asdict(RewardConfig())))}
 
 
 def _atomic_save(obj, path: Path) -> None:
@@ -186,9 +192,11 @@ def make_agent(env: GammaVecEnv, preset: TrainPreset, device: str, total_steps: 
                                          "device": device},
         value_preprocessor=RunningStandardScaler if ppo.normalize_values else None,
         value_preprocessor_kwargs={"size": 1, "device": device},
+        # the scalars are written by ``train`` after each update (write_tracking_data), at
+        # the env step count; a positive interval makes skrl open its writer
         experiment=ExperimentCfg(directory=str(out) if out else "",
                                  experiment_name="tb",
-                                 write_interval=ppo.rollouts if out else 0,
+                                 write_interval=_NEVER if out else 0,
                                  checkpoint_interval=0))
     memory = RandomMemory(memory_size=ppo.rollouts, num_envs=env.num_envs, device=device)
     agent = PPO(models={"policy": model, "value": model}, memory=memory,
@@ -196,67 +204,7 @@ def make_agent(env: GammaVecEnv, preset: TrainPreset, device: str, total_steps: 
                 action_space=env.single_action_space, device=device, cfg=cfg)
     agent.init(trainer_cfg=None)
     agent.enable_training_mode(True)
-    # keep the last value of every tracked scalar: skrl clears its buffers when it writes
-    agent.latest = {}
-    track = agent.track_data
-
-    def track_data(tag, value):
-        agent.latest[tag] = value
-        track(tag, value)
-
-    agent.track_data = track_data
     return agent, model
-
-
-class _EpisodeStats:
-    """Running sums of the ended episodes and the reward terms within one update."""
-
-    def __init__(self, num_envs: int):
-        self.ret = np.zeros(num_envs)
-        self.length = np.zeros(num_envs)
-        self.clear()
-
-    def clear(self):
-        self.cut_episodes = 0
-        self.ended, self.success, self.gaze, self.called = [], [], [], []
-        self.returns, self.lengths, self.terms = [], [], {}
-
-    def add(self, reward: np.ndarray, done: np.ndarray, info: dict):
-        self.ret += reward
-        self.length += 1
-        for k, v in info["terms"].items():
-            self.terms.setdefault(k, []).append(float(np.mean(v)))
-        for i in np.flatnonzero(done):
-            self.success.append(bool(info["grasp_success"][i] > 0.5))
-            self.gaze.append(bool(info["gaze_success"][i] > 0.5))
-            self.called.append(bool(info["grasp_called"][i] > 0.5))
-            self.returns.append(float(self.ret[i]))
-            self.lengths.append(float(self.length[i]))
-        self.ret[done] = 0.0
-        self.length[done] = 0
-
-    def cut(self):
-        """The episodes in flight end without an outcome (their environments restart)."""
-        self.cut_episodes += int(np.count_nonzero(self.length))
-        self.ret[:] = 0.0
-        self.length[:] = 0
-
-    def running(self) -> dict:
-        """The running sums of the episodes in flight (saved with a checkpoint)."""
-        return {"ret": self.ret.copy(), "length": self.length.copy()}
-
-    def restore(self, running: dict) -> None:
-        self.ret, self.length = np.array(running["ret"]), np.array(running["length"])
-
-    def row(self) -> dict:
-        def mean(x):
-            return float(np.mean(x)) if len(x) else None
-
-        return {"episodes": len(self.success), "episodes_cut": self.cut_episodes,
-                "grasp_sr": mean(self.success),
-                "gaze_sr": mean(self.gaze), "called": mean(self.called),
-                "return": mean(self.returns), "episode_length": mean(self.lengths),
-                **{f"term/{k}": float(np.mean(v)) for k, v in self.terms.items()}}
 
 
 def _truncate_log(path: Path, updates: int) -> None:
@@ -286,9 +234,10 @@ def _approx_kl(agent, model, n: int = 512) -> float:
     act = mem.get_tensor_by_name("actions").reshape(obs.shape[0], -1)
     old = mem.get_tensor_by_name("log_prob").reshape(-1, 1)
     idx = torch.randperm(obs.shape[0], generator=torch.Generator().manual_seed(0))[:n]
+    scaler = agent.checkpoint_modules.get("observation_preprocessor")
+    x = obs[idx] if scaler is None else scaler(obs[idx])
     with torch.no_grad():
-        inputs = {"observations": agent._observation_preprocessor(obs[idx]),
-                  "taken_actions": act[idx]}
+        inputs = {"observations": x, "taken_actions": act[idx]}
         _, out = model.act(inputs, role="policy")
         ratio = out["log_prob"] - old[idx]
         return float(((torch.exp(ratio) - 1) - ratio).mean())
@@ -365,20 +314,19 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                       "config": cfg_dict}, ckpt_path)
         save_policy(agent, model, cfg_dict, out / POLICY)
         save_policy(agent, model, cfg_dict, out / WARM_START_POLICY)  # kept, to compare
-    # skrl counts rollout steps itself; every run starts at an update boundary
-    agent._rollout = 0
+    # a new agent starts at an update boundary, as every run and every resume does
     total_updates = math.ceil(max(config.steps - warm_steps, 0) / (rollouts * E))
     if max_updates is not None:
         total_updates = min(total_updates, max_updates)
-    stats = _EpisodeStats(E)
+    rollout = Rollout(env)
     env_state = _load_env_state(out / ENV_STATE, updates) if ckpt is not None else None
     if env_state is not None:  # the episodes in flight at the checkpoint carry on
-        obs = env.set_state(env_state["env"])
-        stats.restore(env_state["running"])
+        rollout.set_state(env_state)
     else:
-        obs, _ = env.reset(seed=config.seed * 1_000_003 + updates)
+        rollout.reset(seed=config.seed * 1_000_003 + updates)
         if ckpt is not None and updates > 0:  # resumed without them: their episodes are cut
-            stats.cut_episodes = E
+            rollout.stats.cut_episodes = E
+    stats = rollout.stats
     bar = tqdm(total=warm_steps + total_updates * rollouts * E, initial=env_steps, unit="step",
                disable=not progress, desc=f"train {config.method} {config.robot}")
     log = open(out / LOG, "a")
@@ -390,27 +338,22 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
             for k in range(rollouts):
                 t = updates * rollouts + k
                 T = total_updates * rollouts
-                flat = flatten_tensorized_space(obs)
+                flat = flatten_tensorized_space(rollout.obs)
                 with torch.no_grad():
                     actions, _ = agent.act(flat, None, timestep=t, timesteps=T)
                 te = time.perf_counter()
-                next_obs, reward, term, trunc, info = env.step(actions)
+                step = rollout.step(actions)
                 t_env += time.perf_counter() - te
-                done = (term | trunc).cpu().numpy()
-                final = info["final_obs"]
-                boot = {k: torch.where(torch.as_tensor(done).reshape(-1, *[1] * (v.dim() - 1)),
-                                       final[k], v) for k, v in next_obs.items()}
                 with torch.no_grad():
                     agent.record_transition(
                         observations=flat, states=None, actions=actions,
-                        rewards=reward.reshape(-1, 1),
-                        next_observations=flatten_tensorized_space(boot),
-                        next_states=None, terminated=term.reshape(-1, 1),
-                        truncated=trunc.reshape(-1, 1), infos=info, timestep=t, timesteps=T)
-                stats.add(reward.cpu().numpy().astype(np.float64), done, info)
+                        rewards=step.reward.reshape(-1, 1),
+                        next_observations=flatten_tensorized_space(step.bootstrap_obs),
+                        next_states=None, terminated=step.terminated.reshape(-1, 1),
+                        truncated=step.truncated.reshape(-1, 1), infos=step.info, timestep=t,
+                        timesteps=T)
                 tu = time.perf_counter()
                 agent.post_interaction(timestep=t, timesteps=T)  # PPO update after a rollout
-                obs = next_obs
             t_update = time.perf_counter() - tu
             kl = _approx_kl(agent, model)
             updates += 1
@@ -421,15 +364,19 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                    "steps_per_second": rollouts * E / elapsed,
                    "env_seconds": t_env, "update_seconds": t_update, "approx_kl": kl,
                    **stats.row()}
+            tracked = agent.tracking_data
             for k in ("Loss / Policy loss", "Loss / Value loss", "Loss / Entropy loss",
                       "Policy / Standard deviation"):
-                if k in agent.latest:
-                    row[k.split(" / ")[1].lower().replace(" ", "_")] = float(agent.latest[k])
-            if getattr(agent, "writer", None) is not None:
+                if tracked.get(k):
+                    row[k.split(" / ")[1].lower().replace(" ", "_")] = float(tracked[k][-1])
+            if agent.write_interval > 0:  # skrl's scalars of the update, then ours
+                agent.write_tracking_data(timestep=env_steps, timesteps=T)
                 for k, v in row.items():
                     if isinstance(v, (int, float)) and v is not None:
                         agent.writer.add_scalar(tag=f"gamma/{k}", value=float(v),
                                                 timestep=env_steps)
+            else:
+                tracked.clear()
             log.write(json.dumps(row) + "\n")
             log.flush()
             if not all(math.isfinite(row.get(k, 0.0)) for k in ("policy_loss", "value_loss")):
@@ -441,8 +388,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                             grasp_sr=row["grasp_sr"] if row["grasp_sr"] is not None else "-")
             if updates % preset.checkpoint_every == 0 or updates == total_updates:
                 # the environments first: a checkpoint is only used with its own env state
-                _atomic_pickle({"updates": updates, "env": env.get_state(),
-                                "running": stats.running()}, out / ENV_STATE)
+                _atomic_pickle({"updates": updates, **rollout.get_state()}, out / ENV_STATE)
                 _atomic_save({"modules": _state(agent), "updates": updates,
                               "env_steps": env_steps, "wall_seconds": wall,
                               "torch_rng": torch.get_rng_state(), "config": cfg_dict}, ckpt_path)
