@@ -59,15 +59,16 @@ def raw_mujoco_rate(seconds: float = 1.0, repeats: int = 3) -> float:
 
 def loop_rate(cfg, updates: int) -> tuple[float, float, float]:
     """(env steps/s, env share, update share) of the PPO loop over ``updates`` updates after
-    one warm-up update (no warm start, no checkpoint on the way)."""
+    one warm-up update (no warm start; the run's final update, which writes its checkpoint,
+    is not timed)."""
     from gamma.rl.train import train
 
     E, steps = cfg.train_preset.num_envs, cfg.train_preset.ppo.rollouts
     with tempfile.TemporaryDirectory() as out:
         run = replace(cfg, out=out, checkpoint_every=10**6,
                       preset=replace(cfg.train_preset, warm_start=None))
-        train(run, progress=False, max_updates=updates + 1)
-        rows = [json.loads(line) for line in open(os.path.join(out, "train_log.jsonl"))][1:]
+        train(run, progress=False, max_updates=updates + 2)
+        rows = [json.loads(line) for line in open(os.path.join(out, "train_log.jsonl"))][1:-1]
     wall = sum(steps * E / r["steps_per_second"] for r in rows)
     return (len(rows) * steps * E / wall, sum(r["env_seconds"] for r in rows) / wall,
             sum(r["update_seconds"] for r in rows) / wall)

@@ -132,7 +132,7 @@ class TrainConfig:
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
 #: checkpoint's run had.
 _PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False,
-                        "warm_start": None,
+                        "warm_start": None, "update_threads": 1,
                         "reward": json.loads(json.dumps(asdict(RewardConfig())))}
 
 
@@ -353,7 +353,10 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                         truncated=step.truncated.reshape(-1, 1), infos=step.info, timestep=t,
                         timesteps=T)
                 tu = time.perf_counter()
+                if k == rollouts - 1:  # the update: the workers wait meanwhile
+                    torch.set_num_threads(preset.update_threads)
                 agent.post_interaction(timestep=t, timesteps=T)  # PPO update after a rollout
+                torch.set_num_threads(preset.torch_threads)
             t_update = time.perf_counter() - tu
             kl = _approx_kl(agent, model)
             updates += 1
