@@ -93,7 +93,7 @@ def _fit(model, scaler, x: torch.Tensor, y: torch.Tensor, config: WarmStartConfi
     # per-sample weights of the switch dimension: calls hold call_share of it
     calls = y[:, -1] > 0
     n_call = int(calls.sum())
-    w_switch = torch.ones(n)
+    w_switch = torch.ones(n, device=y.device)
     if 0 < n_call < n:
         w_switch[calls] = config.call_share * n / n_call
         w_switch[~calls] = (1 - config.call_share) * n / (n - n_call)
@@ -225,17 +225,17 @@ def _fit_value(agent, model, scaler, x: torch.Tensor, rewards: np.ndarray, dones
     G, known = np.concatenate(G).reshape(-1), np.concatenate(known).reshape(-1)
     if known.sum() < 2:
         return None
-    target = torch.as_tensor(G[known], dtype=torch.float32).reshape(-1, 1)
+    target = torch.as_tensor(G[known], dtype=torch.float32, device=x.device).reshape(-1, 1)
     vs = agent.checkpoint_modules.get("value_preprocessor")
     if vs is not None:
         vs(target, train=True)
         target = vs(target)
     with torch.no_grad():
-        xk = x[torch.as_tensor(known)]
+        xk = x[torch.as_tensor(known, device=x.device)]
         chunks = [xk[i:i + 4096] for i in range(0, xk.shape[0], 4096)]
         h = torch.cat([model.flat_features(scaler(c) if scaler is not None else c)
                        for c in chunks])
-        A = torch.cat([h, torch.ones(h.shape[0], 1)], dim=1).double()
+        A = torch.cat([h, torch.ones(h.shape[0], 1, device=h.device)], dim=1).double()
         # gelsd: A is rank-deficient (dead ReLU features), where the default driver fails
         sol = torch.linalg.lstsq(A, target.double(), driver="gelsd").solution
         model.value_head.weight.copy_(sol[:-1].T.float())
