@@ -85,3 +85,24 @@ def test_grasp_features_refuse_a_non_rigid_frame():
         grasp_features(g, np.diag([2.0, 2.0, 2.0, 1.0]))
     with pytest.raises(ValueError, match="score_feature"):
         grasp_features(g, None, "log")
+
+
+def test_encode_many_equals_encode_per_environment_and_takes_no_environments():
+    rng = np.random.default_rng(3)
+    cfg = GraspStateConfig(n_grasps=4)
+    q = Rotation.random(6, random_state=1).as_quat(scalar_first=True)
+    valid = GraspSet(q, rng.normal(0, 0.05, (6, 3)), rng.uniform(0, 1, 6))
+    poses = make_pose(Rotation.random(3, random_state=2).as_matrix(), rng.normal(0, 1, (3, 3)))
+    one, many = GraspStateEncoder(cfg, 3, seed=5), GraspStateEncoder(cfg, 3, seed=5)
+    for e in range(3):
+        one.reset(e, np.zeros(3))
+        many.reset(e, np.zeros(3))
+    sets = [valid, GraspSet.empty(), valid[:2]]
+    rows, reach = many.encode_many([0, 1, 2], sets, [1, 1, 1], poses)
+    for e in range(3):
+        r, flag = one.encode(e, sets[e], 1, gripper_pose=poses[e])
+        np.testing.assert_array_equal(rows[e], r)
+        assert reach[e] == flag
+    assert reach.tolist() == [False, True, False]
+    rows, reach = many.encode_many([], [], [], np.zeros((0, 4, 4)))
+    assert rows.shape == (0, 4, 10) and reach.shape == (0,)

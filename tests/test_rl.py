@@ -286,17 +286,21 @@ def test_pooled_rate_pools_episodes_and_the_run_figures_are_written(tmp_path):
 
 
 def test_a_checkpoint_from_before_the_arm_and_state_options_resumes(tmp_path):
-    from gamma.rl.train import CHECKPOINT, train
+    from gamma.rl.train import CHECKPOINT, ENV_STATE, train
 
     cfg = _tiny(tmp_path)
     train(cfg, progress=False, max_updates=1)
     path = tmp_path / CHECKPOINT
     ckpt = torch.load(path, weights_only=False)
-    for key in ("arm_control", "nearest_grasp_state", "warm_start"):
+    for key in ("arm_control", "nearest_grasp_state", "warm_start", "reward", "update_threads"):
         del ckpt["config"]["train"]["preset"][key]
     torch.save(ckpt, path)
+    (tmp_path / ENV_STATE).unlink()  # written before the environments were saved
     train(cfg, resume=True, progress=False, max_updates=2)  # joint actions, no nearest grasp
-    assert torch.load(path, weights_only=False)["updates"] == 2
+    resumed = torch.load(path, weights_only=False)
+    assert resumed["updates"] == 2
+    # such a run's updates ran on one thread, and so the resumed ones do
+    assert resumed["config"]["train"]["preset"]["update_threads"] == 1
     # the same checkpoint does not resume a run with twist actions
     with pytest.raises(ValueError, match="another configuration"):
         train(_tiny(tmp_path, arm_control="ee"), resume=True, progress=False, max_updates=3)

@@ -42,7 +42,7 @@ def _as_recorded(config: LearningEnvConfig) -> dict:
 
 @pytest.mark.parametrize(("grasp_state", "arm_control", "use_depth"),
                          [("fused", "ee", False), ("latest", "joint", True),
-                          ("reach", "ee", False)])
+                          ("reach", "ee", False), ("none", "joint", True)])
 def test_training_and_evaluation_feed_the_network_identical_tensors(grasp_state, arm_control,
                                                                     use_depth):
     from gamma.perception.oracle import in_loop_oracle

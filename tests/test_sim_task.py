@@ -261,3 +261,34 @@ def test_support_backoff_is_the_shortest_retreat_that_clears():
     assert clear_of_support(moved(d[finite]), 0.0, 0.003, **dims).all()
     short = d[finite] > 1e-6
     assert not clear_of_support(moved(d[finite] * 0.999), 0.0, 0.003, **dims)[short].any()
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_a_saved_state_continues_the_episode_exactly(mode):
+    """get_state mid-episode, set_state on another PickSim: the same steps follow, to the
+    step limit, with the target's grasps as they were first computed."""
+    from gamma.sim.tasks.grasps import mesh_annotation_source
+
+    cfg = PickConfig(mode=mode, max_steps=12, **ANYWHERE)
+    sim, _, _ = _sim(cfg, source=mesh_annotation_source, robot=get_robot("fetch"), seed=4)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (12, sim.action_dim))
+    actions[:, -1] = -1.0
+    for a in actions[:5]:
+        sim.step(a)
+    feasible = sim.feasible_grasps()
+    assert feasible is not None and len(feasible)
+    state = sim.get_state()
+    first = [sim.step(a) for a in actions[5:]]
+    other = PickSim(sim.robot, cfg, grasp_source=mesh_annotation_source)
+    other.set_state(sim.episode, state)
+    assert other.feasible_grasps() is not None
+    np.testing.assert_array_equal(other.feasible_grasps().positions, feasible.positions)
+    for (o1, r1, te1, tr1, i1), a in zip(first, actions[5:]):
+        o2, r2, te2, tr2, i2 = other.step(a)
+        for k in o1:
+            np.testing.assert_array_equal(o2[k], o1[k], err_msg=k)
+        assert (r2, te2, tr2) == (r1, te1, tr1)
+        for k in ("steps", "collisions", "path_length", "grasps_available", "grasp_success"):
+            assert i2.get(k) == i1.get(k), k
+    assert tr1 and i1["grasps_available"] is True  # the limit, with the grasps known

@@ -216,7 +216,9 @@ class GraspStateEncoder:
             valids: B valid-grasp sets (entries may be None where ``is_current``).
             versions: (B,) the sets' versions (see ``select``).
             frame_poses: (B, 4, 4) rigid ``T_world_frame`` of ``config.frame`` (the gripper's
-                or the base's; not checked here: the caller has), None for ``"world"``.
+                or the base's), None for ``"world"``; not validated here (``encode`` and the
+                pipeline validate theirs; a caller with poses from elsewhere checks them with
+                gamma.geometry.transforms.check_pose).
 
         Returns:
             (B, K, 10) float32 rows, (B,) bool reachability flags.
@@ -224,6 +226,9 @@ class GraspStateEncoder:
         if self.config.frame != "world" and frame_poses is None:
             raise ValueError(f"frame_poses: required for frame={self.config.frame!r}")
         chosen = [self.select(e, v, ver) for e, v, ver in zip(envs, valids, versions)]
+        if not chosen:
+            return (np.zeros((0, self.config.n_grasps, N_FEATURES), np.float32),
+                    np.zeros(0, bool))
         R = np.stack([g.rotations for g, _ in chosen])
         p = np.stack([g.positions for g, _ in chosen])
         s = np.stack([g.scores for g, _ in chosen])

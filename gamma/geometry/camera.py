@@ -135,7 +135,7 @@ def pixel_rays(width: int, height: int, K) -> np.ndarray:
     return np.stack([uu, vv, np.ones_like(uu)], axis=-1)
 
 
-@functools.lru_cache(maxsize=32)
+@functools.lru_cache(maxsize=8)
 def _rays(width: int, height: int, K: bytes, K_dtype: str, dtype: str) -> np.ndarray:
     """``pixel_rays`` (intrinsics given by their bytes and dtype) as a read-only array of
     ``dtype``, kept for the cameras in use (an image's rays depend only on its size and

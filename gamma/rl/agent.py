@@ -166,7 +166,7 @@ class LearnedPolicy:
             a = self.model.policy_mean(x)[0]
             if not self.deterministic:
                 std = self.model.log_std.clamp(-5.0, 1.0).exp()
-                a = a + std * torch.randn(a.shape, generator=self._noise)
+                a = a + std * torch.randn(a.shape, generator=self._noise).to(a.device)
         a = np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
         if self.controller is not None:  # the policy's twist -> joint increments
             a = self.controller.joint_action(a, obs["arm_joints"])

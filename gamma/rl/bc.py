@@ -192,10 +192,12 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
         model.log_std.fill_(config.log_std)
     r2 = _fit_value(agent, model, scaler, torch.cat(xs), np.array(rewards), np.array(dones),
                     per_round)
+    # the episodes still running when the rounds end have no outcome: PPO starts new ones
+    in_flight = int(np.count_nonzero(rollout.stats.length))
     if log_path is not None:
         with open(log_path, "a") as f:
-            f.write(json.dumps({"value_fit_r2": r2}) + "\n")
-    return row | {"value_fit_r2": r2}
+            f.write(json.dumps({"value_fit_r2": r2, "episodes_in_flight": in_flight}) + "\n")
+    return row | {"value_fit_r2": r2, "episodes_in_flight": in_flight}
 
 
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> tuple[np.ndarray,

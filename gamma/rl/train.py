@@ -142,6 +142,13 @@ def _atomic_save(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _identity(train: dict) -> dict:
+    """What must match for a run to resume a checkpoint: its recorded training configuration
+    without the step budget (which a resume may extend) and the update's thread count."""
+    preset = {k: v for k, v in train["preset"].items() if k != "update_threads"}
+    return train | {"steps": 0, "preset": preset}
+
+
 def _atomic_pickle(obj, path: Path) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as fh:
@@ -280,8 +287,13 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         saved = dict(ckpt["config"]["train"])
         # preset fields a checkpoint written before they existed ran at these values
         saved["preset"] = {**_PRESET_FIELDS_ADDED, **saved["preset"]}
-        if saved | {"steps": 0} != cfg_dict["train"] | {"steps": 0}:
+        if _identity(saved) != _identity(cfg_dict["train"]):
             raise ValueError(f"resume: {ckpt_path} was written by another configuration")
+        # the update's thread count is how the run executes, not what it is: the resumed run
+        # keeps the one it ran with (so that it repeats the uninterrupted run)
+        threads = saved["preset"]["update_threads"]
+        preset = replace(preset, update_threads=threads)
+        cfg_dict["train"]["preset"]["update_threads"] = threads
         _truncate_log(out / LOG, ckpt["updates"])
     else:
         if ckpt_path.exists():

@@ -53,7 +53,7 @@ class WorkerExtension:
     optionally ``before_step(actions) -> actions`` (turns the batch's actions (hi - lo,
     ``action_dim``) of the worker's environments into their PickSims' actions, e.g. an arm
     controller's) and ``get_state() -> picklable`` / ``set_state(state)`` (what it keeps
-    between steps, for ``BatchedPickEnv.get_state``). Both
+    between steps, for ``BatchedPickEnv.get_state``). The reset and step
     hooks see all of the worker's environments at once, so that per-step work can be batched.
     It must be picklable.
     """
@@ -329,8 +329,8 @@ class BatchedPickEnv:
     def get_state(self) -> dict:
         """Every environment in flight, to continue exactly where it is (``set_state``):
         the shared arrays (observations, flags, the extension's fields) and each worker's
-        episodes, generators and simulator states. Picklable; a few MB per environment's
-        images at most."""
+        episodes, generators and simulator states. Picklable; about 0.3 MB per environment
+        with 64x64 images (measured with the learning environment's pipeline)."""
         self._check_open()
         return {"num_envs": self.num_envs,
                 "shared": bytes(self._shm.buf[:self._layout.nbytes]),

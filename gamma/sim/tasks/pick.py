@@ -198,6 +198,19 @@ class PickSim:
 
     def reset(self, episode: Episode) -> tuple[dict, dict]:
         """Build the episode's model, place the robot at its start, return (obs, info)."""
+        self._build(episode)
+        if self.config.mode == "physics":
+            self.controller.settle(self.config.settle_s)
+        self.controller.forward()
+        self._start_collision = self._colliding()
+        info = self._info()
+        if self.config.grasps_in_info:
+            info["target_grasps"] = self.target_grasps()
+        return self._obs(always_gripper=True), info
+
+    def _build(self, episode: Episode) -> None:
+        """The episode's model, data, controller and cameras, the robot at its start, the
+        counters at zero (no settling, no kinematics yet)."""
         if episode.robot != self.robot.name:
             raise ValueError(f"episode: generated for robot {episode.robot!r}, "
                              f"this sim runs {self.robot.name!r}")
@@ -220,7 +233,6 @@ class PickSim:
         self._target_geoms = ix.object_geom_owner == episode.target
         self._blocking = ix.static_geom | ((ix.object_geom_owner >= 0) & ~self._target_geoms)
         self._gripper_geoms = np.isin(m.geom_bodyid, ix.gripper_bodies)
-        self._target_body = ix.object_body[episode.target]
         self._object_names = tuple(o.name for o in episode.objects)
         f32 = np.float32
         self._intrinsics = (self.head.K.astype(f32), self.gripper.K.astype(f32))
@@ -232,14 +244,6 @@ class PickSim:
         self._grasps_done = False
         self._feasible = None
         self.done = False
-        if self.config.mode == "physics":
-            self.controller.settle(self.config.settle_s)
-        self.controller.forward()
-        self._start_collision = self._colliding()
-        info = self._info()
-        if self.config.grasps_in_info:
-            info["target_grasps"] = self.target_grasps()
-        return self._obs(always_gripper=True), info
 
     def target_grasps(self):
         """World-frame annotated grasps of the target at its current pose (GraspSet or None)."""
@@ -278,14 +282,15 @@ class PickSim:
         return {"mujoco": state, "arm_target": self.controller.arm_target.copy(),
                 "steps": self.steps, "collisions": self.collisions,
                 "path_length": self.path_length, "start_collision": self._start_collision,
-                "done": self.done, "render_gripper": self.render_gripper}
+                "done": self.done, "render_gripper": self.render_gripper,
+                # the target's grasps as first computed (at its pose then)
+                "grasps": (self._grasps_done, self._grasps, self._feasible)}
 
     def set_state(self, episode: Episode, state: dict) -> None:
         """Continue ``episode`` from a ``get_state`` of it: the model is rebuilt from the
-        episode, then its state and the counters are restored. The feasible grasps are
-        computed again at the restored target pose (the pose they were first computed at in
-        kinematic mode, where objects do not move)."""
-        self.reset(episode)
+        episode (without settling), then its MuJoCo state, the counters and the target's
+        grasps as they were computed are restored."""
+        self._build(episode)
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         mujoco.mj_setState(self.model, self.data, np.asarray(state["mujoco"]), spec)
         self.controller.arm_target = np.array(state["arm_target"], dtype=np.float64)
@@ -294,6 +299,7 @@ class PickSim:
         self._start_collision = bool(state["start_collision"])
         self.done = bool(state["done"])
         self.render_gripper = bool(state["render_gripper"])
+        self._grasps_done, self._grasps, self._feasible = state["grasps"]
         self.controller.forward()
 
     # -- state accessors ----------------------------------------------------------------------
