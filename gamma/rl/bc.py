@@ -19,6 +19,7 @@ rounds' episodes, so that PPO's first advantages are not those of a random criti
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import time
@@ -114,11 +115,26 @@ def _fit(model, scaler, x: torch.Tensor, y: torch.Tensor, config: WarmStartConfi
     return loss_sum / max(batches, 1)
 
 
+@contextlib.contextmanager
+def _threads(n: int | None):
+    """torch's intra-op threads set to ``n`` inside the block (None: unchanged)."""
+    before = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
-               log_path: Path | None = None, progress: bool = True) -> dict:
+               log_path: Path | None = None, progress: bool = True,
+               fit_threads: int | None = None) -> dict:
     """Run the DAgger rounds in ``env`` (a gamma.rl.env.GammaVecEnv with twist actions and the
     nearest-grasp state) on ``model``, the agent's ActorCritic; fits the agent's observation
     scaler too. Returns the last round's row (also appended to ``log_path`` per round).
+    ``fit_threads``: torch threads for the fits between rounds, while the environment's
+    workers wait (None: as set).
 
     Raises:
         ValueError: the environment's state has no nearest-grasp part, or its arm action is
@@ -174,7 +190,8 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
                 for i in range(0, new.shape[0], 4096):
                     scaler(new[i:i + 4096], train=True)
             x, y = torch.cat(xs), torch.cat(ys).clamp(-config.target_clip, config.target_clip)
-            loss = _fit(model, scaler, x, y, config, gen)
+            with _threads(fit_threads):
+                loss = _fit(model, scaler, x, y, config, gen)
             row = {"round": r, "actor": "teacher" if r == 0 else "student",
                    "samples": int(x.shape[0]), "episodes": ended,
                    "grasp_sr": episodes["grasp_sr"], "called": episodes["called"],
@@ -190,8 +207,9 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
             log.close()
     with torch.no_grad():
         model.log_std.fill_(config.log_std)
-    r2 = _fit_value(agent, model, scaler, torch.cat(xs), np.array(rewards), np.array(dones),
-                    per_round)
+    with _threads(fit_threads):
+        r2 = _fit_value(agent, model, scaler, torch.cat(xs), np.array(rewards),
+                        np.array(dones), per_round)
     # the episodes still running when the rounds end have no outcome: PPO starts new ones
     in_flight = int(np.count_nonzero(rollout.stats.length))
     if log_path is not None:

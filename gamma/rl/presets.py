@@ -84,8 +84,8 @@ class TrainPreset:
     """torch threads; 1 beside env workers on a 2-core machine (2 threads ran 2-30x slower
     there, oversubscribed)."""
     update_threads: int = 2
-    """torch threads during each PPO update, while the env workers wait for the next rollout
-    (1.4x faster updates than one thread on this 2-core machine)."""
+    """torch threads during each PPO update and the warm start's fits, while the env workers
+    wait (1.4x faster PPO updates than one thread on this 2-core machine)."""
     checkpoint_every: int = 10
     """Updates between checkpoints."""
     arm_control: Literal["joint", "ee"] = "joint"

@@ -319,7 +319,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     elif warm is not None:
         t0 = time.perf_counter()
         warm_start(env, agent, model, warm, seed=config.seed, log_path=out / WARM_START_LOG,
-                   progress=progress)
+                   progress=progress, fit_threads=preset.update_threads)
         env_steps, wall = warm_steps, time.perf_counter() - t0
         _atomic_save({"modules": _state(agent), "updates": 0, "env_steps": env_steps,
                       "wall_seconds": wall, "torch_rng": torch.get_rng_state(),
