@@ -44,7 +44,7 @@ def test_the_training_log_and_tensorboard_hold_the_update_scalars(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     from gamma.rl.train import train
-    from tests.test_rl import _tiny
+    from test_rl import _tiny
 
     train(_tiny(tmp_path / "run", steps=48), progress=False)
     rows = [json.loads(x) for x in (tmp_path / "run" / "train_log.jsonl").read_text()
