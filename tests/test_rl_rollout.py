@@ -42,9 +42,9 @@ def test_episode_stats_count_ended_episodes_and_cut_ones_apart():
 
 def test_the_training_log_and_tensorboard_hold_the_update_scalars(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from test_rl import _tiny
 
     from gamma.rl.train import train
-    from test_rl import _tiny
 
     train(_tiny(tmp_path / "run", steps=48), progress=False)
     rows = [json.loads(x) for x in (tmp_path / "run" / "train_log.jsonl").read_text()

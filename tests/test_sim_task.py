@@ -292,3 +292,7 @@ def test_a_saved_state_continues_the_episode_exactly(mode):
         for k in ("steps", "collisions", "path_length", "grasps_available", "grasp_success"):
             assert i2.get(k) == i1.get(k), k
     assert tr1 and i1["grasps_available"] is True  # the limit, with the grasps known
+    # a state saved without the grasps (an older file): they are computed again when asked
+    older = PickSim(sim.robot, cfg, grasp_source=mesh_annotation_source)
+    older.set_state(sim.episode, {k: v for k, v in state.items() if k != "grasps"})
+    assert len(older.feasible_grasps()) == len(feasible)

@@ -299,7 +299,8 @@ class PickSim:
         self._start_collision = bool(state["start_collision"])
         self.done = bool(state["done"])
         self.render_gripper = bool(state["render_gripper"])
-        self._grasps_done, self._grasps, self._feasible = state["grasps"]
+        if "grasps" in state:  # (a state saved without them: computed again when asked)
+            self._grasps_done, self._grasps, self._feasible = state["grasps"]
         self.controller.forward()
 
     # -- state accessors ----------------------------------------------------------------------
