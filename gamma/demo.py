@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gamma.eval import command as eval_command
-from gamma.eval.runner import EvalSettings
-from gamma.fusion import demo as fusion_demo
+from gamma.eval.settings import EvalSettings
+from gamma.outputs import folder_problem
 
 #: The learned rows of the demo, each with a checkpoint shipped for Fetch.
 DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm", "hb"]
@@ -40,7 +40,22 @@ class DemoArgs:
     """Only the fusion demo and the shipped policies' training."""
 
 
+def check(args: DemoArgs) -> str | None:
+    """The first problem with a ``gamma demo`` command line (one line), None when it can run;
+    creates nothing."""
+    from gamma.sim.episodes import available_size
+
+    size = min(available_size("fetch", kind) for kind in ("noncluttered", "cluttered"))
+    if not 1 <= args.episodes <= size:
+        return f"--episodes: expected 1 .. {size}, got {args.episodes}"
+    if args.workers < 0:
+        return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
+    return folder_problem(args.out)
+
+
 def run(args: DemoArgs) -> int:
+    from gamma.fusion import demo as fusion_demo
+
     print("== 1. online grasp fusion on a synthetic multi-view stream ==")
     fusion_demo.fusion_demo(args.out, seed=0, frames=30, seeds=20)
     from gamma.rl.agent import default_checkpoint

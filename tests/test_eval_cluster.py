@@ -38,5 +38,5 @@ def test_ray_flag_without_ray_names_the_extra(tmp_path, capsys, monkeypatch):
                         lambda name, *a: None if name == "ray" else real(name, *a))
     out = tmp_path / "run"
     assert main(["eval", "--ray", "local", "--out", str(out), "--no-progress"]) == 2
-    assert "gamma-mm[cluster]" in capsys.readouterr().out
+    assert "gamma-mm[cluster]" in capsys.readouterr().err
     assert not out.exists()

@@ -66,7 +66,7 @@ def test_resume_refuses_another_configurations_records(tmp_path):
     done = subprocess.run(_gamma(*ARGS, "--out", str(out), "--resume"), capture_output=True,
                           text=True)
     assert done.returncode == 2
-    assert "another configuration" in done.stdout and len(done.stdout.splitlines()) == 1
+    assert "another configuration" in done.stderr and len(done.stderr.splitlines()) == 1
     assert json.loads((out / "records.jsonl").read_text()) == other  # left as it was
 
 
@@ -80,7 +80,7 @@ def test_bad_arguments_give_one_line_and_no_output(tmp_path, capsys, bad, says):
 
     out = tmp_path / "run"
     assert main(["eval", "--out", str(out), "--no-progress", *bad]) == 2
-    message = capsys.readouterr().out.splitlines()
+    message = capsys.readouterr().err.splitlines()
     assert len(message) == 1 and message[0].startswith(f"gamma eval: {says}")
     assert not out.exists()
 
@@ -93,10 +93,9 @@ def test_malformed_options_exit_2_naming_them(tmp_path, capsys, bad, says):
     from gamma.cli import main
 
     out = tmp_path / "run"
-    with pytest.raises(SystemExit) as done:
-        main(["eval", "--out", str(out), "--no-progress", *bad])
-    assert done.value.code == 2
-    assert says in capsys.readouterr().err
+    assert main(["eval", "--out", str(out), "--no-progress", *bad]) == 2
+    message = capsys.readouterr().err.splitlines()
+    assert len(message) == 1 and message[0].startswith("gamma eval: ") and says in message[0]
     assert not out.exists()
 
 
@@ -141,7 +140,7 @@ def test_a_folder_in_place_of_the_records_file_is_refused_before_any_work(tmp_pa
     (out / "records.jsonl").mkdir(parents=True)
     for extra in ([], ["--resume"]):
         assert main(["eval", *ARGS, "--out", str(out), *extra]) == 2
-        assert "is a folder" in capsys.readouterr().out
+        assert "is a folder" in capsys.readouterr().err
     assert sorted(p.name for p in out.iterdir()) == ["records.jsonl"]
 
 

@@ -14,20 +14,21 @@ ROOT = Path(gamma.__file__).parent
 #: encoding -> pipeline; the simulator, rewards and plotting beside it; baselines, policy
 #: learning and evaluation above; the command line on top).
 ALLOWED = {
+    "outputs": set(),  # checks of the paths a command writes to
     "geometry": set(),
     "grasps": {"geometry"},
     "plotting": {"geometry", "grasps"},
-    "perception": {"geometry", "grasps", "plotting"},
-    "fusion": {"geometry", "grasps", "plotting"},
+    "perception": {"geometry", "grasps", "plotting", "outputs"},
+    "fusion": {"geometry", "grasps", "plotting", "outputs"},
     "encoding": {"geometry", "grasps"},
     "pipeline": {"geometry", "grasps", "perception", "fusion", "encoding"},
     "rewards": {"geometry"},
-    "sim": {"geometry", "grasps", "perception", "rewards"},
+    "sim": {"geometry", "grasps", "perception", "rewards", "outputs"},
     "baselines": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "sim"},
     "rl": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "rewards",
-           "sim", "plotting"},
+           "sim", "plotting", "outputs"},
     "eval": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "rewards",
-             "sim", "plotting", "baselines", "rl"},
+             "sim", "plotting", "baselines", "rl", "outputs"},
 }
 TOP = {"cli", "demo", "__init__"}  # may import anything
 

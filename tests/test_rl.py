@@ -223,7 +223,7 @@ def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(agent, "CHECKPOINT_DIR", tmp_path / "no-checkpoints")
     assert cli.main(["eval", "--methods", "hb", "--robots", "fetch", "-n", "1",
                      "--out", str(out)]) == 2
-    assert "no shipped checkpoint for hb on fetch" in capsys.readouterr().out
+    assert "no shipped checkpoint for hb on fetch" in capsys.readouterr().err
 
 
 def test_nearest_grasp_takes_the_closer_twin_and_the_goal_without_grasps():

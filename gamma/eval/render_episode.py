@@ -15,6 +15,8 @@ from typing import Literal
 
 import numpy as np
 
+from gamma.outputs import file_problem
+
 
 @dataclass
 class RenderEpisodeArgs:
@@ -41,6 +43,21 @@ class RenderEpisodeArgs:
     """A .png image strip or a .gif video."""
 
 
+def check(args: RenderEpisodeArgs) -> str | None:
+    """The first problem with a ``gamma render-episode`` command line (one line), None when
+    it can run; creates nothing."""
+    from gamma.sim.episodes import available_size
+
+    size = available_size(args.robot, args.kind)
+    if not 0 <= args.index < size:
+        return f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}), got {args.index}"
+    if args.max_steps is not None and args.max_steps < 1:
+        return f"--max-steps: expected >= 1, got {args.max_steps}"
+    if args.frames < 1:
+        return f"--frames: expected >= 1, got {args.frames}"
+    return file_problem(args.out, (".png", ".gif"))
+
+
 def run(args: RenderEpisodeArgs) -> int:
     from PIL import Image
 
@@ -51,8 +68,9 @@ def run(args: RenderEpisodeArgs) -> int:
     from gamma.sim.tasks.grasps import analytic_grasps, mesh_annotation_source
     from gamma.sim.tasks.pick import PickConfig, PickSim
 
-    if args.out.suffix not in (".png", ".gif"):
-        raise ValueError(f"--out: expected a .png or .gif path, got {args.out}")
+    problem = check(args)
+    if problem is not None:
+        raise ValueError(problem)
     source = analytic_grasps if args.grasps == "analytic" else mesh_annotation_source
     sim = PickSim(get_robot(args.robot), PickConfig(mode=args.mode, max_steps=args.max_steps),
                   source)

@@ -13,6 +13,7 @@ from gamma.fusion.config import FusionConfig
 from gamma.fusion.fusion import GraspFusion
 from gamma.fusion.quality import fusion_quality, match_matrix
 from gamma.fusion.synthetic import StreamConfig, generate_stream
+from gamma.outputs import folder_problem
 from gamma.plotting import save_figure
 
 PRESETS = {"paper": FusionConfig.paper(), "default": FusionConfig()}
@@ -30,6 +31,16 @@ class FusionDemoArgs:
     """Frames in the stream."""
     seeds: int = 20
     """Streams averaged in the printed table (the figure shows --seed)."""
+
+
+def check(args: FusionDemoArgs) -> str | None:
+    """The first problem with a ``gamma fusion-demo`` command line (one line), None when it
+    can run; creates nothing."""
+    if args.frames < 1:
+        return f"--frames: expected >= 1, got {args.frames}"
+    if args.seeds < 1:
+        return f"--seeds: expected >= 1, got {args.seeds}"
+    return folder_problem(args.out)
 
 
 def run_stream(config: FusionConfig, stream) -> tuple[GraspFusion, dict]:
@@ -59,7 +70,8 @@ def draw(stream, results: dict, path: Path) -> Path:
     fig = plt.figure(figsize=(17, 5.6))
     n = len(results)
     grid = fig.add_gridspec(1, n + 2, width_ratios=[1.0] * n + [0.04, 0.9], wspace=0.45)
-    vmax = max(float(f.valid().scores.max()) for f, _ in results.values() if len(f.valid()))
+    vmax = max((float(f.valid().scores.max()) for f, _ in results.values() if len(f.valid())),
+               default=1.0)
     lines = None
     for k, (name, (fusion, _)) in enumerate(results.items()):
         ax = fig.add_subplot(grid[0, k], projection="3d")

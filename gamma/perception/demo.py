@@ -10,24 +10,25 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from gamma.geometry.camera import roi_mask
-from gamma.grasps.grasp_set import GraspSet
-from gamma.grasps.gripper import GripperModel
-from gamma.perception import render, shapes
-from gamma.perception.detector import FULL_CLOUD, AntipodalDetector
-from gamma.perception.quality import MeshTruth
-from gamma.plotting import save_figure
+from gamma.outputs import file_problem
+
+if TYPE_CHECKING:
+    from gamma.grasps.grasp_set import GraspSet
+    from gamma.grasps.gripper import GripperModel
+
+#: gamma.perception.shapes.FAMILIES (its module loads trimesh, which --help does not need).
+SHAPES = ("box", "cylinder", "sphere", "convex", "capsule")
 
 
 @dataclass
 class GraspsDemoArgs:
     """Options of ``gamma grasps-demo``."""
 
-    shape: Literal[shapes.FAMILIES] = "box"
+    shape: Literal[SHAPES] = "box"
     """Shape family to render."""
     seed: int = 0
     """Shape and view seed."""
@@ -43,6 +44,8 @@ def views(mesh, seed: int):
     Points are world-frame (N, 3) metres; the full cloud fuses 8 views around the object and
     keeps the RoI (10 cm around the object's centre).
     """
+    from gamma.perception import render
+
     rng = np.random.default_rng(seed)
     centre = np.array([0.0, 0.0, mesh.bounds[1, 2] / 2])
     pose = render.orbit_poses(centre, 0.45, rng.uniform(35, 65), rng.uniform(0, 360))[0]
@@ -76,12 +79,29 @@ def draw(ax, points, grasps: GraspSet, gripper: GripperModel, title: str, top: i
     ax.set_ylabel("y (m)")
 
 
+def check(args: GraspsDemoArgs) -> str | None:
+    """The first problem with a ``gamma grasps-demo`` command line (one line), None when it
+    can run; creates nothing."""
+    if args.top < 1:
+        return f"--top: expected >= 1, got {args.top}"
+    if args.seed < 0:
+        return f"--seed: expected >= 0, got {args.seed}"
+    return file_problem(args.out, (".png",))
+
+
 def run(args: GraspsDemoArgs) -> int:
     """Render, detect, draw; prints timings and the ground-truth quality of the top grasps."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from gamma.geometry.camera import roi_mask
+    from gamma.grasps.gripper import GripperModel
+    from gamma.perception import shapes
+    from gamma.perception.detector import FULL_CLOUD, AntipodalDetector
+    from gamma.perception.quality import MeshTruth
+    from gamma.plotting import save_figure
 
     mesh = shapes.random_shape(args.shape, args.seed)
     single, pose, full, centre = views(mesh, args.seed)

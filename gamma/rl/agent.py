@@ -12,6 +12,7 @@ nothing privileged.
 from __future__ import annotations
 
 import functools
+import zipfile
 from dataclasses import fields
 from pathlib import Path
 
@@ -46,9 +47,39 @@ def default_checkpoint(method: str, robot: str) -> Path:
     return path
 
 
+def read_policy_file(path: str | Path, device: str = "cpu") -> dict:
+    """The contents of a ``policy.pt`` (gamma.rl.train.save_policy): ``model`` (the network's
+    state dict), ``observation_scaler`` (a state dict or None) and ``config`` (the run's
+    configuration as plain values).
+
+    Loaded with ``torch.load(weights_only=True)``: tensors, containers and plain values
+    only, so a checkpoint from elsewhere cannot run code.
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: the file is not a policy checkpoint (the message names it).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint: {path} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive
+        raise ValueError(f"checkpoint: {path} is not a policy checkpoint (not a torch.save "
+                         f"archive)")
+    try:
+        blob = torch.load(path, map_location=device, weights_only=True)
+    except Exception as err:  # torch raises pickle, zip and runtime errors alike here
+        lines = str(err).strip().splitlines()
+        raise ValueError(f"checkpoint: {path} is not a policy checkpoint "
+                         f"({type(err).__name__}: {lines[0] if lines else ''})") from None
+    if not isinstance(blob, dict) or not {"model", "config"} <= blob.keys():
+        raise ValueError(f"checkpoint: {path} is not a policy checkpoint (no model and "
+                         f"config in it)")
+    return blob
+
+
 @functools.lru_cache(maxsize=16)
 def _checkpoint_fusion(path: str, mtime_ns: int) -> FusionConfig:
-    blob = torch.load(path, map_location="cpu", weights_only=False)
+    blob = read_policy_file(path)
     return _dataclass_from(FusionConfig, blob["config"]["env"]["pipeline"]["fusion"])
 
 
@@ -68,10 +99,7 @@ def _dataclass_from(cls, d: dict):
 
 def load_policy(path: str | Path, device: str = "cpu"):
     """(model, observation scaler or None, config dict) from a ``policy.pt``."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint: {path} does not exist")
-    blob = torch.load(path, map_location=device, weights_only=False)
+    blob = read_policy_file(path, device)
     cfg = blob["config"]
     io = PolicyIO.of_checkpoint(cfg["env"])
     obs_space, act_space = io.observation_space, io.action_space
@@ -174,4 +202,4 @@ class LearnedPolicy:
 
 
 __all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "PolicyObservation", "default_checkpoint",
-           "load_policy"]
+           "load_policy", "read_policy_file"]

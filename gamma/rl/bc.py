@@ -23,64 +23,16 @@ import contextlib
 import json
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
+from gamma.rl.config import WarmStartConfig
 from gamma.rl.rollout import Rollout
-from gamma.rl.teacher import ServoConfig, ServoTeacher
-
-
-@dataclass(frozen=True)
-class WarmStartConfig:
-    """DAgger rounds before PPO.
-
-    Attributes:
-        rounds: DAgger rounds (round 0 acts with the teacher).
-        steps_per_round: environment steps per round, all environments together (rounded up
-            to a multiple of E).
-        epochs: passes over the aggregated labels after each round.
-        batch_size: samples per gradient step.
-        learning_rate: Adam's step size for the fit.
-        student_noise: standard deviation of the Gaussian noise on the student's actions in
-            rounds >= 1 (visits the states a noisy policy reaches, as PPO's will).
-        log_std: the policy's log standard deviation after the warm start (PPO's exploration
-            starts there).
-        target_clip: teacher actions are clipped to +-this before the fit (tanh reaches +-1
-            only at infinite inputs).
-        call_share: share of the gripper switch's loss weight held by the states the teacher
-            calls the grasp in (one in about 150 steps: unweighted, the student learns never
-            to call).
-        teacher: the servo teacher's gains and thresholds.
-    """
-
-    rounds: int = 5
-    steps_per_round: int = 16_384
-    epochs: int = 8
-    batch_size: int = 256
-    learning_rate: float = 1e-3
-    student_noise: float = 0.1
-    log_std: float = -1.6
-    target_clip: float = 0.97
-    call_share: float = 0.25
-    teacher: ServoConfig = field(default_factory=ServoConfig)
-
-    def __post_init__(self):
-        if self.rounds < 1 or self.steps_per_round < 1 or self.epochs < 1:
-            raise ValueError("WarmStartConfig: rounds, steps_per_round and epochs must be >= 1")
-        if not 0 < self.call_share < 1:
-            raise ValueError(f"WarmStartConfig.call_share: must be in (0, 1), got "
-                             f"{self.call_share}")
-        if not 0 < self.target_clip <= 1:
-            raise ValueError(f"WarmStartConfig.target_clip: must be in (0, 1], got "
-                             f"{self.target_clip}")
-
-    def env_steps(self, num_envs: int) -> int:
-        """Environment steps the warm start takes with E = ``num_envs``."""
-        return self.rounds * math.ceil(self.steps_per_round / num_envs) * num_envs
+from gamma.rl.teacher import ServoTeacher
 
 
 def _fit(model, scaler, x: torch.Tensor, y: torch.Tensor, config: WarmStartConfig,

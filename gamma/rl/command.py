@@ -13,9 +13,12 @@ PPO); ``--resume`` continues a run from its checkpoint (a larger ``--steps`` ext
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
+from gamma.outputs import folder_problem
 from gamma.rl.presets import METHODS, PRESETS
 
 
@@ -29,12 +32,14 @@ class TrainRequest:
     """Robot."""
     set: Literal["noncluttered", "cluttered"] = "noncluttered"
     """Kind of training episodes."""
-    steps: int = 1_000_000
-    """Environment steps (all environments together)."""
-    preset: Literal[tuple(sorted(PRESETS))] = "cpu"
-    """Training preset (gamma.rl.presets): cpu (PPO from scratch on this machine),
-    cpu-paper (cpu with the paper's reward as written), cpu-dagger (DAgger warm start from
-    the servo teacher, then PPO), paper (the paper's PPO values)."""
+    steps: int = 600_000
+    """Environment steps (all environments together; the shipped policies: 600,000)."""
+    preset: Literal[tuple(sorted(PRESETS))] = "cpu-dagger"
+    """Training preset (gamma.rl.presets). Time on this project's 2-core CPU machine; GraspSR of the method gamma, oracle detector, Fetch non-cluttered evaluation episodes:
+    cpu-dagger (the shipped recipe): DAgger warm start from the servo teacher, then PPO; 600k steps in about 61 min; 74.0% on held-out episodes 800-849.
+    cpu: PPO from scratch on this project's reward; 1.5M steps in 57 min; 0% (3.5% with sampled actions).
+    cpu-paper: cpu with the paper's reward as written; 4.6M steps in 82 min; 6 GraspSR successes in 15,367 training episodes.
+    paper: the paper's PPO values and network (K = 128, depth CNN); not run here."""  # noqa: E501
     envs: int | None = None
     """E, environments stepped together (None: the preset's)."""
     workers: int | None = None
@@ -53,28 +58,63 @@ class TrainRequest:
     """Hide the progress bar."""
 
 
-def run(args: TrainRequest) -> int:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from gamma.rl.train import TrainConfig, train
-
+def check(args: TrainRequest) -> str | None:
+    """The first problem with a ``gamma train`` command line (one line), None when it can
+    run; creates nothing."""
     for name in ("steps", "envs", "checkpoint_every"):
         value = getattr(args, name)
         if value is not None and value < 1:
-            print(f"gamma train: --{name.replace('_', '-')} must be >= 1, got {value}")
-            return 2
+            return f"--{name.replace('_', '-')} must be >= 1, got {value}"
     if args.workers is not None and args.workers < 0:
-        print(f"gamma train: --workers must be >= 0, got {args.workers}")
-        return 2
-    out = args.out or f"runs/{args.method}-{args.robot}"
+        return f"--workers must be >= 0, got {args.workers}"
+    out = Path(output_folder(args))
+    problem = folder_problem(out)
+    if problem is not None:
+        return problem
+    if args.resume and not (out / "checkpoint.pt").is_file():
+        return f"--resume: no {out / 'checkpoint.pt'} to resume"
+    if not args.resume and (out / "checkpoint.pt").exists():
+        return f"--out: {out} holds a run already; add --resume or choose another folder"
+    from gamma.rl.train import device_problem
+
+    problem = device_problem(args.device)
+    if problem is not None:
+        return f"--device {problem}"
     try:
-        config = TrainConfig(method=args.method, robot=args.robot,
-                             cluttered=args.set == "cluttered", steps=args.steps,
-                             preset=args.preset, num_envs=args.envs, num_workers=args.workers,
-                             seed=args.seed, out=out, device=args.device,
-                             checkpoint_every=args.checkpoint_every)
-        row = train(config, resume=args.resume, progress=not args.no_progress)
+        train_config(args)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def train_config(args: TrainRequest):
+    """The gamma.rl.train.TrainConfig of a command line (ValueError names a refused field)."""
+    from gamma.rl.train import TrainConfig
+
+    return TrainConfig(method=args.method, robot=args.robot, cluttered=args.set == "cluttered",
+                       steps=args.steps, preset=args.preset, num_envs=args.envs,
+                       num_workers=args.workers, seed=args.seed, out=output_folder(args),
+                       device=args.device, checkpoint_every=args.checkpoint_every)
+
+
+def output_folder(args: TrainRequest) -> str:
+    """The run folder: ``--out``, or ``runs/METHOD-ROBOT``."""
+    return args.out or f"runs/{args.method}-{args.robot}"
+
+
+def run(args: TrainRequest) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from gamma.rl.train import train
+
+    problem = check(args)
+    if problem is not None:
+        print(f"gamma train: {problem}", file=sys.stderr)
+        return 2
+    out = output_folder(args)
+    try:
+        row = train(train_config(args), resume=args.resume, progress=not args.no_progress)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
-        print(f"gamma train: {err}")
+        print(f"gamma train: {err}", file=sys.stderr)
         return 2
     print(f"{out}: {row.get('env_steps')} steps, last update GraspSR "
           f"{row.get('grasp_sr')}, {row.get('steps_per_second', 0):.0f} steps/s")

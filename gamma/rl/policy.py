@@ -15,34 +15,13 @@ Every encoder is usable on its own: ``GraspEncoder(cfg)(rows)`` with rows (B, K,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import gymnasium as gym
 import torch
 from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
 from skrl.utils.spaces.torch import unflatten_tensorized_space
 from torch import nn
 
-
-@dataclass(frozen=True)
-class PolicyConfig:
-    """Network sizes (the paper's shapes by default).
-
-    Attributes:
-        pointnet: widths of the three shared layers of S_grasp (10 -> 64 -> 128 -> 256).
-        cnn_channels: channels of the three convolutions of S_visual.
-        visual_features: S_visual's output width.
-        state_features: S_state's width (two layers).
-        trunk: widths of the shared trunk.
-        init_log_std: initial log standard deviation of the Gaussian policy.
-    """
-
-    pointnet: tuple[int, int, int] = (64, 128, 256)
-    cnn_channels: tuple[int, int, int] = (16, 32, 32)
-    visual_features: int = 128
-    state_features: int = 64
-    trunk: tuple[int, ...] = (256, 256)
-    init_log_std: float = -0.5
+from gamma.rl.config import PolicyConfig
 
 
 class GraspEncoder(nn.Module):

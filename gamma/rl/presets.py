@@ -37,9 +37,8 @@ from dataclasses import dataclass, field, replace
 from typing import Literal
 
 from gamma.rewards import RewardConfig
-from gamma.rl.bc import WarmStartConfig
+from gamma.rl.config import PolicyConfig, WarmStartConfig
 from gamma.rl.methods import METHODS, MethodPreset
-from gamma.rl.policy import PolicyConfig
 
 
 @dataclass(frozen=True)

@@ -260,6 +260,22 @@ def _load_state(agent, state: dict) -> None:
         agent.checkpoint_modules[name].load_state_dict(sd)
 
 
+def device_problem(device: str) -> str | None:
+    """Why torch cannot run on ``device`` (one line), or None when it can."""
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        return f"{device!r} is not a torch device ({str(err).splitlines()[0]})"
+    if parsed.type == "cuda" and not torch.cuda.is_available():
+        return (f"{device!r}: this torch ({torch.__version__}) sees no CUDA device "
+                f"(a CPU build, or no GPU here)")
+    if parsed.type == "cuda" and (parsed.index or 0) >= torch.cuda.device_count():
+        return f"{device!r}: this machine has {torch.cuda.device_count()} CUDA device(s)"
+    if parsed.type not in ("cpu", "cuda"):
+        return f"{device!r}: expected cpu or cuda[:N]"
+    return None
+
+
 def train(config: TrainConfig, resume: bool = False, progress: bool = True,
           max_updates: int | None = None) -> dict:
     """Run (or resume) a training run; returns the last log row.
@@ -274,7 +290,11 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
 
     preset = config.train_preset
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    problem = device_problem(config.device)
+    if problem is not None:
+        raise ValueError(f"device: {problem}")
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"out: {out} is a file, not a run folder")
     torch.set_num_threads(preset.torch_threads)
     cfg_dict = _plain({"train": asdict(config) | {"preset": _plain(preset)},
                        "env": asdict(config.env_config()),
@@ -283,7 +303,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     if resume:
         if not ckpt_path.exists():
             raise FileNotFoundError(f"resume: no {ckpt_path}")
-        ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=False)
+        ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=True)
         saved = dict(ckpt["config"]["train"])
         # preset fields a checkpoint written before they existed ran at these values
         saved["preset"] = {**_PRESET_FIELDS_ADDED, **saved["preset"]}
@@ -300,6 +320,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
             raise FileExistsError(f"out: {out} holds a run already; pass resume=True (--resume)"
                                   " or choose another folder")
         ckpt = None
+        out.mkdir(parents=True, exist_ok=True)
         (out / "config.json").write_text(json.dumps(cfg_dict, indent=2) + "\n")
         (out / LOG).write_text("")
         (out / WARM_START_LOG).unlink(missing_ok=True)

@@ -12,27 +12,12 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
 import tyro
-
-from gamma.sim.episodes import (
-    DEFAULT_VERSION,
-    EVAL_KINDS,
-    EVAL_SET_SIZE,
-    PREFIX_SIZE,
-    V0_PREFIX_DIGESTS,
-    V0_SET_DIGESTS,
-    EpisodeDigestError,
-    available_size,
-    build_set,
-    eval_episode,
-    eval_set_digest,
-    eval_set_name,
-    set_entry,
-)
 
 
 @dataclass
@@ -43,12 +28,13 @@ class SetsArgs:
     """What to do with the sets."""
     robots: list[Literal["fetch", "b1z1"]] = field(default_factory=lambda: ["fetch", "b1z1"])
     """Robots."""
-    sets: list[Literal[EVAL_KINDS]] = field(default_factory=lambda: list(EVAL_KINDS))
+    sets: list[Literal["noncluttered", "cluttered"]] = field(
+        default_factory=lambda: ["noncluttered", "cluttered"])
     """Set kinds."""
     n: Annotated[int | None, tyro.conf.arg(aliases=("-n",))] = None
     """Episodes per set (build: the target size, None: 1000; verify: the first n, None: all
     of them)."""
-    version: Literal["v1", "v0"] = DEFAULT_VERSION
+    version: Literal["v1", "v0"] = "v1"
     """Set version (v0: verify only)."""
     workers: int = 1
     """Build: processes."""
@@ -56,8 +42,10 @@ class SetsArgs:
     """Build: the training pool (seeds 0 .. n-1) instead of the evaluation set."""
 
 
-def rejection_table(robots, kinds, version: str = DEFAULT_VERSION) -> str:
+def rejection_table(robots, kinds, version: str = "v1") -> str:
     """Markdown table: per set, episodes, drawn, rejected share and reasons."""
+    from gamma.sim.episodes import eval_set_name, set_entry
+
     lines = ["| set | episodes | draws tested | rejected | no annotation | no support-clear "
              "grasp | unreachable |", "|---|---|---|---|---|---|---|"]
     for robot in robots:
@@ -78,12 +66,49 @@ def rejection_table(robots, kinds, version: str = DEFAULT_VERSION) -> str:
     return "\n".join(lines)
 
 
+def check(args: SetsArgs) -> str | None:
+    """The first problem with a ``gamma sets`` command line (one line), None when it can
+    run; creates nothing."""
+    from gamma.sim.episodes import EVAL_SET_SIZE, PREFIX_SIZE
+
+    most = TRAIN_POOL_MAX if args.train else EVAL_SET_SIZE
+    if args.n is not None and not 1 <= args.n <= most:
+        return f"-n must lie in [1, {most}], got {args.n}"
+    if args.workers < 1:
+        return f"--workers: expected >= 1, got {args.workers}"
+    if not args.robots or not args.sets:
+        return "--robots and --sets: expected at least one each"
+    if args.train and args.action != "build":
+        return f"--train: only with build (the training pool is not verified), not {args.action}"
+    if args.version == "v0" and args.action != "verify":
+        return (f"{args.action} --version v0: v0 sets are first draws, not built; only "
+                "verify applies to them")
+    if args.version == "v0" and args.n not in (None, PREFIX_SIZE, EVAL_SET_SIZE):
+        return (f"-n with --version v0 must be {PREFIX_SIZE} or {EVAL_SET_SIZE} (the pinned "
+                f"digests), got {args.n}")
+    return None
+
+
+#: The largest training pool ``gamma sets build --train`` draws (-n).
+TRAIN_POOL_MAX = 100_000
+
+
 def run(args: SetsArgs) -> int:
-    if args.n is not None and not 1 <= args.n <= (100_000 if args.train else EVAL_SET_SIZE):
-        print(f"gamma sets: -n must lie in [1, {EVAL_SET_SIZE}], got {args.n}")
+    from gamma.sim.episodes import (
+        EVAL_SET_SIZE,
+        EpisodeDigestError,
+        available_size,
+        build_set,
+        eval_episode,
+        eval_set_name,
+    )
+
+    problem = check(args)
+    if problem is not None:
+        print(f"gamma sets: {problem}", file=sys.stderr)
         return 2
     if args.version == "v0":
-        return _verify_v0(args) if args.action == "verify" else _refuse_v0(args.action)
+        return _verify_v0(args)
     if args.action == "build":
         for robot in args.robots:
             for kind in args.sets:
@@ -111,20 +136,19 @@ def run(args: SetsArgs) -> int:
     return 1 if bad else 0
 
 
-def _refuse_v0(action: str) -> int:
-    print(f"gamma sets: {action} --version v0: v0 sets are first draws, not built; only "
-          "verify applies")
-    return 2
-
-
 def _verify_v0(args) -> int:
     """v0 pins one digest per whole set and per first PREFIX_SIZE episodes."""
+    from gamma.sim.episodes import (
+        EVAL_SET_SIZE,
+        PREFIX_SIZE,
+        V0_PREFIX_DIGESTS,
+        V0_SET_DIGESTS,
+        eval_set_digest,
+        eval_set_name,
+    )
+
     n = args.n or EVAL_SET_SIZE
     pinned = {EVAL_SET_SIZE: V0_SET_DIGESTS, PREFIX_SIZE: V0_PREFIX_DIGESTS}
-    if n not in pinned:
-        print(f"gamma sets: -n with --version v0 must be {PREFIX_SIZE} or {EVAL_SET_SIZE} "
-              f"(the pinned digests), got {n}")
-        return 2
     bad = 0
     for robot in args.robots:
         for kind in args.sets:

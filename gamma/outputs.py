@@ -1,0 +1,54 @@
+"""Checks of the paths a command writes to, made before anything is written.
+
+Every ``gamma`` subcommand that writes files checks its output path with these first, so
+that a command line naming an unusable path ends with one line (exit 2) and leaves nothing
+behind (gamma.cli).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+
+def _blocked_by_file(path: Path) -> Path | None:
+    """The nearest existing ancestor of ``path`` when it is not a folder (the path cannot be
+    created under a file), else None."""
+    for parent in path.absolute().parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def folder_problem(path: Path, option: str = "--out") -> str | None:
+    """Why ``path`` cannot be (or become) an output folder, as one line; None when it can.
+
+    Args:
+        path: the folder a command writes into (it may not exist yet).
+        option: the command-line option that named it, for the message.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        return f"{option}: {path} is a file, not a folder"
+    blocker = _blocked_by_file(path)
+    if blocker is not None:
+        return f"{option}: {path} lies under {blocker}, which is a file"
+    return None
+
+
+def file_problem(path: Path, suffixes: Iterable[str], option: str = "--out") -> str | None:
+    """Why ``path`` cannot be an output file with one of ``suffixes`` (".png", ...), as one
+    line; None when it can (an existing file is overwritten)."""
+    path = Path(path)
+    suffixes = tuple(suffixes)
+    if path.suffix.lower() not in suffixes:
+        return f"{option}: expected a {' or '.join(suffixes)} path, got {path}"
+    if path.is_dir():
+        return f"{option}: {path} is a folder, not a file"
+    blocker = _blocked_by_file(path)
+    if blocker is not None:
+        return f"{option}: {path} lies under {blocker}, which is a file"
+    return None
+
+
+__all__ = ["file_problem", "folder_problem"]
