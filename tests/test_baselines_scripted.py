@@ -168,8 +168,8 @@ def test_failure_causes():
 
 def test_render_episode_command(tmp_path, capsys):
     out = tmp_path / "strip.png"
-    assert main(["render-episode", "--robot", "fetch", "--policy", "random", "--max-steps", "4",
-                 "--frames", "2", "--out", str(out)]) == 0
+    assert main(["render-episode", "--robot", "fetch", "--method", "scripted", "--max-steps",
+                 "4", "--frames", "2", "--out", str(out)]) == 0
     img = np.asarray(Image.open(out))
-    assert img.shape == (2 * 240, 3 * 240, 3)
-    assert "4 steps" in capsys.readouterr().out
+    assert img.shape == (2 * (32 + 240), 4 * 240, 3)
+    assert "4 steps (stopped at --max-steps 4)" in capsys.readouterr().out

@@ -99,7 +99,7 @@ def test_no_command_line_raises_or_leaves_anything_behind(command, workdir):
     (["eval", "--methods", "gamma", "--robots", "b1z1", "-n", "1", "--checkpoint",
       "gamma=SHIPPED_FETCH"], "is a policy of fetch, not of b1z1"),
     (["render-episode", "--index", "5000"], "--index: expected 0 <= index < 1000"),
-    (["render-episode", "--out", "x.txt"], "--out: expected a .png or .gif path"),
+    (["render-episode", "--out", "x.txt"], "--out: expected a .mp4 or .gif or .png path"),
     (["fusion-demo", "--frames", "0"], "--frames: expected >= 1"),
     (["train", "--resume", "--out", "missing/run"], "--resume: no missing/run/checkpoint.pt"),
     (["train", "--device", "cuda:99", "--out", "gpu-run"], "--device 'cuda:99'"),

@@ -200,26 +200,61 @@ def detector_view(sim, obs: dict, pipeline, perception: bool) -> DepthView:
                      obs["gripper_camera_pose"])
 
 
+class EpisodeRun:
+    """One episode of an evaluation, stepped by its caller: ``step()`` runs the pipeline on
+    the current gripper image and then the method's action, until ``done``.
+
+    Attributes:
+        config, index: the evaluation and the episode index in its set.
+        sim, episode, pipeline, policy: as ``start_episode`` returns them.
+        obs: the latest PickSim observation.
+        info: the latest step's info dict (None before the first step).
+        terminated, truncated: the latest step's flags (a grasp call, the step limit).
+    """
+
+    def __init__(self, config: EvalConfig, index: int, detector=None):
+        self.config, self.index = config, index
+        self.sim, self.episode, self.pipeline, self.policy, self.obs = start_episode(
+            config, index, detector)
+        self.info: dict | None = None
+        self.terminated = self.truncated = False
+
+    @property
+    def done(self) -> bool:
+        return self.terminated or self.truncated
+
+    def step(self):
+        """One step: the pipeline on this step's gripper image, then the policy's action.
+        Returns (the gripper image the pipeline processed (gamma.geometry.camera.DepthView),
+        its PipelineOutput, which the action was chosen on)."""
+        if self.done:
+            raise RuntimeError("step: the episode has ended")
+        view = detector_view(self.sim, self.obs, self.pipeline, self.config.perception_image)
+        g = self.pipeline.step(view.depth[None], view.intrinsics, view.camera_pose[None],
+                               self.obs["gripper_pose"][None])
+        self.obs, _, self.terminated, self.truncated, self.info = self.sim.step(
+            self.policy.act(self.obs, g))
+        return view, g
+
+
 def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None) -> dict:
     """Run episode ``index`` of the configured set; returns its record.
 
-    ``on_step(pipeline, view, output)``, if given, is called after every pipeline step with the
+    ``on_step(pipeline, view, output)``, if given, is called after every step with the
     episode's pipeline, the gripper image it processed (gamma.geometry.camera.DepthView) and
     its PipelineOutput.
     """
     t0 = time.perf_counter()
-    sim, episode, pipeline, policy, obs = start_episode(config, index)
+    run = EpisodeRun(config, index)
     n_valid, dgg = [], []
-    terminated = truncated = False
-    while not (terminated or truncated):
-        view = detector_view(sim, obs, pipeline, config.perception_image)
-        g = pipeline.step(view.depth[None], view.intrinsics, view.camera_pose[None],
-                          obs["gripper_pose"][None])
+    while not run.done:
+        view, g = run.step()
         if on_step is not None:
-            on_step(pipeline, view, g)
+            on_step(run.pipeline, view, g)
         n_valid.append(int(g.n_valid[0]))
         dgg.append(_finite_or_none(g.dgg[0]))
-        obs, _, terminated, truncated, info = sim.step(policy.act(obs, g))
+    sim, episode, pipeline, policy, info = run.sim, run.episode, run.pipeline, run.policy, run.info
+    terminated = run.terminated
     record = {
         "method": config.method,
         "robot": config.robot,
@@ -394,6 +429,6 @@ def summary_line(records: list[dict]) -> str:
             f"{t:.2f} s/episode")
 
 
-__all__ = ["METHODS", "EvalConfig", "EvalSettings", "config_dict", "config_digest",
-           "episode_failure_cause", "evaluate", "planned_grasp_error", "run_episode",
-           "start_episode", "summary_line"]
+__all__ = ["METHODS", "EpisodeRun", "EvalConfig", "EvalSettings", "config_dict",
+           "config_digest", "episode_failure_cause", "evaluate", "planned_grasp_error",
+           "run_episode", "start_episode", "summary_line"]

@@ -186,6 +186,35 @@ def depth_to_world_points(depth, K, camera_pose) -> tuple[np.ndarray, np.ndarray
     return transform_points(camera_pose, points), valid
 
 
+def world_to_pixels(points, K, camera_pose) -> tuple[np.ndarray, np.ndarray]:
+    """Project world-frame points into an image (the inverse of ``depth_to_world_points``).
+
+    Args:
+        points: (N, 3) world-frame points, metres.
+        K: (3, 3) intrinsics.
+        camera_pose: (4, 4) ``T_world_camera`` of the OpenCV optical frame.
+
+    Returns:
+        uv: (N, 2) continuous image coordinates (x right, y down, pixels): pixel (v, u)
+            covers [u, u + 1) x [v, v + 1), its centre at (u + 0.5, v + 0.5); NaN for points
+            not in front of the camera (z <= 0).
+        z: (N,) z-depth in the camera frame, metres.
+    """
+    points = _float_array(points, "points")
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points: expected shape (N, 3), got {points.shape}")
+    K = _check_intrinsics(K)
+    camera_pose = check_pose(camera_pose, "camera_pose")
+    R, t = camera_pose[:3, :3], camera_pose[:3, 3]
+    cam = (points - t) @ R  # R^T (p - t), row-wise
+    z = cam[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([K[0, 0] * cam[:, 0] / z + K[0, 2], K[1, 1] * cam[:, 1] / z + K[1, 2]],
+                      axis=1)
+    uv[z <= 0] = np.nan
+    return uv, z
+
+
 def roi_mask(points, center, radius: float = ROI_RADIUS) -> np.ndarray:
     """Points strictly within ``radius`` of ``center`` (Eq. (1)).
 

@@ -2,6 +2,6 @@
 writing a figure to a file."""
 
 from gamma.plotting.figures import save_figure
-from gamma.plotting.grasps import draw_grasps, gripper_outlines
+from gamma.plotting.grasps import draw_grasps, draw_grasps_on_image, gripper_outlines
 
-__all__ = ["draw_grasps", "gripper_outlines", "save_figure"]
+__all__ = ["draw_grasps", "draw_grasps_on_image", "gripper_outlines", "save_figure"]

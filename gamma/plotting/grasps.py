@@ -89,3 +89,49 @@ def draw_grasps(ax, grasps: GraspSet, values=None, *, cmap: str = "jet", vmin=No
     lines.set_norm(norm)
     add(lines)
     return lines
+
+
+def draw_grasps_on_image(image: np.ndarray, grasps: GraspSet, K, camera_pose, values=None, *,
+                         cmap: str = "jet", vmin=None, vmax=None, width: int = 2,
+                         default_width: float = DEFAULT_WIDTH) -> np.ndarray:
+    """The image with grasps drawn as gripper outlines projected through a pinhole camera
+    (over the picture: nothing hides them), coloured by ``values`` (default: score; red is
+    better).
+
+    Args:
+        image: (H, W, 3) uint8 RGB picture taken by the camera (K, camera_pose).
+        grasps: N grasps, world frame, metres.
+        K: (3, 3) intrinsics of the picture.
+        camera_pose: (4, 4) ``T_world_camera`` of its OpenCV optical frame.
+        values, cmap, vmin, vmax: colours as ``draw_grasps``.
+        width: line width, pixels.
+
+    Returns:
+        (H, W, 3) uint8, a new array; segments behind the camera are left out.
+    """
+    import matplotlib as mpl
+    from PIL import Image, ImageDraw
+
+    from gamma.geometry.camera import world_to_pixels
+
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise ValueError(f"image: expected (H, W, 3) uint8, got {image.shape} {image.dtype}")
+    picture = Image.fromarray(image.copy())
+    if len(grasps) == 0:
+        return np.asarray(picture)
+    values = grasps.scores if values is None else np.asarray(values, dtype=float)
+    if values.shape != (len(grasps),):
+        raise ValueError(f"values: expected shape ({len(grasps)},), got {values.shape}")
+    norm = mpl.colors.Normalize(values.min() if vmin is None else vmin,
+                                values.max() if vmax is None else vmax)
+    colours = (mpl.colormaps[cmap](norm(values))[:, :3] * 255).astype(int)
+    segments = gripper_outlines(grasps, default_width)  # (N, 4, 2, 3)
+    uv, _ = world_to_pixels(segments.reshape(-1, 3), K, camera_pose)
+    uv = uv.reshape(len(grasps), 4, 2, 2)
+    pen = ImageDraw.Draw(picture)
+    for i in np.argsort(values):  # the best drawn last, on top
+        for a, b in uv[i]:
+            if np.isfinite(a).all() and np.isfinite(b).all():
+                pen.line([tuple(a), tuple(b)], fill=tuple(colours[i]), width=width)
+    return np.asarray(picture)

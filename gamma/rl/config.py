@@ -1,13 +1,49 @@
-"""The plain configuration of a learned policy: its network's sizes (``PolicyConfig``) and
-its warm start (``WarmStartConfig``). Values only: the presets, the command line and
-checkpoints read them without loading torch."""
+"""The plain configuration of a learned policy: its network's sizes (``PolicyConfig``), its
+warm start (``WarmStartConfig``) and the servo teacher's gains (``ServoConfig``). Values
+only: the presets, the command line and checkpoints read them without loading torch."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
-from gamma.rl.teacher import ServoConfig
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """Gains and thresholds of the servo teacher (metres, radians).
+
+    Attributes:
+        reach: distance of p_goal ahead of the base (xy) at which the base stops.
+        heading_gain: yaw-rate action per radian of bearing to p_goal.
+        drive_gain: forward action per metre beyond ``reach``.
+        drive_bearing: bearing beyond which the base only turns.
+        look_distance: gripper-to-p_goal distance held while nothing is fused.
+        pregrasp: back-off along the grasp's approach axis before the final approach.
+        align_lateral: lateral offset to the approach line below which the approach starts.
+        align_angle: angle to the grasp below which the approach starts.
+        call_distance: distance to the grasp below which the grasp is called.
+        call_angle: angle to the grasp below which the grasp is called.
+        gain: twist action per unit of the remaining error, in steps (1: cover the error in
+            one step when the action limit allows).
+        goal_approach: with reachability rows, approach and call at p_goal instead of
+            holding ``look_distance`` (for states without grasps).
+        goal_elevation: descent of that approach below the horizontal, rad (0.785: 45
+            degrees, the sense-plan-act baseline's first viewing elevation).
+    """
+
+    reach: float = 0.75
+    heading_gain: float = 2.0
+    drive_gain: float = 3.0
+    drive_bearing: float = 0.6
+    look_distance: float = 0.3
+    pregrasp: float = 0.08
+    align_lateral: float = 0.015
+    align_angle: float = 0.12
+    call_distance: float = 0.03
+    call_angle: float = 0.1
+    gain: float = 1.0
+    goal_approach: bool = False
+    goal_elevation: float = 0.785
 
 
 @dataclass(frozen=True)
@@ -80,4 +116,4 @@ class WarmStartConfig:
         return self.rounds * math.ceil(self.steps_per_round / num_envs) * num_envs
 
 
-__all__ = ["PolicyConfig", "WarmStartConfig"]
+__all__ = ["PolicyConfig", "ServoConfig", "WarmStartConfig"]
