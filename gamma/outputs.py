@@ -1,14 +1,24 @@
-"""Checks of the paths a command writes to, made before anything is written.
+"""Where gamma writes outside a command's ``--out``, and checks of the paths a command writes
+to, made before anything is written.
 
-Every ``gamma`` subcommand that writes files checks its output path with these first, so
-that a command line naming an unusable path ends with one line (exit 2) and leaves nothing
-behind (gamma.cli).
+``cache_root()`` is the user folder for what gamma computes once and keeps (grasp
+annotations, sets built with ``gamma sets build``); never the installed package. Every
+``gamma`` subcommand that writes files checks its output path with ``folder_problem`` /
+``file_problem`` first, so that a command line naming an unusable path ends with one line
+(exit 2) and leaves nothing behind (gamma.cli).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from pathlib import Path
+
+
+def cache_root() -> Path:
+    """``$GAMMA_CACHE``, or ``~/.cache/gamma`` when it is not set."""
+    root = os.environ.get("GAMMA_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "gamma"
 
 
 def _blocked_by_file(path: Path) -> Path | None:
@@ -51,4 +61,4 @@ def file_problem(path: Path, suffixes: Iterable[str], option: str = "--out") -> 
     return None
 
 
-__all__ = ["file_problem", "folder_problem"]
+__all__ = ["cache_root", "file_problem", "folder_problem"]

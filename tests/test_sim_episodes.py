@@ -194,3 +194,32 @@ def test_a_set_file_with_another_digest_grid_is_refused_for_loading_and_extendin
     with pytest.raises(EpisodeDigestError, match="round to 1e-09"):
         episodes.build_set("fetch", "noncluttered", 1, path=path, progress=False)
     assert json.loads(path.read_text())["sets"] == {}  # nothing appended
+
+
+def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monkeypatch):
+    # a build never touches the package; its entry begins with the pinned episodes and
+    # loading takes it; an entry that disagrees with the pinned one is refused
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    package = episodes.set_file("v1").read_bytes()
+    pinned = episodes.set_entry("b1z1", "noncluttered")
+    n = len(pinned["draws"])
+    monkeypatch.setattr(episodes, "_build_one", lambda job: (0, "f" * 16, ["unreachable"]))
+    episodes._load_set_file.cache_clear()
+    try:
+        entry = episodes.build_set("b1z1", "noncluttered", n + 3, progress=False)
+        assert episodes.set_file("v1").read_bytes() == package
+        user = json.loads(episodes.user_set_file("v1").read_text())["sets"]
+        assert list(user) == ["b1z1/noncluttered"]
+        assert entry["draws"][:n] == pinned["draws"] and len(entry["draws"]) == n + 3
+        assert entry["rejected"]["unreachable"] == pinned["rejected"].get("unreachable", 0) + 3
+        assert episodes.available_size("b1z1", "noncluttered") == n + 3
+        assert episodes.available_size("b1z1", "cluttered") == len(
+            json.loads(package)["sets"]["b1z1/cluttered"]["draws"])
+        user["b1z1/noncluttered"]["digests"][0] = "0" * 16  # no longer the pinned episode 0
+        episodes.user_set_file("v1").write_text(json.dumps(
+            {"version": "v1", "digest_quantum": episodes.DIGEST_QUANTUM, "sets": user}))
+        episodes._load_set_file.cache_clear()
+        with pytest.raises(episodes.EpisodeDigestError, match="pinned set's episodes"):
+            episodes.available_size("b1z1", "noncluttered")
+    finally:
+        episodes._load_set_file.cache_clear()

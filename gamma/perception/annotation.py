@@ -74,9 +74,11 @@ class AnnotationConfig:
 
 
 def default_cache_dir() -> Path:
-    """``$GAMMA_CACHE/annotations`` or ``~/.cache/gamma/annotations``."""
-    root = os.environ.get("GAMMA_CACHE")
-    return Path(root) / "annotations" if root else Path.home() / ".cache" / "gamma" / "annotations"
+    """``$GAMMA_CACHE/annotations`` or ``~/.cache/gamma/annotations``
+    (gamma.outputs.cache_root)."""
+    from gamma.outputs import cache_root
+
+    return cache_root() / "annotations"
 
 
 def mesh_key(mesh: trimesh.Trimesh, gripper: GripperModel, seed: int,

@@ -190,8 +190,24 @@ def _set_key(robot: str, kind: str, split: str = "eval") -> str:
 
 
 def set_file(version: str) -> Path:
-    """Path of a version's set file (package data)."""
+    """Path of a version's pinned set file (package data)."""
     return Path(str(resources.files("gamma.sim") / "sets" / f"{version}.json"))
+
+
+def user_set_file(version: str) -> Path:
+    """Where ``gamma sets build`` writes a version's sets: ``<cache_root>/sets/<version>.json``
+    (gamma.outputs.cache_root: ``$GAMMA_CACHE`` or ``~/.cache/gamma``), never the installed
+    package. Its entries extend the pinned ones (``_load_set_file``)."""
+    from gamma.outputs import cache_root
+
+    return cache_root() / "sets" / f"{version}.json"
+
+
+def _extends(entry: dict, pinned: dict) -> bool:
+    """``entry`` holds the pinned entry's episodes first (same seeds, draws and digests)."""
+    n = len(pinned["draws"])
+    return (entry.get("seed_base") == pinned.get("seed_base")
+            and entry["draws"][:n] == pinned["draws"] and entry["digests"][:n] == pinned["digests"])
 
 
 def _read_set_file(path: Path, version: str) -> dict:
@@ -212,7 +228,24 @@ def _read_set_file(path: Path, version: str) -> dict:
 
 @cache
 def _load_set_file(version: str) -> dict:
-    return _read_set_file(set_file(version), version)
+    """The pinned set file, its entries extended or completed by the user's
+    (``user_set_file``: sets built or extended here with ``gamma sets build``).
+
+    Raises:
+        EpisodeDigestError: a user entry whose first episodes differ from the pinned ones.
+    """
+    data = _read_set_file(set_file(version), version)
+    user = user_set_file(version)
+    if user.exists():
+        for key, entry in _read_set_file(user, version)["sets"].items():
+            pinned = data["sets"].get(key)
+            if pinned is not None and not _extends(entry, pinned):
+                raise EpisodeDigestError(
+                    f"{user}: {key} does not begin with the pinned set's episodes; remove the "
+                    f"entry (or the file) and build it again")
+            if pinned is None or len(entry["draws"]) > len(pinned["draws"]):
+                data["sets"][key] = entry
+    return data
 
 
 def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
@@ -337,8 +370,13 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
         raise ValueError(f"split: expected one of {SPLITS}, got {split!r}")
     if not 1 <= n <= (EVAL_SET_SIZE if split == "eval" else TRAIN_SEED_LIMIT):
         raise ValueError(f"n: expected 1 <= n <= {EVAL_SET_SIZE}, got {n}")
-    path = path or set_file(version)
+    path = path or user_set_file(version)
+    path.parent.mkdir(parents=True, exist_ok=True)
     data = _read_set_file(path, version)
+    key = _set_key(robot, kind, split)
+    pinned = _read_set_file(set_file(version), version)["sets"].get(key)
+    if key not in data["sets"] and pinned is not None:  # extend the pinned episodes
+        data["sets"][key] = json.loads(json.dumps(pinned))
     built_with = {"numpy": numpy.__version__, "scipy": scipy.__version__,
                   "trimesh": trimesh.__version__}
     entry = data["sets"].setdefault(_set_key(robot, kind, split), {

@@ -2,7 +2,9 @@
 
 - ``gamma sets build --robots fetch b1z1 --sets noncluttered cluttered -n 1000``: run the
   solvability test over each set's seeds and write the episodes' draws and digests to the
-  package's set file (resumable: an interrupted build continues where it stopped);
+  user's set file (gamma.sim.episodes.user_set_file: ``$GAMMA_CACHE/sets``, default
+  ``~/.cache/gamma/sets``; never the installed package), extending the pinned episodes
+  (resumable: an interrupted build continues where it stopped);
 - ``gamma sets verify -n 40``: regenerate episodes and check them against the pinned digests
   (``--version v0``: the first 40 or all 1,000 episodes of each v0 set against its pinned set
   digest, about 40 s for all four full sets);
