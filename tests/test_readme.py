@@ -30,7 +30,7 @@ def test_the_readme_is_read_in_five_minutes():
 @pytest.mark.parametrize("path, index", [(p, i) for p in EXAMPLES
                                           for i in range(len(_blocks("python", p)))],
                          ids=lambda x: getattr(x, "name", x))
-def test_every_python_example_runs(path, index, monkeypatch, tmp_path, capsys):
+def test_every_python_example_runs(path, index, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     exec(compile(_blocks("python", path)[index], f"{path.name} python block {index}", "exec"),
          {})
