@@ -96,7 +96,11 @@ def check(command: str, argv: list[str]):
     """(module, options) of a command line that can run: parsed, then the command's
     ``check`` (if any); raises UsageError otherwise. Creates nothing."""
     module, options = parse(command, argv)
-    problem = module.check(options) if hasattr(module, "check") else None
+    try:
+        problem = module.check(options) if hasattr(module, "check") else None
+    except (OSError, ValueError, RuntimeError) as err:  # an unreadable set file, checkpoint..
+        lines = str(err).strip().splitlines()
+        raise UsageError(f"{type(err).__name__}: {lines[0] if lines else ''}") from None
     if problem is not None:
         raise UsageError(problem)
     return module, options

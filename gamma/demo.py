@@ -50,7 +50,7 @@ def check(args: DemoArgs) -> str | None:
         return f"--episodes: expected 1 .. {size}, got {args.episodes}"
     if args.workers < 0:
         return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
-    return folder_problem(args.out)
+    return folder_problem(args.out) or folder_problem(args.out / "eval", "--out (its eval/)")
 
 
 def run(args: DemoArgs) -> int:

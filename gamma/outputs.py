@@ -30,6 +30,16 @@ def _blocked_by_file(path: Path) -> Path | None:
     return None
 
 
+def _unwritable(path: Path) -> Path | None:
+    """The folder that would hold ``path`` (itself if it is an existing folder, else its
+    nearest existing ancestor) when this process may not write there, else None."""
+    here = path.absolute()
+    for folder in (here, *here.parents):
+        if folder.is_dir():
+            return None if os.access(folder, os.W_OK | os.X_OK) else folder
+    return None
+
+
 def folder_problem(path: Path, option: str = "--out") -> str | None:
     """Why ``path`` cannot be (or become) an output folder, as one line; None when it can.
 
@@ -43,6 +53,9 @@ def folder_problem(path: Path, option: str = "--out") -> str | None:
     blocker = _blocked_by_file(path)
     if blocker is not None:
         return f"{option}: {path} lies under {blocker}, which is a file"
+    locked = _unwritable(path)
+    if locked is not None:
+        return f"{option}: {locked} is not writable"
     return None
 
 
@@ -58,6 +71,11 @@ def file_problem(path: Path, suffixes: Iterable[str], option: str = "--out") -> 
     blocker = _blocked_by_file(path)
     if blocker is not None:
         return f"{option}: {path} lies under {blocker}, which is a file"
+    if path.exists() and not os.access(path, os.W_OK):
+        return f"{option}: {path} is not writable"
+    locked = _unwritable(path.parent)
+    if locked is not None:
+        return f"{option}: {locked} is not writable"
     return None
 
 

@@ -12,7 +12,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
-import gamma.sim  # noqa: F401  (registers the ids)
+import gamma.rl
+import gamma.sim  # noqa: F401  (registers the gamma/Pick-* ids)
 
 
 @pytest.mark.parametrize("env_id, kwargs", [
@@ -53,9 +54,10 @@ def test_the_pick_vector_env_autoresets_in_the_ending_step(workers):
         np.testing.assert_array_equal(obs["step"][:, 0], [t % 3] * 3)
     final = steps[2][4]
     assert final["_final_obs"].all() and final["_final_info"].all()
-    for o, stats in zip(final["final_obs"], final["final_info"]):
+    for o in final["final_obs"]:
         assert env.single_observation_space.contains(o) and o["step"][0] == 3
-        assert stats["steps"] == 3
+    np.testing.assert_array_equal(final["final_info"]["steps"], [3, 3, 3])
+    assert final["final_info"]["_steps"].all()
     env.close()
 
 

@@ -201,11 +201,12 @@ def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monk
     # loading takes it; an entry that disagrees with the pinned one is refused
     monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
     package = episodes.set_file("v1").read_bytes()
-    pinned = episodes.set_entry("b1z1", "noncluttered")
+    pinned = json.loads(package)["sets"]["b1z1/noncluttered"]
     n = len(pinned["draws"])
     monkeypatch.setattr(episodes, "_build_one", lambda job: (0, "f" * 16, ["unreachable"]))
     episodes._load_set_file.cache_clear()
     try:
+        assert episodes.available_size("b1z1", "noncluttered") == n  # no user file yet
         entry = episodes.build_set("b1z1", "noncluttered", n + 3, progress=False)
         assert episodes.set_file("v1").read_bytes() == package
         user = json.loads(episodes.user_set_file("v1").read_text())["sets"]

@@ -39,8 +39,9 @@ class RenderEpisodeArgs:
     """Robot."""
     kind: Literal["noncluttered", "cluttered"] = "noncluttered"
     """Evaluation set."""
-    index: int = 200
-    """Episode index in the set (0-199 are the tuning episodes)."""
+    index: int | None = None
+    """Episode index in the set (None: 200, the first episode not tuned on, or the set's
+    last where it holds no more)."""
     detector: Literal["oracle", "antipodal", "antipodal-prior", "cgn"] = "oracle"
     """Grasp detector of the pipeline (as gamma eval --detector)."""
     mode: Literal["kinematic", "physics"] = "kinematic"
@@ -65,6 +66,8 @@ def check(args: RenderEpisodeArgs) -> str | None:
     from gamma.sim.episodes import available_size
 
     size = available_size(args.robot, args.kind)
+    if args.index is None:
+        args.index = min(200, size - 1)
     if not 0 <= args.index < size:
         return f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}), got {args.index}"
     for name in ("max_steps", "frames", "fps"):

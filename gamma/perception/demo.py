@@ -35,7 +35,7 @@ class GraspsDemoArgs:
     top: int = 15
     """Grasps drawn per panel."""
     out: Path = Path("grasps_demo.png")
-    """PNG file to write."""
+    """Figure to write (.png, .pdf or .svg)."""
 
 
 def views(mesh, seed: int):
@@ -86,7 +86,7 @@ def check(args: GraspsDemoArgs) -> str | None:
         return f"--top: expected >= 1, got {args.top}"
     if args.seed < 0:
         return f"--seed: expected >= 0, got {args.seed}"
-    return file_problem(args.out, (".png",))
+    return file_problem(args.out, (".png", ".pdf", ".svg"))
 
 
 def run(args: GraspsDemoArgs) -> int:

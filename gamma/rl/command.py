@@ -32,10 +32,11 @@ class TrainRequest:
     """Robot."""
     set: Literal["noncluttered", "cluttered"] = "noncluttered"
     """Kind of training episodes."""
-    steps: int = 600_000
-    """Environment steps (all environments together; the shipped policies: 600,000)."""
-    preset: Literal[tuple(sorted(PRESETS))] = "cpu-dagger"
-    """Training preset (gamma.rl.presets). Time on this project's 2-core CPU machine; GraspSR of the method gamma, oracle detector, Fetch non-cluttered evaluation episodes:
+    steps: int | None = None
+    """Environment steps, all environments together (None: 600,000, the shipped policies'
+    budget; with --resume, the run's own, which a larger value extends)."""
+    preset: Literal[tuple(sorted(PRESETS))] | None = None
+    """Training preset (gamma.rl.presets; None: cpu-dagger, or with --resume the run's own). Time on this project's 2-core CPU machine; GraspSR of the method gamma, oracle detector, Fetch non-cluttered evaluation episodes:
     cpu-dagger (the shipped recipe): DAgger warm start from the servo teacher, then PPO; 600k steps in about 61 min; 74.0% on held-out episodes 800-849.
     cpu: PPO from scratch on this project's reward; 1.5M steps in 57 min; 0% (3.5% with sampled actions).
     cpu-paper: cpu with the paper's reward as written; 4.6M steps in 82 min; 6 GraspSR successes in 15,367 training episodes.
@@ -58,9 +59,40 @@ class TrainRequest:
     """Hide the progress bar."""
 
 
+def resolve(args: TrainRequest) -> TrainRequest:
+    """``args`` with ``preset`` and ``steps`` filled in: those given, else with --resume the
+    run folder's own (config.json), else the defaults (gamma.rl.presets.DEFAULT_PRESET,
+    DEFAULT_STEPS).
+
+    Raises:
+        ValueError: --resume of a run whose preset is none of PRESETS, without --preset.
+    """
+    from dataclasses import replace
+
+    from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS
+
+    preset, steps = args.preset, args.steps
+    if args.resume and (preset is None or steps is None):
+        from gamma.rl.train import preset_name, recorded_run
+
+        recorded = recorded_run(output_folder(args))
+        if recorded is not None:
+            if preset is None:
+                preset = preset_name(recorded["preset"])
+                if preset is None:
+                    raise ValueError(f"--resume: {output_folder(args)} was trained with a "
+                                     f"preset of its own; name the closest with --preset")
+            steps = recorded["steps"] if steps is None else steps
+    return replace(args, preset=preset or DEFAULT_PRESET, steps=steps or DEFAULT_STEPS)
+
+
 def check(args: TrainRequest) -> str | None:
     """The first problem with a ``gamma train`` command line (one line), None when it can
     run; creates nothing."""
+    try:
+        args = resolve(args)
+    except ValueError as err:
+        return str(err)
     for name in ("steps", "envs", "checkpoint_every"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -110,6 +142,7 @@ def run(args: TrainRequest) -> int:
     if problem is not None:
         print(f"gamma train: {problem}", file=sys.stderr)
         return 2
+    args = resolve(args)
     out = output_folder(args)
     try:
         row = train(train_config(args), resume=args.resume, progress=not args.no_progress)

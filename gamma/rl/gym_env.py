@@ -7,12 +7,14 @@
   ``info["final_obs"]`` where ``info["_final_obs"]`` is True.
 - ``GraspabilityEnv``: one such environment as a ``gymnasium.Env``.
 
-Gym ids ``gamma/Graspability-Fetch-v0`` and ``gamma/Graspability-B1Z1-v0`` (registered with
-gamma.sim's ids): ``gymnasium.make(id)`` gives a ``GraspabilityEnv``,
+Gym ids ``gamma/Graspability-Fetch-v0`` and ``gamma/Graspability-B1Z1-v0``, registered when
+``gamma.rl`` is imported: ``gymnasium.make(id)`` gives a ``GraspabilityEnv``,
 ``gymnasium.make_vec(id, num_envs=E, vectorization_mode="vector_entry_point")`` a
 ``GraspabilityVecEnv``. Keyword arguments: ``method`` (gamma.rl.presets.METHODS: the grasp
 state and the reward), ``preset`` (gamma.rl.presets.PRESETS: K, depth, arm control, reward
-weights), ``cluttered``, ``seed`` and, for the vector env, ``num_workers``.
+weights; default the shipped policies' ``cpu-dagger``, whose observations and actions they
+act on), ``cluttered``, ``seed`` and, for the vector env, ``num_workers`` (0, the default:
+in this process; None: the preset's worker processes).
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ import numpy as np
 import torch
 
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
+from gamma.rl.presets import DEFAULT_PRESET
 
 
-def learning_env_config(robot: str = "fetch", method: str = "gamma", preset: str = "cpu",
+def learning_env_config(robot: str = "fetch", method: str = "gamma", preset: str = DEFAULT_PRESET,
                         cluttered: bool = False, num_envs: int = 1,
                         num_workers: int | None = 0, seed: int = 0) -> LearningEnvConfig:
     """The LearningEnvConfig that ``gamma train --method METHOD --robot ROBOT --preset
@@ -54,7 +57,7 @@ class GraspabilityVecEnv(GammaVecEnv):
         config: a LearningEnvConfig (then the others are ignored).
     """
 
-    def __init__(self, robot: str = "fetch", method: str = "gamma", preset: str = "cpu",
+    def __init__(self, robot: str = "fetch", method: str = "gamma", preset: str = DEFAULT_PRESET,
                  cluttered: bool = False, num_envs: int = 1, num_workers: int | None = 0,
                  seed: int = 0, config: LearningEnvConfig | None = None):
         super().__init__(config or learning_env_config(robot, method, preset, cluttered,
@@ -78,7 +81,7 @@ class GraspabilityEnv(gym.Env):
 
     metadata = {"render_modes": []}  # noqa: RUF012 (gymnasium API)
 
-    def __init__(self, robot: str = "fetch", method: str = "gamma", preset: str = "cpu",
+    def __init__(self, robot: str = "fetch", method: str = "gamma", preset: str = DEFAULT_PRESET,
                  cluttered: bool = False, seed: int = 0):
         self._vec = GraspabilityVecEnv(robot, method, preset, cluttered, 1, 0, seed)
         self.observation_space = self._vec.single_observation_space

@@ -115,5 +115,11 @@ PRESETS["cpu-dagger"] = replace(
     PRESETS["cpu"], ppo=replace(PRESETS["cpu"].ppo, learning_rate=1e-4), arm_control="ee",
     nearest_grasp_state=True, warm_start=WarmStartConfig())
 
+#: The preset a run uses when none is named: the shipped policies' recipe.
+DEFAULT_PRESET = "cpu-dagger"
+#: Environment steps of a run when none are named: the shipped policies' budget.
+DEFAULT_STEPS = 600_000
 
-__all__ = ["METHODS", "PRESETS", "MethodPreset", "PPOConfig", "TrainPreset"]
+
+__all__ = ["DEFAULT_PRESET", "DEFAULT_STEPS", "METHODS", "PRESETS", "MethodPreset", "PPOConfig",
+           "TrainPreset"]

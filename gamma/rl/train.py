@@ -48,8 +48,9 @@ from gamma.rewards import RewardConfig
 from gamma.rl.bc import warm_start
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
-from gamma.rl.presets import METHODS, PRESETS, TrainPreset
+from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS, METHODS, PRESETS, TrainPreset
 from gamma.rl.rollout import Rollout
+from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_pool_size, training_seed_limit
 from gamma.sim.tasks.pick import PickConfig
 
 CHECKPOINT = "checkpoint.pt"
@@ -82,8 +83,8 @@ class TrainConfig:
     method: str = "gamma"
     robot: str = "fetch"
     cluttered: bool = False
-    steps: int = 1_000_000
-    preset: str | TrainPreset = "cpu"
+    steps: int = DEFAULT_STEPS
+    preset: str | TrainPreset = DEFAULT_PRESET
     num_envs: int | None = None
     num_workers: int | None = None
     seed: int = 0
@@ -147,6 +148,39 @@ def _identity(train: dict) -> dict:
     without the step budget (which a resume may extend) and the update's thread count."""
     preset = {k: v for k, v in train["preset"].items() if k != "update_threads"}
     return train | {"steps": 0, "preset": preset}
+
+
+#: Preset fields that TrainConfig overrides and records beside the preset.
+_OVERRIDDEN = ("num_envs", "num_workers", "checkpoint_every", "update_threads")
+
+
+def _pinned_seed_limit(robot: str, cluttered: bool) -> int:
+    """gamma.sim.episodes.training_seed_limit of the package's pinned pool alone."""
+    kind = "cluttered" if cluttered else "noncluttered"
+    return training_pool_size(robot, kind, pinned=True) or TRAIN_SEED_LIMIT
+
+
+def recorded_run(out: str | Path) -> dict | None:
+    """The training configuration a run folder records (``config.json``'s ``train``), or None
+    when it holds none."""
+    path = Path(out) / "config.json"
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())["train"]
+    except (json.JSONDecodeError, KeyError) as err:
+        raise ValueError(f"{path}: not a run's configuration ({err})") from None
+
+
+def preset_name(recorded: dict) -> str | None:
+    """The name in PRESETS of a recorded preset (``recorded_run(out)["preset"]``: its values,
+    the overrides TrainConfig records beside it aside), or None for a preset of its own."""
+    want = {k: v for k, v in {**_PRESET_FIELDS_ADDED, **recorded}.items()
+            if k not in _OVERRIDDEN}
+    for name, preset in PRESETS.items():
+        if {k: v for k, v in _plain(preset).items() if k not in _OVERRIDDEN} == want:
+            return name
+    return None
 
 
 def _atomic_pickle(obj, path: Path) -> None:
@@ -296,7 +330,11 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"out: {out} is a file, not a run folder")
     torch.set_num_threads(preset.torch_threads)
-    cfg_dict = _plain({"train": asdict(config) | {"preset": _plain(preset)},
+    # the training pool the episodes are drawn from (a user's extension of the pinned one,
+    # gamma sets build --train, changes the draws: a run resumes only on the pool it began on)
+    pool = training_seed_limit(config.robot, config.cluttered)
+    cfg_dict = _plain({"train": asdict(config) | {"preset": _plain(preset),
+                                                  "training_pool": pool},
                        "env": asdict(config.env_config()),
                        "versions": {"torch": torch.__version__}})
     ckpt_path = out / CHECKPOINT
@@ -307,8 +345,13 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         saved = dict(ckpt["config"]["train"])
         # preset fields a checkpoint written before they existed ran at these values
         saved["preset"] = {**_PRESET_FIELDS_ADDED, **saved["preset"]}
-        if _identity(saved) != _identity(cfg_dict["train"]):
-            raise ValueError(f"resume: {ckpt_path} was written by another configuration")
+        # a run saved before the pool was recorded drew from the pinned pool
+        saved.setdefault("training_pool", _pinned_seed_limit(config.robot, config.cluttered))
+        differ = sorted(k for k in set(saved) | set(cfg_dict["train"])
+                        if _identity(saved).get(k) != _identity(cfg_dict["train"]).get(k))
+        if differ:
+            raise ValueError(f"resume: {ckpt_path} was written by another configuration "
+                             f"(it differs in {', '.join(differ)})")
         # the update's thread count is how the run executes, not what it is: the resumed run
         # keeps the one it ran with (so that it repeats the uninterrupted run)
         threads = saved["preset"]["update_threads"]

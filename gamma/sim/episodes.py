@@ -166,10 +166,14 @@ def training_seed_limit(robot: str, cluttered: bool) -> int:
     return pool or TRAIN_SEED_LIMIT
 
 
-def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION) -> int:
-    """Training seeds [0, size) whose solvable draw the set file pins (0 without a pool)."""
+def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION,
+                       pinned: bool = False) -> int:
+    """Training seeds [0, size) whose solvable draw the set files pin (0 without a pool):
+    the package's with the user's extension (``user_set_file``), or with ``pinned`` the
+    package's alone."""
     _check(robot, kind, version)
-    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind, "train"))
+    data = _read_set_file(set_file(version), version) if pinned else _load_set_file(version)
+    entry = data["sets"].get(_set_key(robot, kind, "train"))
     return 0 if entry is None else len(entry["draws"])
 
 

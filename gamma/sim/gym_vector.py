@@ -6,7 +6,8 @@ observations as the single environment's (gamma.sim.env.observation_space) batch
 (E, ...) arrays and copied out of the shared block, actions (E, A) in [-1, 1]. Episodes reset
 in the step that ends them (``AutoresetMode.SAME_STEP``): the returned observation is the new
 episode's first, the ended episode's last is in ``info["final_obs"]`` (a (E,) object array,
-None where ``info["_final_obs"]`` is False), its statistics in ``info["final_info"]``.
+None where ``info["_final_obs"]`` is False), its statistics in ``info["final_info"]`` (a dict
+of (E,) arrays with their ``_`` masks, as Gymnasium's own vector environments give them).
 """
 
 from __future__ import annotations
@@ -108,8 +109,13 @@ class PickVecEnv(gym.vector.VectorEnv):
             final = self._obs("final_")
             info["final_obs"] = np.array([{k: v[i] for k, v in final.items()} if d else None
                                           for i, d in enumerate(done)], dtype=object)
-            info["final_info"] = np.array([{k: float(v[i]) for k, v in stats.items()} if d
-                                           else None for i, d in enumerate(done)], dtype=object)
+            # as Gymnasium's own vector envs: each statistic an (E,) array, 0 where the
+            # episode goes on, beside its ``_`` mask
+            final_info = {}
+            for k, v in stats.items():
+                final_info[k] = np.where(done, v, 0.0)
+                final_info[f"_{k}"] = done.copy()
+            info["final_info"] = final_info
             info["_final_obs"] = info["_final_info"] = done.copy()
         return self._obs(), reward, terminated, truncated, info
 

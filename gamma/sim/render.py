@@ -28,9 +28,9 @@ def third_person_camera(sim, size: int = PANEL) -> tuple[np.ndarray, np.ndarray]
 
 
 def close_up_camera(sim, size: int = PANEL) -> tuple[np.ndarray, np.ndarray]:
-    """(K (3, 3), T_world_camera (4, 4)) of a close view of the target from the side: 0.5 m
-    from it, across the line from the base to the target, 0.3 m above it; 50 degree vertical
-    field of view."""
+    """(K (3, 3), T_world_camera (4, 4)) of a close view of the target from the side: 0.45 m
+    across the line from the base to the target, 0.15 m back towards the base and 0.3 m above
+    it (0.56 m away), looking at it; 50 degree vertical field of view."""
     x, y, _ = sim.base_pose()
     goal = sim.goal()
     ahead = goal[:2] - np.array([x, y])
