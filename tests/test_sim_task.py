@@ -296,3 +296,23 @@ def test_a_saved_state_continues_the_episode_exactly(mode):
     older = PickSim(sim.robot, cfg, grasp_source=mesh_annotation_source)
     older.set_state(sim.episode, {k: v for k, v in state.items() if k != "grasps"})
     assert len(older.feasible_grasps()) == len(feasible)
+
+
+def test_physics_mode_reports_the_robots_contact_force_with_the_scene():
+    # driving into a wall: no force while the robot moves freely, a large one once it pushes
+    # the wall (the base's velocity servo against a static geom); none in kinematic mode
+    sim, _, _ = _sim(PickConfig(mode="physics", settle_s=0.05, **ANYWHERE))
+    forces, collided = [], []
+    for _ in range(80):
+        info = sim.step(_action(sim, base=(1.0, 0.0, 0.05)))[4]
+        forces.append(info["contact_force"])
+        collided.append(info["collided"])
+        if sum(collided) >= 5:
+            break
+    forces, collided = np.array(forces), np.array(collided)
+    assert np.all(np.isfinite(forces)) and np.all(forces >= 0)
+    assert collided.any(), "the robot never reached a wall"
+    assert forces[~collided][:3].max() < 1.0  # moving freely at the start
+    assert forces[collided].max() > 20.0  # the paper's force threshold: pushing a wall
+    ksim, _, _ = _sim()
+    assert math.isnan(ksim.step(_action(ksim, base=(1.0, 0.0, 0.0)))[4]["contact_force"])

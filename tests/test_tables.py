@@ -135,3 +135,20 @@ def test_lift_by_offset_bins_the_grasped_episodes_by_their_matched_distance():
     assert format_lift_by_offset(kinematic) is None
     older = [{k: v for k, v in r.items() if not k.startswith("grasp_match")} for r in records]
     assert format_lift_by_offset(older) is None
+
+
+def test_table_reports_collisions_per_episode_beside_the_rates():
+    recs = [{"method": "m", "robot": "fetch", "clutter": "cluttered", "gaze_success": True,
+             "grasp_success": i < 2, "lift_success": None, "collisions": c,
+             "max_contact_force": f}
+            for i, (c, f) in enumerate([(0, None), (3, None), (6, None)])]
+    lines = format_table(recs).splitlines()
+    assert lines[0] == ("| method | fetch cluttered GazeSR | fetch cluttered GraspSR | "
+                        "fetch cluttered collisions/ep |")
+    assert lines[2].endswith("| 3.0 |")
+    for r, f in zip(recs, (12.0, 40.0, 90.0)):  # physics mode: each episode's largest force
+        r["max_contact_force"] = f
+    assert format_table(recs).splitlines()[2].endswith("| 3.0 (max force median 40 N) |")
+    # records without collisions (older runs) get no column
+    assert "collisions" not in format_table([{k: v for k, v in r.items() if k != "collisions"}
+                                             for r in recs])

@@ -210,6 +210,8 @@ class EpisodeRun:
         obs: the latest PickSim observation.
         info: the latest step's info dict (None before the first step).
         terminated, truncated: the latest step's flags (a grasp call, the step limit).
+        max_contact_force: physics mode: the largest ``info["contact_force"]`` so far (the
+            robot's contact force with the scene, N); None in kinematic mode.
     """
 
     def __init__(self, config: EvalConfig, index: int, detector=None):
@@ -218,6 +220,7 @@ class EpisodeRun:
             config, index, detector)
         self.info: dict | None = None
         self.terminated = self.truncated = False
+        self.max_contact_force: float | None = None
 
     @property
     def done(self) -> bool:
@@ -234,6 +237,9 @@ class EpisodeRun:
                                self.obs["gripper_pose"][None])
         self.obs, _, self.terminated, self.truncated, self.info = self.sim.step(
             self.policy.act(self.obs, g))
+        force = self.info.get("contact_force", math.nan)
+        if not math.isnan(force):
+            self.max_contact_force = max(self.max_contact_force or 0.0, float(force))
         return view, g
 
 
@@ -277,6 +283,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "grasp_called": bool(terminated),
         "steps": int(info["steps"]),
         "collisions": int(info["collisions"]),
+        "max_contact_force": run.max_contact_force,
         "path_length": float(info["path_length"]),
         "final_n_valid": n_valid[-1] if n_valid else 0,
         "planned_grasp_error_deg": planned_grasp_error(policy, sim),

@@ -97,10 +97,14 @@ def format_table(records: Iterable[dict], methods: list[str] | None = None) -> s
             for _, name in METRICS:
                 if any(k[1:] == (robot, clutter, name) for k in rates):
                     columns.append((robot, clutter, name))
+            if any(r.get("collisions") is not None for r in records
+                   if (r["robot"], r["clutter"]) == (robot, clutter)):
+                columns.append((robot, clutter, COLLISIONS))
     header = "| method | " + " | ".join(f"{r} {c} {m}" for r, c, m in columns) + " |"
     lines = [header, "|" + "---|" * (len(columns) + 1)]
     for method in methods:
-        cells = [str(rates[(method, *col)]) if (method, *col) in rates else "-"
+        cells = [_collisions(records, method, *col[:2]) if col[2] == COLLISIONS
+                 else str(rates[(method, *col)]) if (method, *col) in rates else "-"
                  for col in columns]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     n = {}
@@ -108,8 +112,30 @@ def format_table(records: Iterable[dict], methods: list[str] | None = None) -> s
         n[(r["robot"], r["clutter"])] = n.get((r["robot"], r["clutter"]), 0) + 1
     per_setting = ", ".join(f"{r} {c}: {k}" for (r, c), k in n.items())
     lines.append("")
-    lines.append(f"Success rates in %, [95% Wilson interval]; episode records: {per_setting}.")
+    note = (f"; {COLLISIONS}: blocked or colliding steps per episode, mean" if any(
+        c[2] == COLLISIONS for c in columns) else "")
+    lines.append(f"Success rates in %, [95% Wilson interval]{note}; episode records: "
+                 f"{per_setting}.")
     return "\n".join(lines)
+
+
+#: Table I's column of collisions per episode.
+COLLISIONS = "collisions/ep"
+
+
+def _collisions(records: list[dict], method: str, robot: str, clutter: str) -> str:
+    """Mean collisions per episode of a method in a setting, and in physics mode the median
+    of the episodes' largest robot-scene contact force; "-" without records."""
+    rows = [r for r in records if (r["method"], r["robot"], r["clutter"]) == (method, robot,
+                                                                               clutter)
+            and r.get("collisions") is not None]
+    if not rows:
+        return "-"
+    text = f"{statistics.fmean(r['collisions'] for r in rows):.1f}"
+    forces = [r["max_contact_force"] for r in rows if r.get("max_contact_force") is not None]
+    if forces:
+        text += f" (max force median {statistics.median(forces):.0f} N)"
+    return text
 
 
 def format_failures(records: Iterable[dict], methods: list[str] | None = None) -> str:

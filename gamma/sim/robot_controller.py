@@ -77,10 +77,15 @@ class RobotController:
     """
 
     def __init__(self, robot: RobotSpec, model: mujoco.MjModel, data: mujoco.MjData,
-                 index: ModelIndex, control_dt: float, colliding: Callable[[], bool]):
+                 index: ModelIndex, control_dt: float, colliding: Callable[[], bool],
+                 contact_force: Callable[[], float] | None = None):
         self.robot, self.model, self.data, self.index = robot, model, data, index
         self.control_dt = control_dt
         self.colliding = colliding
+        self.contact_force = contact_force
+        self.step_contact_force = math.nan
+        """Physics mode: the largest ``contact_force()`` over the physics steps of the last
+        ``physics_step``, N (NaN before one, or without ``contact_force``)."""
         self.arm_target = np.array(robot.arm_home, dtype=np.float64)
         self._lo = np.asarray(robot.arm_lower)
         self._hi = np.asarray(robot.arm_upper)
@@ -157,10 +162,13 @@ class RobotController:
         v_fwd, v_lat, w = base_velocity(a, self.robot)
         c, s = math.cos(yaw), math.sin(yaw)
         self.set_ctrl(np.array([v_fwd * c - v_lat * s, v_fwd * s + v_lat * c, w]))
-        collided = False
+        collided, force = False, 0.0
         for _ in range(max(1, round(self.control_dt / PHYSICS_TIMESTEP))):
             mujoco.mj_step(self.model, self.data)
             collided = collided or self.colliding()
+            if self.contact_force is not None:
+                force = max(force, self.contact_force())
+        self.step_contact_force = force if self.contact_force is not None else math.nan
         self.forward()
         return collided
 

@@ -50,8 +50,11 @@ Success flags (``info`` of the step that ends an episode): ``gaze_success``,
 ``grasp_success`` (against the target's feasible grasps, ``feasible_grasps``),
 ``lift_success`` (physics mode), ``grasp_called``, and ``grasp_match_distance`` (m) and
 ``grasp_match_angle_deg``, the gripper's errors to the grasp GraspSR matched at the call
-(``success.grasp_match``; NaN when it failed); every step also reports ``collided`` and the
-running ``collisions``, and a truncated episode ``truncated_by_limit``.
+(``success.grasp_match``; NaN when it failed); every step also reports ``collided``, the
+running ``collisions`` and ``contact_force`` (physics mode: the largest sum of the normal
+forces between the robot and the scene, the target left out, over the step's physics steps,
+N; NaN in kinematic mode, which has no forces, and at the grasp call), and a truncated
+episode ``truncated_by_limit``.
 
 Reward: the sparse terms of the paper's Sec. V-B, computed by gamma.rewards.task_reward from
 those flags (``PickConfig.reward``: r_success at a call that meets GraspSR by default, r_slack
@@ -223,7 +226,7 @@ class PickSim:
         d.qpos[ix.fixed_qpos] = ix.fixed_values
         d.qpos[ix.finger_qpos] = self.robot.finger_open
         self.controller = RobotController(self.robot, m, d, ix, self.config.control_dt,
-                                          self._colliding)
+                                          self._colliding, self._scene_contact_force)
         w, h = self.config.perception_size
         grip_cam = (ix.gripper_cam, self.robot.gripper_camera.fovy_deg, ix.gripper_exclude)
         self.head, self.gripper, self._perception = make_cameras(m, [
@@ -388,7 +391,7 @@ class PickSim:
             self.done = True
             info = self._info()
             info.update(flags, grasp_called=True, truncated_by_limit=False,
-                        grasp_call_ignored=False)
+                        grasp_call_ignored=False, contact_force=math.nan)
             return self._obs(), reward, True, False, info
         reward = self._step_reward
         before = self.base_pose()
@@ -401,6 +404,8 @@ class PickSim:
         truncated = self.steps >= self.max_steps
         info = self._info()
         info["collided"] = bool(collided)
+        info["contact_force"] = (self.controller.step_contact_force
+                                 if self.config.mode == "physics" else math.nan)
         info["grasp_call_ignored"] = ignored
         if truncated:
             self.done = True
@@ -434,6 +439,23 @@ class PickSim:
         keep = rob[:, 0] ^ rob[:, 1]
         other = np.where(rob[:, 0], geom[:, 1], geom[:, 0])
         return bool((self._blocking[other] & keep).any())
+
+    def _scene_contact_force(self) -> float:
+        """Sum of the normal forces of the robot's contacts with the scene (walls,
+        receptacles, obstacles, non-target objects; the target is left out: holding it is no
+        collision), N (mujoco.mj_contactForce)."""
+        n = self.data.ncon
+        if n == 0:
+            return 0.0
+        geom = self.data.contact.geom[:n]
+        rob = self.index.robot_geom[geom]
+        other = np.where(rob[:, 0], geom[:, 1], geom[:, 0])
+        keep = (rob[:, 0] ^ rob[:, 1]) & ~self._target_geoms[other]
+        total, force = 0.0, np.zeros(6)
+        for i in np.flatnonzero(keep):
+            mujoco.mj_contactForce(self.model, self.data, int(i), force)
+            total += abs(float(force[0]))
+        return total
 
     def _target_in_gripper_contact(self) -> bool:
         n = self.data.ncon
