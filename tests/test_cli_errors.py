@@ -214,3 +214,23 @@ def test_train_resume_takes_the_runs_preset_and_steps(preset, tmp_path):
     assert (got.preset, got.steps) == (preset, 2_000_000)
     fresh = resolve(TrainRequest(out=str(tmp_path / "new")))
     assert (fresh.preset, fresh.steps) == (DEFAULT_PRESET, DEFAULT_STEPS)
+
+
+def test_train_resume_reads_the_budget_its_checkpoint_holds(tmp_path):
+    # a resume that extended the budget rewrote the checkpoint, not config.json
+    import json
+
+    import torch
+
+    from gamma.rl.command import TrainRequest, check, resolve
+    from gamma.rl.presets import PRESETS
+    from gamma.rl.train import _plain
+
+    run = tmp_path / "run"
+    run.mkdir()
+    train = {"preset": _plain(PRESETS["cpu"]), "steps": 1_000_000}
+    (run / "config.json").write_text(json.dumps({"train": train}))
+    torch.save({"config": {"train": {**train, "steps": 3_000_000}}}, run / "checkpoint.pt")
+    got = resolve(TrainRequest(resume=True, out=str(run)))
+    assert (got.preset, got.steps) == ("cpu", 3_000_000)
+    assert "--steps must be >= 1, got 0" in check(TrainRequest(steps=0, out=str(tmp_path / "x")))

@@ -84,3 +84,26 @@ def test_the_vector_envs_work_under_gymnasiums_wrappers():
         assert reward.dtype == np.float32 and term.dtype == np.bool_
         assert env.observation_space.contains(obs)
     env.close()
+
+
+def test_the_single_learning_env_plays_the_vector_envs_episodes_in_order():
+    from gamma.rl.gym_env import GraspabilityEnv, GraspabilityVecEnv
+
+    single, vec = GraspabilityEnv(), GraspabilityVecEnv(num_envs=1)
+    first, _ = single.reset(seed=4)
+    vobs, _ = vec.reset(seed=4)
+    for k in first:
+        np.testing.assert_array_equal(first[k], vobs[k][0])
+    a = np.zeros(single.action_space.shape, np.float32)
+    a[-1] = -1.0
+    done = False
+    while not done:  # the step limit ends the episode
+        _, _, term, trunc, _ = single.step(a)
+        vobs, _, vterm, vtrunc, _ = vec.step(a[None])
+        done = term or trunc
+        assert (term, trunc) == (bool(vterm[0]), bool(vtrunc[0]))
+    nxt, _ = single.reset()  # the episode the vector env began, not one more draw
+    for k in nxt:
+        np.testing.assert_array_equal(nxt[k], vobs[k][0])
+    single.close()
+    vec.close()

@@ -222,5 +222,6 @@ def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monk
         episodes._load_set_file.cache_clear()
         with pytest.raises(episodes.EpisodeDigestError, match="pinned set's episodes"):
             episodes.available_size("b1z1", "noncluttered")
+        assert episodes.available_size("fetch", "noncluttered") == 1000  # others stay usable
     finally:
         episodes._load_set_file.cache_clear()

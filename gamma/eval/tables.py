@@ -134,7 +134,8 @@ def _collisions(records: list[dict], method: str, robot: str, clutter: str) -> s
     text = f"{statistics.fmean(r['collisions'] for r in rows):.1f}"
     forces = [r["max_contact_force"] for r in rows if r.get("max_contact_force") is not None]
     if forces:
-        text += f" (max force median {statistics.median(forces):.0f} N)"
+        part = "" if len(forces) == len(rows) else f", {len(forces)} of {len(rows)} episodes"
+        text += f" (max force median {statistics.median(forces):.0f} N{part})"
     return text
 
 

@@ -83,7 +83,8 @@ def resolve(args: TrainRequest) -> TrainRequest:
                     raise ValueError(f"--resume: {output_folder(args)} was trained with a "
                                      f"preset of its own; name the closest with --preset")
             steps = recorded["steps"] if steps is None else steps
-    return replace(args, preset=preset or DEFAULT_PRESET, steps=steps or DEFAULT_STEPS)
+    return replace(args, preset=DEFAULT_PRESET if preset is None else preset,
+                   steps=DEFAULT_STEPS if steps is None else steps)
 
 
 def check(args: TrainRequest) -> str | None:

@@ -86,17 +86,25 @@ class GraspabilityEnv(gym.Env):
         self._vec = GraspabilityVecEnv(robot, method, preset, cluttered, 1, 0, seed)
         self.observation_space = self._vec.single_observation_space
         self.action_space = self._vec.single_action_space
+        self._next = None  # the episode the vector env began when the last one ended
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """A new training episode; ``seed`` restarts the episode draws from it."""
+        """A new training episode; ``seed`` restarts the episode draws from it. Without a
+        seed, after an ended episode: the one the environment began then (the episodes
+        are the vector env's, in its order)."""
         super().reset(seed=seed)
+        if seed is None and self._next is not None:
+            obs, self._next = self._next, None
+            return obs, {}
         obs, _ = self._vec.reset(seed=seed)
+        self._next = None
         return {k: v[0] for k, v in obs.items()}, {}
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float32)
         obs, reward, terminated, truncated, info = self._vec.step(action[None])
         if terminated[0] or truncated[0]:
+            self._next = {k: v[0].copy() for k, v in obs.items()}
             obs = info["final_obs"]
         # the step's statistics (gamma.sim.vector.INFO_KEYS, ...); None where undefined (NaN:
         # lift_success in kinematic mode)

@@ -161,15 +161,19 @@ def _pinned_seed_limit(robot: str, cluttered: bool) -> int:
 
 
 def recorded_run(out: str | Path) -> dict | None:
-    """The training configuration a run folder records (``config.json``'s ``train``), or None
-    when it holds none."""
-    path = Path(out) / "config.json"
-    if not path.is_file():
-        return None
+    """The training configuration a run folder records, or None when it holds none: its
+    checkpoint's (which a resume with a larger budget rewrites), else ``config.json``'s
+    (written when the run began)."""
+    ckpt, path = Path(out) / CHECKPOINT, Path(out) / "config.json"
     try:
-        return json.loads(path.read_text())["train"]
-    except (json.JSONDecodeError, KeyError) as err:
-        raise ValueError(f"{path}: not a run's configuration ({err})") from None
+        if ckpt.is_file():
+            return torch.load(ckpt, map_location="cpu", weights_only=True)["config"]["train"]
+        if path.is_file():
+            return json.loads(path.read_text())["train"]
+    except Exception as err:  # torch raises pickle, zip and runtime errors alike
+        raise ValueError(f"{ckpt if ckpt.is_file() else path}: not a run's configuration "
+                         f"({type(err).__name__})") from None
+    return None
 
 
 def preset_name(recorded: dict) -> str | None:

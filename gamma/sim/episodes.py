@@ -172,8 +172,9 @@ def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION,
     the package's with the user's extension (``user_set_file``), or with ``pinned`` the
     package's alone."""
     _check(robot, kind, version)
-    data = _read_set_file(set_file(version), version) if pinned else _load_set_file(version)
-    entry = data["sets"].get(_set_key(robot, kind, "train"))
+    key = _set_key(robot, kind, "train")
+    entry = (_read_set_file(set_file(version), version)["sets"].get(key) if pinned
+             else _entry(version, key))
     return 0 if entry is None else len(entry["draws"])
 
 
@@ -233,23 +234,34 @@ def _read_set_file(path: Path, version: str) -> dict:
 @cache
 def _load_set_file(version: str) -> dict:
     """The pinned set file, its entries extended or completed by the user's
-    (``user_set_file``: sets built or extended here with ``gamma sets build``).
-
-    Raises:
-        EpisodeDigestError: a user entry whose first episodes differ from the pinned ones.
-    """
+    (``user_set_file``: sets built or extended here with ``gamma sets build``); a user entry
+    whose first episodes differ from the pinned ones is kept out and named in ``conflicts``
+    (``_entry`` refuses that set, the others stay usable)."""
     data = _read_set_file(set_file(version), version)
+    data["conflicts"] = {}
     user = user_set_file(version)
     if user.exists():
         for key, entry in _read_set_file(user, version)["sets"].items():
             pinned = data["sets"].get(key)
             if pinned is not None and not _extends(entry, pinned):
-                raise EpisodeDigestError(
+                data["conflicts"][key] = (
                     f"{user}: {key} does not begin with the pinned set's episodes; remove the "
                     f"entry (or the file) and build it again")
-            if pinned is None or len(entry["draws"]) > len(pinned["draws"]):
+            elif pinned is None or len(entry["draws"]) > len(pinned["draws"]):
                 data["sets"][key] = entry
     return data
+
+
+def _entry(version: str, key: str) -> dict | None:
+    """A set's entry (``_load_set_file``), None when no file holds it.
+
+    Raises:
+        EpisodeDigestError: the user's entry of that set disagrees with the pinned one.
+    """
+    data = _load_set_file(version)
+    if key in data["conflicts"]:
+        raise EpisodeDigestError(data["conflicts"][key])
+    return data["sets"].get(key)
 
 
 def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
@@ -257,7 +269,7 @@ def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
     episode), ``digests`` (first DIGEST_CHARS hex digits of each episode's SHA-256),
     ``rejected`` (rejected draws by reason) and ``built_with`` (package versions)."""
     _check(robot, kind, version)
-    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind))
+    entry = _entry(version, _set_key(robot, kind))
     if entry is None:
         raise FileNotFoundError(f"{set_file(version)}: no {version} set {robot}/{kind}; build it "
                                 f"with `gamma sets build --robots {robot} --sets {kind}`")
@@ -299,7 +311,7 @@ def eval_episode(robot: str, kind: str, i: int, version: str = DEFAULT_VERSION) 
 
 def _pinned_episode(robot: str, kind: str, split: str, i: int, version: str) -> Episode:
     """Episode i of a set file entry: the pinned draw of its seed, digest checked."""
-    entry = _load_set_file(version)["sets"].get(_set_key(robot, kind, split))
+    entry = _entry(version, _set_key(robot, kind, split))
     if entry is None:
         raise FileNotFoundError(f"{set_file(version)}: no {version} {split} set {robot}/{kind}")
     if i >= len(entry["draws"]):
