@@ -315,4 +315,4 @@ def test_physics_mode_reports_the_robots_contact_force_with_the_scene():
     assert forces[~collided][:3].max() < 1.0  # moving freely at the start
     assert forces[collided].max() > 20.0  # the paper's force threshold: pushing a wall
     ksim, _, _ = _sim()
-    assert math.isnan(ksim.step(_action(ksim, base=(1.0, 0.0, 0.0)))[4]["contact_force"])
+    assert ksim.step(_action(ksim, base=(1.0, 0.0, 0.0)))[4]["contact_force"] is None

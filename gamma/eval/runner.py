@@ -237,8 +237,8 @@ class EpisodeRun:
                                self.obs["gripper_pose"][None])
         self.obs, _, self.terminated, self.truncated, self.info = self.sim.step(
             self.policy.act(self.obs, g))
-        force = self.info.get("contact_force", math.nan)
-        if not math.isnan(force):
+        force = self.info.get("contact_force")
+        if force is not None:
             self.max_contact_force = max(self.max_contact_force or 0.0, float(force))
         return view, g
 

@@ -53,7 +53,7 @@ Success flags (``info`` of the step that ends an episode): ``gaze_success``,
 (``success.grasp_match``; NaN when it failed); every step also reports ``collided``, the
 running ``collisions`` and ``contact_force`` (physics mode: the largest sum of the normal
 forces between the robot and the scene, the target left out, over the step's physics steps,
-N; NaN in kinematic mode, which has no forces, and at the grasp call), and a truncated
+N; None in kinematic mode, which has no forces, and at the grasp call), and a truncated
 episode ``truncated_by_limit``.
 
 Reward: the sparse terms of the paper's Sec. V-B, computed by gamma.rewards.task_reward from
@@ -391,7 +391,7 @@ class PickSim:
             self.done = True
             info = self._info()
             info.update(flags, grasp_called=True, truncated_by_limit=False,
-                        grasp_call_ignored=False, contact_force=math.nan)
+                        grasp_call_ignored=False, contact_force=None)
             return self._obs(), reward, True, False, info
         reward = self._step_reward
         before = self.base_pose()
@@ -405,7 +405,7 @@ class PickSim:
         info = self._info()
         info["collided"] = bool(collided)
         info["contact_force"] = (self.controller.step_contact_force
-                                 if self.config.mode == "physics" else math.nan)
+                                 if self.config.mode == "physics" else None)
         info["grasp_call_ignored"] = ignored
         if truncated:
             self.done = True
