@@ -39,7 +39,7 @@ class TrainRequest:
     """Training preset (gamma.rl.presets; None: cpu-dagger, or with --resume the run's own). Time on this project's 2-core CPU machine; GraspSR of the method gamma, oracle detector, Fetch non-cluttered evaluation episodes:
     cpu-dagger (the shipped recipe): DAgger warm start from the servo teacher, then PPO; 600k steps in about 61 min; 74.0% on held-out episodes 800-849.
     cpu: PPO from scratch on this project's reward; 1.5M steps in 57 min; 0% (3.5% with sampled actions).
-    cpu-paper: cpu with the paper's reward as written; 4.6M steps in 82 min; 6 GraspSR successes in 15,367 training episodes.
+    cpu-paper: cpu with the paper's reward as written; 1e7 steps in about 2 h; 16 GraspSR successes in 33,355 training episodes, 0% on held-out episodes 200-249.
     paper: the paper's PPO values and network (K = 128, depth CNN); not run here."""  # noqa: E501
     envs: int | None = None
     """E, environments stepped together (None: the preset's)."""
