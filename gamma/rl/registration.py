@@ -8,7 +8,7 @@ registering them loads neither torch nor the simulator.
 
 from __future__ import annotations
 
-import gymnasium as gym
+from gamma.sim.registration import register_ids
 
 #: env id -> robot name
 GRASPABILITY_IDS = {"gamma/Graspability-Fetch-v0": "fetch",
@@ -17,12 +17,8 @@ GRASPABILITY_IDS = {"gamma/Graspability-Fetch-v0": "fetch",
 
 def register_envs() -> None:
     """Register every id in GRASPABILITY_IDS (idempotent)."""
-    for env_id, robot in GRASPABILITY_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point="gamma.rl.gym_env:GraspabilityEnv",
-                         vector_entry_point="gamma.rl.gym_env:GraspabilityVecEnv",
-                         kwargs={"robot": robot}, max_episode_steps=None,
-                         disable_env_checker=True)
+    register_ids(GRASPABILITY_IDS, "gamma.rl.gym_env:GraspabilityEnv",
+                 "gamma.rl.gym_env:GraspabilityVecEnv")
 
 
 __all__ = ["GRASPABILITY_IDS", "register_envs"]

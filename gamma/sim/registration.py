@@ -18,12 +18,17 @@ import gymnasium as gym
 ENV_IDS = {"gamma/Pick-Fetch-v0": "fetch", "gamma/Pick-B1Z1-v0": "b1z1"}
 
 
-def register_envs() -> None:
-    """Register every id in ENV_IDS (idempotent)."""
-    for env_id, robot in ENV_IDS.items():
+def register_ids(ids: dict[str, str], entry_point: str, vector_entry_point: str) -> None:
+    """Register each env id of ``ids`` (id -> robot name) with the entry points given as
+    ``"module:Class"`` strings (idempotent; nothing is imported until an env is made)."""
+    for env_id, robot in ids.items():
         if env_id not in gym.registry:
-            gym.register(env_id, entry_point="gamma.sim.env:PickEnv",
-                         vector_entry_point="gamma.sim.gym_vector:PickVecEnv",
+            gym.register(env_id, entry_point=entry_point, vector_entry_point=vector_entry_point,
                          kwargs={"robot": robot}, max_episode_steps=None,
                          disable_env_checker=True)
+
+
+def register_envs() -> None:
+    """Register every id in ENV_IDS (idempotent)."""
+    register_ids(ENV_IDS, "gamma.sim.env:PickEnv", "gamma.sim.gym_vector:PickVecEnv")
 
