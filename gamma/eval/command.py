@@ -176,8 +176,6 @@ def _resumable(path: Path, digests: set[str]) -> tuple[list[dict], str | None]:
     A last line cut short by a killed run is dropped (its episode runs again); a record
     under a digest this run does not produce means the folder holds another configuration's
     run, and the run is refused rather than mixing the two."""
-    if path.is_dir():
-        return [], f"{path} is a folder, not a records file"
     if not path.exists():
         return [], None
     kept, lines = [], path.read_text().splitlines()
@@ -232,28 +230,30 @@ def checkpoint_paths(args: EvalRequest) -> dict[tuple[str, str], str]:
     return paths
 
 
-def check(args: EvalRequest) -> str | None:
-    """The first problem with a ``gamma eval`` command line (one line), None when it can
-    run; creates nothing."""
-    problem = _check_arguments(args)
-    if problem is not None:
-        return problem
-    problem = folder_problem(args.out)
-    if problem is not None:
-        return problem
-    if (args.out / "records.jsonl").is_dir():
-        return f"{args.out / 'records.jsonl'} is a folder, not a records file"
-    if args.settings.detector == "cgn":
+def _checked(args: EvalRequest) -> tuple[str | None, dict[tuple[str, str], str]]:
+    """(the first problem with the command line as one line or None, the learned methods'
+    checkpoints: ``checkpoint_paths``, each read once); creates nothing."""
+    problem = _check_arguments(args) or folder_problem(args.out)
+    if problem is None and (args.out / "records.jsonl").is_dir():
+        problem = f"{args.out / 'records.jsonl'} is a folder, not a records file"
+    if problem is None and args.settings.detector == "cgn":
         from gamma.perception.cgn import INSTALL_COMMAND, cgn_available
 
         if not cgn_available():
-            return (f"--detector cgn needs the optional package cgn-pytorch: "
-                    f"`{INSTALL_COMMAND}`")
+            problem = (f"--detector cgn needs the optional package cgn-pytorch: "
+                       f"`{INSTALL_COMMAND}`")
+    if problem is not None:
+        return problem, {}
     try:
-        checkpoint_paths(args)
+        return None, checkpoint_paths(args)
     except (ValueError, FileNotFoundError) as err:
-        return str(err)
-    return None
+        return str(err), {}
+
+
+def check(args: EvalRequest) -> str | None:
+    """The first problem with a ``gamma eval`` command line (one line), None when it can
+    run; creates nothing."""
+    return _checked(args)[0]
 
 
 def run(args: EvalRequest) -> int:
@@ -281,11 +281,10 @@ def run_request(args: EvalRequest) -> int:
     )
     from gamma.sim.episodes import eval_set_name
 
-    problem = check(args)
+    problem, paths = _checked(args)
     if problem is not None:
         print(f"gamma eval: {problem}", file=sys.stderr)
         return 2
-    paths = checkpoint_paths(args)
     # What every run of this command shares (also the run's recorded configuration).
     shared = EvalConfig(**asdict(args.settings))
     lo, hi = args.episodes

@@ -60,16 +60,25 @@ class RenderEpisodeArgs:
     """An .mp4 or .gif video, or a .png image strip."""
 
 
+def episode_index(args: RenderEpisodeArgs) -> int:
+    """``--index``, or without it 200 (the first episode not tuned on), or the set's last
+    where it holds no more."""
+    if args.index is not None:
+        return args.index
+    from gamma.sim.episodes import available_size
+
+    return min(200, available_size(args.robot, args.kind) - 1)
+
+
 def check(args: RenderEpisodeArgs) -> str | None:
     """The first problem with a ``gamma render-episode`` command line (one line), None when
     it can run; creates nothing."""
     from gamma.sim.episodes import available_size
 
     size = available_size(args.robot, args.kind)
-    if args.index is None:
-        args.index = min(200, size - 1)
-    if not 0 <= args.index < size:
-        return f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}), got {args.index}"
+    index = episode_index(args)
+    if not 0 <= index < size:
+        return f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}), got {index}"
     for name in ("max_steps", "frames", "fps"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -172,14 +181,12 @@ def write(frames: list[np.ndarray], out: Path, fps: int, strip: int) -> None:
 def run(args: RenderEpisodeArgs) -> int:
     from gamma.eval.runner import EpisodeRun, EvalConfig
 
-    problem = check(args)
-    if problem is not None:
-        raise ValueError(problem)
-    config = EvalConfig(method=args.method, robot=args.robot, kind=args.kind, start=args.index,
+    index = episode_index(args)  # the command line passed check (gamma.cli runs it first)
+    config = EvalConfig(method=args.method, robot=args.robot, kind=args.kind, start=index,
                         n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed,
                         checkpoint=None if args.checkpoint is None else str(args.checkpoint))
-    run = EpisodeRun(config, args.index)
-    name = f"{args.method} {args.robot}/{args.kind}[{args.index}]"
+    run = EpisodeRun(config, index)
+    name = f"{args.method} {args.robot}/{args.kind}[{index}]"
     frames = [frame(run, None, f"{name}  step 0")]
     steps = 0
     while not run.done and (args.max_steps is None or steps < args.max_steps):

@@ -136,13 +136,10 @@ def output_folder(args: TrainRequest) -> str:
 
 
 def run(args: TrainRequest) -> int:
+    """Run ``gamma train`` on a command line that passed ``check`` (gamma.cli runs it first)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from gamma.rl.train import train
 
-    problem = check(args)
-    if problem is not None:
-        print(f"gamma train: {problem}", file=sys.stderr)
-        return 2
     args = resolve(args)
     out = output_folder(args)
     try:

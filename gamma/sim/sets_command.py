@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Annotated, Literal
@@ -96,6 +95,7 @@ TRAIN_POOL_MAX = 100_000
 
 
 def run(args: SetsArgs) -> int:
+    """Run ``gamma sets`` on a command line that passed ``check`` (gamma.cli runs it first)."""
     from gamma.sim.episodes import (
         EVAL_SET_SIZE,
         EpisodeDigestError,
@@ -105,10 +105,6 @@ def run(args: SetsArgs) -> int:
         eval_set_name,
     )
 
-    problem = check(args)
-    if problem is not None:
-        print(f"gamma sets: {problem}", file=sys.stderr)
-        return 2
     if args.version == "v0":
         return _verify_v0(args)
     if args.action == "build":
