@@ -190,20 +190,23 @@ def test_the_options_name_the_choices_of_their_modules():
     assert sets_command.SetsArgs("show").version == episodes.DEFAULT_VERSION
 
 
-@pytest.mark.parametrize("preset", ["cpu", "cpu-paper", "cpu-dagger"])
+@pytest.mark.parametrize("preset", ["cpu", "cpu-paper", "cpu-paper-bernoulli", "cpu-dagger"])
 def test_train_resume_takes_the_runs_preset_and_steps(preset, tmp_path):
     # a run started with any preset resumes with a bare `gamma train --resume --out RUN`
     import json
 
     from gamma.rl.command import TrainRequest, resolve
     from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS, PRESETS
-    from gamma.rl.train import _PRESET_FIELDS_ADDED, _plain
+    from gamma.rl.train import _POLICY_FIELDS_ADDED, _PRESET_FIELDS_ADDED, _plain
 
     recorded = _plain(PRESETS[preset])
     recorded["num_envs"] = 8  # an override recorded in the preset's values
     for field, value in _PRESET_FIELDS_ADDED.items():  # a run from before they existed
         if recorded[field] == value:                   # lacks them, at these values
             recorded.pop(field)
+    for field, value in _POLICY_FIELDS_ADDED.items():
+        if recorded["policy"][field] == value:
+            recorded["policy"].pop(field)
     run = tmp_path / "run"
     run.mkdir()
     (run / "config.json").write_text(json.dumps({"train": {"preset": recorded,

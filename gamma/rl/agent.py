@@ -164,8 +164,8 @@ class LearnedPolicy:
             latest, as the method was trained) is what the grasp rows are drawn from.
         seed: seed of the row sampling (and of the action noise when stochastic).
         device: torch device.
-        deterministic: act with the Gaussian's mean (default), else sample from it as in
-            training.
+        deterministic: act with the policy's mean action (default), else sample from it
+            as in training.
     """
 
     def __init__(self, checkpoint, pipeline=None, seed: int = 0, device: str = "cpu",
@@ -191,10 +191,8 @@ class LearnedPolicy:
         if self.scaler is not None:
             x = self.scaler(x)
         with torch.no_grad():
-            a = self.model.policy_mean(x)[0]
-            if not self.deterministic:
-                std = self.model.log_std.clamp(-5.0, 1.0).exp()
-                a = a + std * torch.randn(a.shape, generator=self._noise).to(a.device)
+            a = (self.model.policy_mean(x) if self.deterministic
+                 else self.model.sample(x, self._noise))[0]
         a = np.clip(a.cpu().numpy(), -1.0, 1.0).astype(np.float64)
         if self.controller is not None:  # the policy's twist -> joint increments
             a = self.controller.joint_action(a, obs["arm_joints"])

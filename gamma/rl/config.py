@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,12 @@ class PolicyConfig:
         state_features: S_state's width (two layers).
         trunk: widths of the shared trunk.
         init_log_std: initial log standard deviation of the Gaussian policy.
+        switch_head: the gripper switch's distribution: ``"gaussian"`` (one more dimension
+            of the Gaussian, a call when the sample is > 0) or ``"bernoulli"`` (a call with
+            probability sigmoid(logit), the logit one more output of the policy head; the
+            switch emitted is +1 for a call, -1 otherwise).
+        call_prior: the Bernoulli head's per-step call probability at initialisation (the
+            logit's bias; its weights start at 0).
     """
 
     pointnet: tuple[int, int, int] = (64, 128, 256)
@@ -65,6 +72,16 @@ class PolicyConfig:
     state_features: int = 64
     trunk: tuple[int, ...] = (256, 256)
     init_log_std: float = -0.5
+    switch_head: Literal["gaussian", "bernoulli"] = "gaussian"
+    call_prior: float = 0.005
+
+    def __post_init__(self):
+        if self.switch_head not in ("gaussian", "bernoulli"):
+            raise ValueError(f"PolicyConfig.switch_head: expected 'gaussian' or 'bernoulli', "
+                             f"got {self.switch_head!r}")
+        if not 0 < self.call_prior < 1:
+            raise ValueError(f"PolicyConfig.call_prior: must be in (0, 1), got "
+                             f"{self.call_prior}")
 
 
 @dataclass(frozen=True)

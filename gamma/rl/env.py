@@ -48,6 +48,7 @@ from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_r
 from gamma.rl.contract import GraspStateKind, PolicyIO, grasp_state_kind
 from gamma.rl.state import STATE_FIELDS
 from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig
+from gamma.sim.curriculum import StartCurriculum
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.pick import PickConfig
 from gamma.sim.vector import BatchedPickEnv
@@ -86,6 +87,8 @@ class LearningEnvConfig:
         end_effector: scales of the ``"ee"`` twist.
         nearest_grasp_state: append the nearest grasp row (gamma.rl.state.nearest_grasp) to
             the state.
+        start_curriculum: training episodes that start nearer the target at first
+            (gamma.sim.curriculum.StartCurriculum), or None (the benchmark's 1-2.5 m).
     """
 
     robot: str = "fetch"
@@ -103,6 +106,7 @@ class LearningEnvConfig:
     arm_control: Literal["joint", "ee"] = "joint"
     end_effector: EndEffectorConfig = field(default_factory=EndEffectorConfig)
     nearest_grasp_state: bool = False
+    start_curriculum: StartCurriculum | None = None
 
     def __post_init__(self):
         get_robot(self.robot)
@@ -325,7 +329,8 @@ class GammaVecEnv(gym.vector.VectorEnv):
                                                               c.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, c.num_envs)
         self.env = BatchedPickEnv(c.num_envs, c.robot, c.cluttered, c.pick, c.num_workers,
-                                  c.seed, extension=GraspabilityExtension(c))
+                                  c.seed, extension=GraspabilityExtension(c),
+                                  start_curriculum=c.start_curriculum)
         self.x = self.env.extra
 
     def _obs(self, final: bool = False) -> dict[str, torch.Tensor]:

@@ -6,7 +6,10 @@
 - ``StateEncoder`` (S_state): an MLP over the proprioceptive and goal vector.
 - ``ActorCritic``: the concatenated features through a shared trunk into a Gaussian policy over
   the (3 + n_arm + 1,) action in [-1, 1] (base velocity, arm joint residuals, gripper switch;
-  the mean through tanh, samples clipped to the box) and a value head. It is one skrl model
+  the mean through tanh, samples clipped to the box) and a value head. With
+  ``PolicyConfig.switch_head="bernoulli"`` the switch is instead a Bernoulli call with
+  probability sigmoid(logit), emitted as +1 (call) or -1: its log-probability and entropy add
+  to the Gaussian's over the other dimensions. It is one skrl model
   with the roles ``"policy"`` and ``"value"``; the value call reuses the features of the
   policy call on the same inputs.
 
@@ -15,11 +18,14 @@ Every encoder is usable on its own: ``GraspEncoder(cfg)(rows)`` with rows (B, K,
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import torch
 from skrl.models.torch import DeterministicMixin, GaussianMixin, Model
 from skrl.utils.spaces.torch import unflatten_tensorized_space
 from torch import nn
+from torch.distributions import Bernoulli, Normal
 
 from gamma.rl.config import PolicyConfig
 
@@ -89,12 +95,16 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
         config: PolicyConfig.
     """
 
+    LOG_STD_RANGE = (-5.0, 1.0)
+    """The policy's log standard deviation is clipped to this range."""
+
     def __init__(self, observation_space: gym.spaces.Dict, action_space: gym.spaces.Box,
                  device="cpu", config: PolicyConfig | None = None):
         Model.__init__(self, observation_space=observation_space, action_space=action_space,
                        device=device)
-        GaussianMixin.__init__(self, clip_actions=True, clip_log_std=True, min_log_std=-5.0,
-                               max_log_std=1.0, role="policy")
+        GaussianMixin.__init__(self, clip_actions=True, clip_log_std=True,
+                               min_log_std=self.LOG_STD_RANGE[0],
+                               max_log_std=self.LOG_STD_RANGE[1], role="policy")
         DeterministicMixin.__init__(self, clip_actions=False, role="value")
         cfg = config or PolicyConfig()
         keys = observation_space.spaces
@@ -112,6 +122,12 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
         self.mean = nn.Linear(n, self.num_actions)
         self.log_std = nn.Parameter(torch.full((self.num_actions,), cfg.init_log_std))
         self.value_head = nn.Linear(n, 1)
+        self.bernoulli_switch = cfg.switch_head == "bernoulli"
+        if self.bernoulli_switch:  # the call logit starts at the prior, whatever the state
+            with torch.no_grad():
+                self.mean.weight[-1].zero_()
+                self.mean.bias[-1] = math.log(cfg.call_prior / (1 - cfg.call_prior))
+        self._switch_dists = None
         self._cache = None
         self.to(self.device)
 
@@ -131,14 +147,67 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
     def policy_mean(self, x: torch.Tensor) -> torch.Tensor:
         """(B, A) the policy's mean action in [-1, 1] for flat (normalised) observations
         ``x`` (B, D); keeps no features for a following value call."""
-        mean, _ = self.compute({"observations": x}, role="policy")
+        out, _ = self.compute({"observations": x}, role="policy")
         self._cache = None
-        return mean
+        return self._mean_action(out)
+
+    def sample(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(B, A) actions sampled from the policy for flat (normalised) observations ``x``
+        (B, D), drawn with ``generator`` (on the CPU); not clipped to the box."""
+        out, outputs = self.compute({"observations": x}, role="policy")
+        self._cache = None
+        std = outputs["log_std"].clamp(*self.LOG_STD_RANGE).exp()
+        mean = self._mean_action(out)
+        noise = torch.randn(mean.shape, generator=generator).to(mean.device)
+        a = mean + std * noise
+        if self.bernoulli_switch:
+            u = torch.rand(out.shape[0], generator=generator).to(out.device)
+            a[:, -1] = torch.where(u < torch.sigmoid(out[:, -1]), 1.0, -1.0)
+        return a
+
+    def _mean_action(self, out: torch.Tensor) -> torch.Tensor:
+        """The deterministic action of the policy head's output: the Gaussian's mean, and for
+        a Bernoulli switch a call (+1) where its probability exceeds 1/2."""
+        if not self.bernoulli_switch:
+            return out
+        return torch.cat([out[:, :-1], torch.where(out[:, -1:] > 0, 1.0, -1.0)], dim=-1)
 
     def act(self, inputs, *, role: str = ""):
         if role == "policy":
+            if self.bernoulli_switch:
+                return self._act_bernoulli(inputs)
             return GaussianMixin.act(self, inputs, role=role)
         return DeterministicMixin.act(self, inputs, role=role)
+
+    def _act_bernoulli(self, inputs):
+        out, outputs = self.compute(inputs, role="policy")
+        log_std = outputs["log_std"].clamp(*self.LOG_STD_RANGE)
+        normal = Normal(out[:, :-1], log_std[:, :-1].exp())
+        switch = Bernoulli(logits=out[:, -1])
+        self._switch_dists = (normal, switch)
+        actions = torch.cat([normal.rsample().clamp(-1.0, 1.0),
+                             switch.sample()[:, None] * 2.0 - 1.0], dim=-1)
+        taken = inputs.get("taken_actions", actions)
+        log_prob = (normal.log_prob(taken[:, :-1]).sum(dim=-1)
+                    + switch.log_prob((taken[:, -1] > 0).to(out.dtype)))
+        outputs.update(log_std=log_std, log_prob=log_prob[:, None],
+                       mean_actions=self._mean_action(out),
+                       call_probability=torch.sigmoid(out[:, -1]))
+        return actions, outputs
+
+    def get_entropy(self, *, role: str = "") -> torch.Tensor:
+        """(B, A) entropy of the last ``act``'s distribution per action dimension."""
+        if self.bernoulli_switch and role == "policy":
+            normal, switch = self._switch_dists
+            return torch.cat([normal.entropy(), switch.entropy()[:, None]], dim=-1)
+        return GaussianMixin.get_entropy(self, role=role)
+
+    def distribution(self, *, role: str = ""):
+        """The last ``act``'s Gaussian (over the continuous dimensions only with a Bernoulli
+        switch)."""
+        if self.bernoulli_switch and role == "policy":
+            return self._switch_dists[0]
+        return GaussianMixin.distribution(self, role=role)
 
     def compute(self, inputs, role: str = ""):
         x = inputs["observations"]
@@ -148,7 +217,12 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
             # tanh keeps the mean inside the action box: with clipped samples and an unbounded
             # mean, the mean drifted outside [-1, 1], where the density of the clipped
             # actions falls off, and a training run diverged (policy loss 2.6e7, KL 900)
-            return torch.tanh(self.mean(h)), {"log_std": self.log_std.expand(h.shape[0], -1)}
+            out = self.mean(h)
+            if self.bernoulli_switch:  # the switch's logit stays unbounded
+                out = torch.cat([torch.tanh(out[:, :-1]), out[:, -1:]], dim=-1)
+            else:
+                out = torch.tanh(out)
+            return out, {"log_std": self.log_std.expand(h.shape[0], -1)}
         if self._cache is not None and self._cache[0] is x:
             h = self._cache[1]
         else:

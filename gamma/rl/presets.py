@@ -25,6 +25,14 @@ Training presets:
 - ``cpu-paper``: ``cpu`` with the paper's reward as Sec. V-B writes it
   (``RewardConfig.paper()``: G the uncapped sum of fused scores, r_gg unscaled, no approach
   term, r_success at D_ee < 15 cm): PPO from the paper's reward alone, no teacher;
+- ``cpu-paper-curriculum``: ``cpu-paper`` whose training episodes start 0.8-1.2 m from the
+  target at first, the range widening linearly to the benchmark's 1-2.5 m over the first 4M
+  env steps (gamma.sim.curriculum.StartCurriculum): a grasp call with the grasp point 15 cm
+  or more from p_goal does nothing, and from 1-2.5 m the policy rarely gets that near;
+- ``cpu-paper-bernoulli``: ``cpu-paper`` with the gripper switch a Bernoulli call
+  (PolicyConfig.switch_head) that starts at a call probability of 0.005 per step, instead of
+  a Gaussian dimension thresholded at 0, whose call probability is tied to a tanh-bounded
+  mean and a state-independent log std (at least 10% per step at the pilot's final std);
 - ``cpu-dagger``: ``cpu`` with end-effector twist actions, the nearest grasp in the state, a
   warm start by DAgger from the observation-only servo teacher (gamma.rl.bc,
   gamma.rl.teacher; 5 rounds of 16,384 steps) and then PPO at a learning rate of 1e-4 (the
@@ -39,6 +47,7 @@ from typing import Literal
 from gamma.rewards import RewardConfig
 from gamma.rl.config import PolicyConfig, WarmStartConfig
 from gamma.rl.methods import METHODS, MethodPreset
+from gamma.sim.curriculum import StartCurriculum
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,15 @@ class TrainPreset:
     """DAgger from the observation-only servo teacher before PPO (gamma.rl.bc); needs
     ``arm_control="ee"`` and ``nearest_grasp_state`` (for ``reachmm`` and ``hb``, whose state
     holds no grasp, the teacher approaches p_goal: ServoConfig.goal_approach)."""
+    start_curriculum: StartCurriculum | None = None
+    """Training episodes that start nearer the target at first, widening to the benchmark's
+    1-2.5 m (gamma.sim.curriculum.StartCurriculum); None: the benchmark's from the start."""
+
+    def __post_init__(self):
+        if self.warm_start is not None and self.policy.switch_head != "gaussian":
+            raise ValueError("TrainPreset: the warm start fits the Gaussian switch "
+                             "(policy.switch_head='gaussian'); got "
+                             f"{self.policy.switch_head!r}")
 
 
 PRESETS: dict[str, TrainPreset] = {
@@ -111,6 +129,10 @@ PRESETS: dict[str, TrainPreset] = {
                        num_envs=32, num_workers=2, n_grasps=32, use_depth=False),
 }
 PRESETS["cpu-paper"] = replace(PRESETS["cpu"], reward=RewardConfig.paper())
+PRESETS["cpu-paper-curriculum"] = replace(PRESETS["cpu-paper"],
+                                          start_curriculum=StartCurriculum())
+PRESETS["cpu-paper-bernoulli"] = replace(
+    PRESETS["cpu-paper"], policy=replace(PRESETS["cpu"].policy, switch_head="bernoulli"))
 PRESETS["cpu-dagger"] = replace(
     PRESETS["cpu"], ppo=replace(PRESETS["cpu"].ppo, learning_rate=1e-4), arm_control="ee",
     nearest_grasp_state=True, warm_start=WarmStartConfig())

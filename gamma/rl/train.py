@@ -46,11 +46,13 @@ from skrl.utils.spaces.torch import flatten_tensorized_space
 from gamma.pipeline import PipelineConfig
 from gamma.rewards import RewardConfig
 from gamma.rl.bc import warm_start
+from gamma.rl.config import PolicyConfig
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
 from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS, METHODS, PRESETS, TrainPreset
 from gamma.rl.rollout import Rollout
 from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_pool_size, training_seed_limit
+from gamma.sim.scenes.generator import SceneConfig
 from gamma.sim.tasks.pick import PickConfig
 
 CHECKPOINT = "checkpoint.pt"
@@ -127,14 +129,25 @@ class TrainConfig:
             pipeline=pipeline,
             grasp_state=m.grasp_state, use_depth=use_depth, reward=m.reward,
             reward_config=p.reward, arm_control=p.arm_control,
-            nearest_grasp_state=p.nearest_grasp_state)
+            nearest_grasp_state=p.nearest_grasp_state, start_curriculum=p.start_curriculum)
 
 
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
 #: checkpoint's run had.
 _PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False,
-                        "warm_start": None, "update_threads": 1,
+                        "warm_start": None, "update_threads": 1, "start_curriculum": None,
                         "reward": json.loads(json.dumps(asdict(RewardConfig())))}
+#: PolicyConfig fields added after checkpoints were shipped, with the value such a run had.
+_POLICY_FIELDS_ADDED = {"switch_head": "gaussian", "call_prior": PolicyConfig().call_prior}
+
+
+def completed_preset(recorded: dict) -> dict:
+    """A recorded preset (``_plain(TrainPreset)``) with the fields added since it was written
+    set to the values its run had."""
+    out = {**_PRESET_FIELDS_ADDED, **recorded}
+    if isinstance(out.get("policy"), dict):
+        out["policy"] = {**_POLICY_FIELDS_ADDED, **out["policy"]}
+    return out
 
 
 def _atomic_save(obj, path: Path) -> None:
@@ -179,8 +192,7 @@ def recorded_run(out: str | Path) -> dict | None:
 def preset_name(recorded: dict) -> str | None:
     """The name in PRESETS of a recorded preset (``recorded_run(out)["preset"]``: its values,
     the overrides TrainConfig records beside it aside), or None for a preset of its own."""
-    want = {k: v for k, v in {**_PRESET_FIELDS_ADDED, **recorded}.items()
-            if k not in _OVERRIDDEN}
+    want = {k: v for k, v in completed_preset(recorded).items() if k not in _OVERRIDDEN}
     for name, preset in PRESETS.items():
         if {k: v for k, v in _plain(preset).items() if k not in _OVERRIDDEN} == want:
             return name
@@ -348,7 +360,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         ckpt = torch.load(ckpt_path, map_location=config.device, weights_only=True)
         saved = dict(ckpt["config"]["train"])
         # preset fields a checkpoint written before they existed ran at these values
-        saved["preset"] = {**_PRESET_FIELDS_ADDED, **saved["preset"]}
+        saved["preset"] = completed_preset(saved["preset"])
         # a run saved before the pool was recorded drew from the pinned pool
         saved.setdefault("training_pool", _pinned_seed_limit(config.robot, config.cluttered))
         differ = sorted(k for k in set(saved) | set(cfg_dict["train"])
@@ -403,6 +415,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     if env_state is not None:  # the episodes in flight at the checkpoint carry on
         rollout.set_state(env_state)
     else:
+        env.env.set_steps_taken(env_steps // E)  # a start curriculum's clock
         rollout.reset(seed=config.seed * 1_000_003 + updates)
         if ckpt is not None and updates > 0:  # resumed without them: their episodes are cut
             rollout.stats.cut_episodes = E
@@ -447,6 +460,9 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                    "steps_per_second": rollouts * E / elapsed,
                    "env_seconds": t_env, "update_seconds": t_update, "approx_kl": kl,
                    **stats.row()}
+            if preset.start_curriculum is not None:  # the range of the episodes begun next
+                span = preset.start_curriculum.distance_range(env_steps)
+                row["start_distance"] = list(span or SceneConfig().start_distance)
             tracked = agent.tracking_data
             for k in ("Loss / Policy loss", "Loss / Value loss", "Loss / Entropy loss",
                       "Policy / Standard deviation"):

@@ -23,7 +23,7 @@ import multiprocessing as mp
 import multiprocessing.connection
 import os
 import pickle
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import shared_memory
 
 import numpy as np
@@ -109,14 +109,17 @@ class _Worker:
     """The environments [lo, hi) and their writers into the shared arrays."""
 
     def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views,
-                 extension=None):
+                 extension=None, curriculum=None, num_envs=None):
         self.lo, self.hi, self.v = lo, hi, views
+        # a start curriculum reads the steps taken by all E environments: E x this worker's
+        self.curriculum, self.num_envs, self.steps = curriculum, num_envs or hi, 0
         self.robot_name, self.cluttered = robot_name, cluttered
         robot = get_robot(robot_name)
         self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
         self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
                      for i in range(lo, hi)]
         self.draws = [None] * (hi - lo)  # the training-pool seed of each current episode
+        self.starts = [None] * (hi - lo)  # its robot start where a curriculum moved it
         self.seed_limit = training_seed_limit(robot_name, cluttered)
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
@@ -133,7 +136,12 @@ class _Worker:
         for j in js:
             seed = int(self.rngs[j].integers(self.seed_limit))
             self.draws[j] = seed
-            obs, _ = self.sims[j].reset(training_episode(self.robot_name, seed, self.cluttered))
+            episode = training_episode(self.robot_name, seed, self.cluttered)
+            if self.curriculum is not None:
+                moved = self.curriculum.start(episode, self.rngs[j], self.steps * self.num_envs)
+                self.starts[j] = None if moved is episode else moved.start
+                episode = moved
+            obs, _ = self.sims[j].reset(episode)
             self._write_obs(self.lo + j, obs)
             first.append(obs)
         if self.ext is not None and js:
@@ -152,6 +160,7 @@ class _Worker:
 
     def step(self):
         v = self.v
+        self.steps += 1
         stepped, infos, dones = [], [], []
         actions = v["_action"][self.lo:self.hi]
         if self._convert is not None:
@@ -174,6 +183,9 @@ class _Worker:
         self._reset_many([j for j, done in enumerate(dones) if done])
 
 
+    def set_steps(self, steps: int) -> None:
+        self.steps = int(steps)
+
     def get_state(self) -> bytes:
         """The worker's environments in flight, pickled: episode draws and their generators,
         each simulator's state (PickSim.get_state) and the extension's."""
@@ -181,7 +193,8 @@ class _Worker:
         if self.ext is not None and get is None:
             raise TypeError(f"get_state: the extension {type(self.ext).__name__} has no "
                             "get_state()")
-        return pickle.dumps({"rngs": self.rngs, "draws": self.draws,
+        return pickle.dumps({"rngs": self.rngs, "draws": self.draws, "starts": self.starts,
+                             "steps": self.steps,
                              "sims": [sim.get_state() for sim in self.sims],
                              "ext": None if self.ext is None else get()})
 
@@ -192,17 +205,22 @@ class _Worker:
             raise ValueError(f"set_state: {len(state['sims'])} environments saved, this worker "
                              f"has {len(self.sims)}")
         self.rngs, self.draws = state["rngs"], state["draws"]
-        for sim, draw, s in zip(self.sims, self.draws, state["sims"]):
-            sim.set_state(training_episode(self.robot_name, draw, self.cluttered), s)
+        self.starts = state.get("starts", [None] * len(self.sims))
+        self.steps = state.get("steps", 0)
+        for sim, draw, start, s in zip(self.sims, self.draws, self.starts, state["sims"]):
+            episode = training_episode(self.robot_name, draw, self.cluttered)
+            sim.set_state(episode if start is None else replace(episode, start=start), s)
         if self.ext is not None:
             self.ext.set_state(state["ext"])
 
 
-def _worker_main(conn, shm_name, layout, args, extension=None):
+def _worker_main(conn, shm_name, layout, args, extension=None, curriculum=None,
+                 num_envs=None):
     shm = shared_memory.SharedMemory(name=shm_name)
     worker = None
     try:
-        worker = _Worker(*args, views=_views(shm.buf, layout), extension=extension)
+        worker = _Worker(*args, views=_views(shm.buf, layout), extension=extension,
+                         curriculum=curriculum, num_envs=num_envs)
         conn.send("ready")
         while True:
             cmd, arg = conn.recv()
@@ -237,6 +255,9 @@ class BatchedPickEnv:
         extension: an optional ``WorkerExtension`` run inside the workers beside the
             simulators (e.g. the graspability pipeline of gamma.rl), with shared arrays of
             its own (``extension.fields``, in ``self.extra``).
+        start_curriculum: an optional gamma.sim.curriculum.StartCurriculum: episodes begun
+            after t steps of every environment (E t env steps) start as near the target as
+            it says for E t.
 
     Attributes:
         action_dim: A = 3 + n_arm + 1.
@@ -246,7 +267,8 @@ class BatchedPickEnv:
 
     def __init__(self, num_envs: int, robot: str = "fetch", cluttered: bool = False,
                  config: PickConfig | None = None, num_workers: int | None = None,
-                 seed: int = 0, grasp_source=mesh_annotation_source, extension=None):
+                 seed: int = 0, grasp_source=mesh_annotation_source, extension=None,
+                 start_curriculum=None):
         if num_envs <= 0:
             raise ValueError(f"num_envs: must be positive, got {num_envs}")
         config = config or PickConfig()
@@ -267,7 +289,7 @@ class BatchedPickEnv:
         bounds = np.linspace(0, num_envs, min(workers, num_envs) + 1).astype(int)
         if workers == 0:
             self._local = _Worker(0, num_envs, robot, cluttered, config, seed, grasp_source,
-                                  self._v, extension)
+                                  self._v, extension, start_curriculum, num_envs)
         else:
             ctx = mp.get_context("forkserver")
             self._bounds = list(itertools.pairwise(int(b) for b in bounds))
@@ -275,7 +297,8 @@ class BatchedPickEnv:
                 parent, child = ctx.Pipe()
                 p = ctx.Process(target=_worker_main, daemon=True, args=(
                     child, self._shm.name, self._layout,
-                    (lo, hi, robot, cluttered, config, seed, grasp_source), extension))
+                    (lo, hi, robot, cluttered, config, seed, grasp_source), extension,
+                    start_curriculum, num_envs))
                 p.start()
                 child.close()  # the worker's end: once it dies, our end reads end-of-file
                 self._procs.append(p)
@@ -349,6 +372,15 @@ class BatchedPickEnv:
             raise ValueError("set_state: the saved shared arrays have another layout")
         self._call("set_state", state["workers"])
         self._shm.buf[:self._layout.nbytes] = state["shared"]
+
+    def set_steps_taken(self, steps: int) -> None:
+        """Set the steps every environment has taken (the clock of a start curriculum, which
+        reads E x this), e.g. to a resumed run's when its environments start afresh."""
+        self._check_open()
+        if steps < 0:
+            raise ValueError(f"steps: must be non-negative, got {steps}")
+        n = len(self._conns) if self._local is None else 1
+        self._call("set_steps", [int(steps)] * n)
 
     def reset(self, mask=None, seed: int | None = None) -> dict:
         """Start new episodes where ``mask`` (E,) bool is True (all when None); returns obs.

@@ -19,7 +19,7 @@ reproducible bit for bit for a given numpy/trimesh/scipy version
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -318,6 +318,32 @@ def _sample_start(rng, cfg: SceneConfig, room, goal, static, robot_radius: float
         if all(point_rect_distance(p, c, y, h) > clear for c, y, h in rects):
             return np.array([p[0], p[1], rng.uniform(-np.pi, np.pi)])
     return None
+
+
+def resample_start(episode: Episode, rng: np.random.Generator,
+                   start_distance: tuple[float, float], robot_radius: float,
+                   config: SceneConfig | None = None) -> Episode | None:
+    """``episode`` with a new robot start: a horizontal distance to the target drawn uniformly
+    from ``start_distance`` (m), a random bearing and heading, clear of the walls, obstacles
+    and receptacles by ``robot_radius`` + ``config.start_clearance`` as every start is; None
+    when 300 draws find no such pose. The scene is unchanged (a solvable episode stays
+    solvable: solvability does not depend on the start).
+
+    Args:
+        episode: the episode.
+        rng: the generator the pose is drawn from.
+        start_distance: (min, max) robot-to-target distance, m, 0 < min <= max.
+        robot_radius: the robot's footprint radius, m.
+        config: scene settings (``start_clearance``; the defaults when None).
+    """
+    lo, hi = start_distance
+    if not 0 < lo <= hi:
+        raise ValueError(f"start_distance: expected 0 < min <= max, got {start_distance}")
+    cfg = replace(config or SceneConfig(), start_distance=(float(lo), float(hi)))
+    static = tuple(episode.static) + tuple(g for r in episode.receptacles for g in r.geoms)
+    start = _sample_start(rng, cfg, np.asarray(episode.room_size), episode.target_object.pos,
+                          static, robot_radius)
+    return None if start is None else replace(episode, start=start)
 
 
 def episode_draws(seed: int, robot_name: str, robot_radius: float, cluttered: bool,
