@@ -95,6 +95,8 @@ def test_no_command_line_raises_or_leaves_anything_behind(command, workdir):
     (["eval", "--methods", "gamma", "--checkpoint", "gamma=a-file.txt", "-n", "1"],
      "is not a policy checkpoint"),
     (["eval", "--out", "a-file.txt", "-n", "1"], "is a file, not a folder"),
+    (["eval", "--detect-every", "0", "-n", "1"], "PipelineConfig.detect_every"),
+    (["eval", "--no-use-fusion", "-n", "1"], "drop --no-use-fusion"),
     (["eval", "--out", "a-file.txt/below", "-n", "1"], "which is a file"),
     (["eval", "--methods", "gamma", "--robots", "b1z1", "-n", "1", "--checkpoint",
       "gamma=SHIPPED_FETCH"], "is a policy of fetch, not of b1z1"),

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import pytest
 
@@ -115,13 +116,17 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
     out = tmp_path / "slice"
     assert main(["eval", "--robots", "b1z1", "--sets", "noncluttered", "--methods",
                  "servo", "-n", "5:7", "--workers", "1", "--no-progress", "--out",
-                 str(out)]) == 0
+                 str(out), "--angle-threshold", "0.5"]) == 0
     recs = sorted(_read(out / "records.jsonl"), key=lambda r: r["episode"])
     assert [r["episode"] for r in recs] == [5, 6]
     assert "b1z1/noncluttered@v1[5:7]@" in (out / "table.md").read_text()
     # the same episode as when it is run on its own
+    from gamma.fusion import FusionConfig
+    from gamma.pipeline import PipelineConfig
+
     cfg = EvalConfig(method="servo", robot="b1z1", kind="noncluttered", start=6,
-                     n_episodes=1, workers=1)
+                     n_episodes=1, workers=1,
+                     pipeline=PipelineConfig(fusion=FusionConfig(angle_threshold=0.5)))
     assert _episode(evaluate(cfg, progress=False)[0]) == _episode(recs[1])
     # run.json names the block it ran, not EvalConfig's defaults
     meta = json.loads((out / "run.json").read_text())
@@ -130,6 +135,10 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
                                "config_digest": recs[0]["config_digest"]}]
     assert not {"method", "robot", "kind", "start", "n_episodes"} & set(meta["config"])
     assert meta["config"]["detector"] == "oracle" and meta["config"]["workers"] == 1
+    # the pipeline's settings are the command line's, recorded, and name the digest
+    assert meta["config"]["pipeline"]["fusion"]["angle_threshold"] == 0.5
+    assert recs[0]["config_digest"] == config_digest(cfg)
+    assert config_digest(cfg) != config_digest(replace(cfg, pipeline=PipelineConfig()))
     assert main(["eval", "--robots", "b1z1", "-n", "7:5", "--out", str(out / "bad")]) == 2
 
 

@@ -174,13 +174,21 @@ def test_a_learned_method_runs_with_its_checkpoints_fusion_settings():
     assert method_pipeline(replace(planner, pipeline=other)).fusion == other.fusion
     assert config_digest(replace(planner, pipeline=other)) != config_digest(planner)
     assert method_pipeline(EvalConfig(method="spa-frame")).use_fusion is False
+    # unless told to fuse with the evaluation's settings: then those, and another digest
+    own = replace(learned, pipeline=other, fusion_from_checkpoint=False)
+    assert method_pipeline(own).fusion == other.fusion
+    assert config_digest(own) != config_digest(learned)
+    # the switch changes nothing for a method without fusion settings of its own
+    assert config_digest(replace(planner, fusion_from_checkpoint=False)) == \
+        config_digest(planner)
 
 
 def test_detect_views_reaches_the_pipeline_and_names_the_digest():
     from gamma.eval.runner import config_digest, method_pipeline
+    from gamma.pipeline import PipelineConfig
 
     one = EvalConfig(detector="antipodal")
-    seven = EvalConfig(detector="antipodal", detect_views=7)
+    seven = EvalConfig(detector="antipodal", pipeline=PipelineConfig(detect_views=7))
     assert method_pipeline(one).detect_views == 1
     assert method_pipeline(seven).detect_views == 7
     # one view is what ran before the setting existed: the digests of those records (as
@@ -190,7 +198,7 @@ def test_detect_views_reaches_the_pipeline_and_names_the_digest():
     assert config_digest(seven) != config_digest(one)
     for bad in (0, -2, 2.0, True):
         with pytest.raises(ValueError, match="detect_views"):
-            EvalConfig(detect_views=bad)
+            PipelineConfig(detect_views=bad)
 
 
 def test_the_prior_detector_is_the_built_in_one_with_its_wall_prior():

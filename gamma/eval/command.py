@@ -6,7 +6,7 @@ import importlib.util
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Annotated
 
@@ -286,7 +286,8 @@ def run_request(args: EvalRequest) -> int:
         print(f"gamma eval: {problem}", file=sys.stderr)
         return 2
     # What every run of this command shares (also the run's recorded configuration).
-    shared = EvalConfig(**asdict(args.settings))
+    shared = EvalConfig(**{f.name: getattr(args.settings, f.name)
+                           for f in fields(EvalSettings)})
     lo, hi = args.episodes
     blocks = [replace(shared, method=method, robot=robot, kind=kind, start=lo, n_episodes=hi - lo,
                       checkpoint=paths.get((method, robot)))
@@ -369,8 +370,9 @@ def run_request(args: EvalRequest) -> int:
     pw, ph = PickConfig().perception_size
     image = (f"on the {pw}x{ph} perception image" if run_settings.perception_image
              else f"on the {w}x{h} gripper image")
-    if run_settings.detect_views > 1:
-        image += f" (the last {run_settings.detect_views} detection views together)"
+    views = run_settings.pipeline.detect_views
+    if views > 1:
+        image += f" (the last {views} detection views together)"
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector "
               f"{run_settings.detector}{sampled} {image}, {run_settings.mode} mode, {w}x{h} "
               f"depth images for the policies; {counted}.")

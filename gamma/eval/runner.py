@@ -16,7 +16,7 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -52,8 +52,6 @@ class EvalConfig(EvalSettings):
     """How many episodes: ``start`` .. ``start + n_episodes - 1`` of the set."""
     start: int = 0
     """The first episode's index in the set."""
-    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
-    """The graspability pipeline (its use_fusion is set by the method)."""
     traces: bool = True
     """Keep the per-step n_valid and D_gg traces in the records (Fig. 6)."""
     checkpoint: str | None = None
@@ -153,9 +151,8 @@ def method_pipeline(config: EvalConfig) -> PipelineConfig:
     method's ``use_fusion`` and, for a method with its own fusion settings (a learned one:
     its checkpoint's), those."""
     method = METHODS[config.method]
-    cfg = replace(config.pipeline, use_fusion=method.use_fusion,
-                  detect_views=config.detect_views)
-    if method.fusion is not None:
+    cfg = replace(config.pipeline, use_fusion=method.use_fusion)
+    if method.fusion is not None and config.fusion_from_checkpoint:
         cfg = replace(cfg, fusion=method.fusion(config))
     return cfg
 
@@ -270,7 +267,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "episode": index,
         "seed": int(episode.seed),
         "detector": config.detector,
-        "detect_views": config.detect_views,
+        "detect_views": config.pipeline.detect_views,
         "mode": config.mode,
         "depth_size": list(config.depth_size),
         "detector_image": list(sim.config.perception_size if config.perception_image
@@ -328,10 +325,12 @@ def config_digest(config: EvalConfig) -> str:
     d["set_version"] = DEFAULT_VERSION
     # the fusion settings the episodes run with (a learned method's are its checkpoint's)
     d["pipeline"]["fusion"] = asdict(method_pipeline(config).fusion)
+    # which fusion settings ran is in pipeline.fusion above; the switch itself names nothing
+    d.pop("fusion_from_checkpoint")
     # one view is what runs before the option did: their digests stay as they were
-    if config.detect_views == 1:
-        d.pop("detect_views")
-    d["pipeline"].pop("detect_views")
+    views = d["pipeline"].pop("detect_views")
+    if views != 1:
+        d["detect_views"] = views
     if config.checkpoint is not None:
         d["checkpoint_sha256"] = hashlib.sha256(open(config.checkpoint, "rb").read()).hexdigest()
     text = json.dumps(d, sort_keys=True, default=str)

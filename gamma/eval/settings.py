@@ -1,10 +1,12 @@
 """What every episode of one evaluation run shares (``EvalSettings``): plain values, so the
-command line reads them without loading the simulator."""
+command line reads them without loading the simulator or the fusion kernels."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
+
+from gamma.pipeline.config import PipelineConfig
 
 
 @dataclass(frozen=True)
@@ -35,9 +37,15 @@ class EvalSettings:
     "auto": "perception" for the built-in and learned detectors, "policy" for the oracle
     (its visibility radius is set for that image)."""
 
-    detect_views: int = 1
-    """The detector sees the views of the episode's last this many detection steps
-    (``PipelineConfig.detect_views``; 1: the current view only)."""
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """The graspability pipeline of every method, each of its settings an option of its own
+    (``--detect-views``, ``--angle-threshold`` of the fusion, ``--n-grasps`` of the state,
+    ...): its ``use_fusion`` is each method's own (``--no-use-fusion`` is refused), and a
+    learned method fuses with its checkpoint's fusion settings unless
+    ``fusion_from_checkpoint`` is off."""
+    fusion_from_checkpoint: bool = True
+    """Learned methods fuse with the fusion settings their checkpoint was trained with (its
+    grasp state was fused so); False: with ``pipeline.fusion``, as every other method."""
 
     @property
     def perception_image(self) -> bool:
@@ -51,10 +59,9 @@ class EvalSettings:
         if w < 1 or h < 1:
             raise ValueError(f"depth_size: expected positive (width, height), got "
                              f"{self.depth_size}")
-        if isinstance(self.detect_views, bool) or not isinstance(self.detect_views, int) \
-                or self.detect_views < 1:
-            raise ValueError(f"detect_views: expected an integer >= 1, got "
-                             f"{self.detect_views!r}")
+        if not self.pipeline.use_fusion:
+            raise ValueError("pipeline.use_fusion: each method fuses or not as it is defined "
+                             "(spa-frame and gamma-nofusion do not); drop --no-use-fusion")
 
 
 __all__ = ["EvalSettings"]

@@ -1,6 +1,16 @@
-"""The online grasp fusion module of Sec. IV-B, single and batched."""
+"""The online grasp fusion module of Sec. IV-B, single and batched.
+
+``FusionConfig`` loads without the fusion kernels (numba); the fusion classes on first use.
+"""
 
 from gamma.fusion.config import FusionConfig
-from gamma.fusion.fusion import BatchedGraspFusion, FusionSummary, GraspFusion, UpdateStats
 
 __all__ = ["BatchedGraspFusion", "FusionConfig", "FusionSummary", "GraspFusion", "UpdateStats"]
+
+
+def __getattr__(name):
+    if name in ("BatchedGraspFusion", "FusionSummary", "GraspFusion", "UpdateStats"):
+        from gamma.fusion import fusion
+
+        return getattr(fusion, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -10,59 +10,21 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
-from gamma.fusion.config import FusionConfig
+from gamma.encoding.graspability_state import GraspStateEncoder
 from gamma.fusion.fusion import BatchedGraspFusion, check_centers, check_env_ids
 from gamma.fusion.latest import LatestGrasps
-from gamma.geometry.camera import ROI_RADIUS, depth_to_world_points
+from gamma.geometry.camera import depth_to_world_points
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.geometry.transforms import check_pose
 from gamma.grasps import GraspSet
 from gamma.perception.protocol import View, detect_views
+from gamma.pipeline.config import PipelineConfig
 
 STAGES = ("backproject", "detect", "fuse", "encode")
-
-
-@dataclass(frozen=True)
-class PipelineConfig:
-    """Parameters of the graspability pipeline."""
-
-    roi_radius: float = ROI_RADIUS
-    """tau of Eq. (1), metres (10 cm)."""
-    detect_every: int = 10
-    """Run the detector every this many steps, starting at the episode's first step
-    (Sec. V-B implementation details: every 10 frames)."""
-    min_roi_points: int = 30
-    """Skip the detector when the RoI holds fewer points (nothing useful to detect on)."""
-    detect_views: int = 1
-    """The detector sees the views of the episode's last this many detection steps, the
-    current one last (``gamma.perception.protocol.detect_views``: the built-in detector
-    merges their RoI clouds, orients each normal to a camera that saw it and counts space
-    as hidden only where every view's surface hides it). 1: the current view only, as the
-    paper's GSNet. Each kept view holds its back-projected image (a 448x448 perception
-    image: up to ~5 MB)."""
-    use_fusion: bool = True
-    """False: the paper's "GAMMA without fusion" ablation, only the latest predictions."""
-    fusion: FusionConfig = field(default_factory=FusionConfig)
-    """The fusion map's parameters."""
-    state: GraspStateConfig = field(default_factory=GraspStateConfig)
-    """The graspability state's parameters."""
-
-    def __post_init__(self):
-        if self.detect_every < 1:
-            raise ValueError(f"PipelineConfig.detect_every: must be >= 1, got "
-                             f"{self.detect_every}")
-        if self.roi_radius <= 0:
-            raise ValueError("PipelineConfig.roi_radius: must be positive")
-        if isinstance(self.detect_views, bool) or not isinstance(self.detect_views,
-                                                                 (int, np.integer)) \
-                or self.detect_views < 1:
-            raise ValueError(f"PipelineConfig.detect_views: expected an integer >= 1, got "
-                             f"{self.detect_views!r}")
 
 
 @dataclass(frozen=True)
