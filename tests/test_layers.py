@@ -15,6 +15,7 @@ ROOT = Path(gamma.__file__).parent
 #: learning and evaluation above; the command line on top).
 ALLOWED = {
     "outputs": set(),  # checks of the paths a command writes to
+    "seeding": set(),  # the seed derivation every layer's streams share
     "geometry": set(),
     "grasps": {"geometry"},
     "plotting": {"geometry", "grasps"},
@@ -23,12 +24,12 @@ ALLOWED = {
     "encoding": {"geometry", "grasps"},
     "pipeline": {"geometry", "grasps", "perception", "fusion", "encoding"},
     "rewards": {"geometry"},
-    "sim": {"geometry", "grasps", "perception", "rewards", "outputs"},
+    "sim": {"geometry", "grasps", "perception", "rewards", "outputs", "seeding"},
     "baselines": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "sim"},
     "rl": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "rewards",
-           "sim", "plotting", "outputs"},
+           "sim", "plotting", "outputs", "seeding"},
     "eval": {"geometry", "grasps", "perception", "fusion", "encoding", "pipeline", "rewards",
-             "sim", "plotting", "baselines", "rl", "outputs"},
+             "sim", "plotting", "baselines", "rl", "outputs", "seeding"},
 }
 TOP = {"cli", "demo", "__init__"}  # may import anything
 

@@ -25,6 +25,7 @@ from gamma.eval.methods import METHODS
 from gamma.eval.settings import EvalSettings
 from gamma.geometry.camera import DepthView
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+from gamma.seeding import derive_seed
 from gamma.sim.episodes import DEFAULT_VERSION
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
@@ -176,7 +177,7 @@ def start_episode(config: EvalConfig, index: int, detector=None):
     sim = _sim(config.robot, config.mode, config.depth_size)
     episode = eval_episode(config.robot, config.kind, index)
     obs, _ = sim.reset(episode)
-    seed = config.seed * 1_000_003 + index
+    seed = derive_seed(config.seed, index)
     if detector is None:
         detector = _make_detector(config, sim, seed)
     pipeline = GraspabilityPipeline(detector, 1, method_pipeline(config), seed)

@@ -47,6 +47,7 @@ from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.rewards import RewardConfig, goal_distance_reward, observe_to_grasp_reward, task_reward
 from gamma.rl.contract import GraspStateKind, PolicyIO, grasp_state_kind
 from gamma.rl.state import STATE_FIELDS
+from gamma.seeding import derive_seed, stream_seed
 from gamma.sim.control import ARM_CONTROLS, EndEffectorConfig
 from gamma.sim.curriculum import StartCurriculum
 from gamma.sim.robots import get_robot
@@ -138,7 +139,7 @@ def episode_seed(seed: int, env: int, episode: int) -> int:
     """The seed of the detector noise and the row sampling of an episode (scene seed
     ``episode``) in environment ``env`` of a learning environment seeded ``seed``: set by the
     episode, not by what came before it."""
-    return int(np.random.SeedSequence([seed, env, episode]).generate_state(1)[0])
+    return stream_seed(seed, env, episode)
 
 
 def _ee_to_goal(obs: dict) -> float:
@@ -185,9 +186,9 @@ class _ExtensionWorker:
         self.pipe = self.reach = None  # the pipeline, or the reachability rows alone
         if config.grasp_state.uses_map:
             self.pipe = GraspabilityPipeline([_NoDetector()] * n, n, config.pipeline_config,
-                                             seed * 1_000_003 + lo)
+                                             derive_seed(seed, lo))
         else:
-            self.reach = GraspStateEncoder(config.pipeline.state, n, seed * 1_000_003 + lo)
+            self.reach = GraspStateEncoder(config.pipeline.state, n, derive_seed(seed, lo))
         self.prev = [(0.0, np.inf, 0.0)] * n  # (G, D_gg, D_ee) after the last step
         self.controller = self.io.controller()
         self._schedule_gripper_images()

@@ -51,6 +51,7 @@ from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
 from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS, METHODS, PRESETS, TrainPreset
 from gamma.rl.rollout import Rollout
+from gamma.seeding import derive_seed
 from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_pool_size, training_seed_limit
 from gamma.sim.scenes.generator import SceneConfig
 from gamma.sim.tasks.pick import PickConfig
@@ -416,7 +417,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         rollout.set_state(env_state)
     else:
         env.env.set_steps_taken(env_steps // E)  # a start curriculum's clock
-        rollout.reset(seed=config.seed * 1_000_003 + updates)
+        rollout.reset(seed=derive_seed(config.seed, updates))
         if ckpt is not None and updates > 0:  # resumed without them: their episodes are cut
             rollout.stats.cut_episodes = E
     stats = rollout.stats

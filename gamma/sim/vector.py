@@ -28,6 +28,7 @@ from multiprocessing import shared_memory
 
 import numpy as np
 
+from gamma.seeding import stream
 from gamma.sim.episodes import training_episode, training_seed_limit
 from gamma.sim.robots import get_robot
 from gamma.sim.tasks.grasps import mesh_annotation_source
@@ -116,7 +117,7 @@ class _Worker:
         self.robot_name, self.cluttered = robot_name, cluttered
         robot = get_robot(robot_name)
         self.sims = [PickSim(robot, config, grasp_source) for _ in range(lo, hi)]
-        self.rngs = [np.random.default_rng(np.random.SeedSequence([seed, i]))
+        self.rngs = [stream(seed, i)
                      for i in range(lo, hi)]
         self.draws = [None] * (hi - lo)  # the training-pool seed of each current episode
         self.starts = [None] * (hi - lo)  # its robot start where a curriculum moved it
@@ -154,7 +155,7 @@ class _Worker:
             if self.v["_reset"][i]:
                 if self.v["_reseed"][i] >= 0:
                     seed = int(self.v["_reseed"][i])
-                    self.rngs[j] = np.random.default_rng(np.random.SeedSequence([seed, i]))
+                    self.rngs[j] = stream(seed, i)
                 js.append(j)
         self._reset_many(js)
 
