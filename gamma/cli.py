@@ -40,6 +40,8 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
                        "run one pick episode, write an image strip"),
     "train": ("gamma.rl.command", "TrainRequest",
               "train a learned method (gamma, gamma-nofusion, reachmm, hb)"),
+    "select": ("gamma.eval.select", "SelectArgs",
+               "choose a training run's policy on validation episodes"),
     "sets": ("gamma.sim.sets_command", "SetsArgs",
              "build, verify or describe the versioned evaluation sets"),
 }

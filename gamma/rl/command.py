@@ -49,6 +49,9 @@ class TrainRequest:
     """Env worker processes (None: the preset's; 0: in-process)."""
     checkpoint_every: int | None = None
     """Updates between checkpoints (None: the preset's)."""
+    snapshot_every: int = 250
+    """Updates between the policies kept in OUT/snapshots/, which `gamma select` evaluates on
+    validation episodes (0: none kept)."""
     seed: int = 0
     """Seed of the networks, the action noise and the episode draws."""
     out: str | None = None
@@ -102,6 +105,8 @@ def check(args: TrainRequest) -> str | None:
             return f"--{name.replace('_', '-')} must be >= 1, got {value}"
     if args.workers is not None and args.workers < 0:
         return f"--workers must be >= 0, got {args.workers}"
+    if args.snapshot_every < 0:
+        return f"--snapshot-every must be >= 0 (0: none), got {args.snapshot_every}"
     out = Path(output_folder(args))
     problem = folder_problem(out)
     if problem is not None:
@@ -129,7 +134,8 @@ def train_config(args: TrainRequest):
     return TrainConfig(method=args.method, robot=args.robot, cluttered=args.set == "cluttered",
                        steps=args.steps, preset=args.preset, num_envs=args.envs,
                        num_workers=args.workers, seed=args.seed, out=output_folder(args),
-                       device=args.device, checkpoint_every=args.checkpoint_every)
+                       device=args.device, checkpoint_every=args.checkpoint_every,
+                       snapshot_every=args.snapshot_every or None)
 
 
 def output_folder(args: TrainRequest) -> str:

@@ -64,6 +64,23 @@ POLICY = "policy.pt"
 LOG = "train_log.jsonl"
 WARM_START_LOG = "warm_start_log.jsonl"
 WARM_START_POLICY = "policy_warm_start.pt"
+SNAPSHOTS = "snapshots"
+
+
+def snapshot_path(out: str | Path, env_steps: int) -> Path:
+    """``OUT/snapshots/policy-STEPS.pt``: the policy after ``env_steps`` env steps."""
+    return Path(out) / SNAPSHOTS / f"policy-{env_steps:010d}.pt"
+
+
+def snapshots(out: str | Path) -> list[tuple[int, Path]]:
+    """(env steps, path) of a run's kept policies, in training order."""
+    folder = Path(out) / SNAPSHOTS
+    found = []
+    for path in sorted(folder.glob("policy-*.pt")) if folder.is_dir() else []:
+        stem = path.stem.removeprefix("policy-")
+        if stem.isdigit():
+            found.append((int(stem), path))
+    return found
 
 
 @dataclass(frozen=True)
@@ -95,6 +112,10 @@ class TrainConfig:
     device: str = "cpu"
     checkpoint_every: int | None = None
     """Overrides the preset's updates between checkpoints when set."""
+    snapshot_every: int | None = 250
+    """Updates between the policies kept in ``OUT/snapshots/`` (``policy-STEPS.pt``, STEPS the
+    env steps; for choosing a checkpoint on validation episodes, gamma.eval.select); None:
+    none kept."""
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -103,6 +124,8 @@ class TrainConfig:
             raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {self.preset!r}")
         if self.steps < 1:
             raise ValueError(f"steps: must be >= 1, got {self.steps}")
+        if self.snapshot_every is not None and self.snapshot_every < 1:
+            raise ValueError(f"snapshot_every: must be >= 1 or None, got {self.snapshot_every}")
         p = self.train_preset
         if p.warm_start is not None and (p.arm_control != "ee" or not p.nearest_grasp_state):
             raise ValueError("preset: a warm start needs arm_control='ee' and "
@@ -159,9 +182,11 @@ def _atomic_save(obj, path: Path) -> None:
 
 def _identity(train: dict) -> dict:
     """What must match for a run to resume a checkpoint: its recorded training configuration
-    without the step budget (which a resume may extend) and the update's thread count."""
+    without the step budget (which a resume may extend), the update's thread count and the
+    snapshots kept (which change no update)."""
     preset = {k: v for k, v in train["preset"].items() if k != "update_threads"}
-    return train | {"steps": 0, "preset": preset}
+    return {k: v for k, v in train.items() if k != "snapshot_every"} | {"steps": 0,
+                                                                         "preset": preset}
 
 
 #: Preset fields that TrainConfig overrides and records beside the preset.
@@ -493,6 +518,9 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                               "env_steps": env_steps, "wall_seconds": wall,
                               "torch_rng": torch.get_rng_state(), "config": cfg_dict}, ckpt_path)
                 save_policy(agent, model, cfg_dict, out / POLICY)
+            if config.snapshot_every is not None and updates % config.snapshot_every == 0:
+                (out / SNAPSHOTS).mkdir(exist_ok=True)
+                save_policy(agent, model, cfg_dict, snapshot_path(out, env_steps))
     finally:
         log.close()
         bar.close()
@@ -526,4 +554,4 @@ def save_policy(agent, model, cfg_dict: dict, path: Path) -> None:
                   "config": cfg_dict}, path)
 
 
-__all__ = ["TrainConfig", "make_agent", "save_policy", "train"]
+__all__ = ["TrainConfig", "make_agent", "save_policy", "snapshot_path", "snapshots", "train"]

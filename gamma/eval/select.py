@@ -1,0 +1,178 @@
+"""``gamma select``: choose a training run's policy on validation episodes.
+
+Every policy a run kept (``OUT/snapshots/policy-STEPS.pt``, gamma.rl.train.snapshots, and the
+last one, ``OUT/policy.pt``) runs on the same validation episodes of the evaluation set of the
+kind it was trained on; the one with the highest GraspSR (the earliest of equals) is copied to
+``OUT/policy_best.pt``. Validation episodes are 0-199 of each set, the slice that tuning and
+selection may read: a reported figure comes from episodes 200-999, which no choice has seen.
+
+Files in the run folder: ``validation.jsonl`` (one row per policy: env steps, file digest,
+episodes, detector, GraspSR, GazeSR; a rerun keeps the rows of unchanged files and reruns
+only the others), ``validation.md`` (the table) and ``policy_best.pt``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import tyro
+
+from gamma.eval.command import EpisodeRange
+
+#: Episodes of each evaluation set that tuning and checkpoint selection may read.
+VALIDATION_EPISODES = (0, 200)
+BEST = "policy_best.pt"
+ROWS = "validation.jsonl"
+
+
+@dataclass
+class SelectArgs:
+    """Options of ``gamma select``."""
+
+    run: tyro.conf.Positional[Path]
+    """The training run's folder (``gamma train --out``)."""
+    episodes: EpisodeRange = (0, 50)
+    """Validation episodes of the set of the run's kind (within 0-199)."""
+    detector: Literal["oracle", "antipodal"] = "oracle"
+    """Grasp detector of the pipeline (as ``gamma eval --detector``)."""
+    workers: int = 0
+    """Worker processes (0: one per CPU core)."""
+    no_progress: bool = False
+    """Hide the progress bars."""
+
+
+def candidates(run: Path) -> list[tuple[int | None, Path]]:
+    """(env steps, path) of every policy of a run, in training order: its snapshots, then
+    its last policy (``policy.pt``, written with ``checkpoint.pt``, whose env steps it takes;
+    None without one) unless the last snapshot is of the same update."""
+    from gamma.rl.train import POLICY, snapshots
+
+    found = snapshots(run)
+    last = run / POLICY
+    if last.is_file():
+        steps = _run_steps(last)
+        if not (found and steps is not None and found[-1][0] == steps):
+            found.append((steps, last))
+    return found
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def check(args: SelectArgs) -> str | None:
+    """The first problem with a ``gamma select`` command line (one line), or None."""
+    lo, hi = args.episodes
+    if not VALIDATION_EPISODES[0] <= lo < hi <= VALIDATION_EPISODES[1]:
+        return (f"-n: validation episodes lie within [0, {VALIDATION_EPISODES[1]}) (episodes "
+                f"200-999 are for reporting), got {lo}:{hi}")
+    if args.workers < 0:
+        return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
+    if not args.run.is_dir():
+        return f"{args.run}: no such run folder"
+    if not candidates(args.run):
+        return f"{args.run}: holds no policy (policy.pt or snapshots/policy-*.pt)"
+    from gamma.rl.agent import read_policy_file
+
+    for _, path in candidates(args.run):
+        try:
+            read_policy_file(path)
+        except (ValueError, FileNotFoundError) as err:
+            return str(err)
+    return None
+
+
+def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "oracle",
+             workers: int = 0, progress: bool = True) -> list[dict]:
+    """Evaluate every policy of ``run`` on the validation ``episodes`` (START, STOP) and copy
+    the best to ``run/policy_best.pt``; returns one row per policy (``validation.jsonl``)."""
+    from gamma.eval.runner import EvalConfig, evaluate
+    from gamma.rl.agent import read_policy_file
+    from gamma.sim.episodes import eval_set_name
+
+    lo, hi = episodes
+    rows_path = run / ROWS
+    old = {}
+    if rows_path.is_file():
+        for line in rows_path.read_text().splitlines():
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by a killed run: its policy runs again
+            old[(row["sha256"], tuple(row["episodes"]), row["detector"])] = row
+    rows = []
+    for steps, path in candidates(run):
+        train = read_policy_file(path)["config"]["train"]
+        kind = "cluttered" if train["cluttered"] else "noncluttered"
+        digest = _sha256(path)
+        row = old.get((digest, (lo, hi), detector))
+        if row is None:
+            cfg = EvalConfig(method=train["method"], robot=train["robot"], kind=kind, start=lo,
+                             n_episodes=hi - lo, detector=detector, workers=workers,
+                             checkpoint=str(path), traces=False)
+            recs = evaluate(cfg, progress=progress)
+            row = {"env_steps": steps,
+                   "path": str(path.relative_to(run)), "sha256": digest,
+                   "episodes": [lo, hi], "detector": detector,
+                   "set": eval_set_name(train["robot"], kind, hi, start=lo),
+                   "grasp_sr": sum(r["grasp_success"] for r in recs) / len(recs),
+                   "gaze_sr": sum(r["gaze_success"] for r in recs) / len(recs),
+                   "n": len(recs)}
+        rows.append(row)
+        with rows_path.open("w") as fh:  # the rows so far: a killed run keeps them
+            fh.writelines(json.dumps(r) + "\n" for r in rows)
+    best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
+    shutil.copyfile(run / rows[best]["path"], run / BEST)
+    (run / "validation.md").write_text(format_rows(rows, best) + "\n")
+    return rows
+
+
+def _run_steps(path: Path) -> int | None:
+    """The env steps of the checkpoint beside a run's last policy, when it is there."""
+    from gamma.rl.train import CHECKPOINT
+
+    ckpt = path.parent / CHECKPOINT
+    if not ckpt.is_file():
+        return None
+    import torch
+
+    return int(torch.load(ckpt, map_location="cpu", weights_only=True)["env_steps"])
+
+
+def format_rows(rows: list[dict], best: int) -> str:
+    """A Markdown table of the validation rows, the chosen one marked."""
+    head = (f"Validation: {rows[0]['set']}, detector {rows[0]['detector']}; the chosen policy "
+            f"is copied to {BEST}.\n\n| policy | env steps | GraspSR % | GazeSR % | episodes |"
+            "\n|---|---|---|---|---|")
+    lines = [head]
+    for i, r in enumerate(rows):
+        mark = " (chosen)" if i == best else ""
+        steps = "-" if r["env_steps"] is None else f"{r['env_steps']:,}"
+        lines.append(f"| {r['path']}{mark} | {steps} | {100 * r['grasp_sr']:.1f} | "
+                     f"{100 * r['gaze_sr']:.1f} | {r['n']} |")
+    return "\n".join(lines)
+
+
+def run(args: SelectArgs) -> int:
+    rows = validate(args.run, args.episodes, args.detector, args.workers,
+                    progress=not args.no_progress)
+    best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
+    print(format_rows(rows, best))
+    print(f"\nchosen: {args.run / rows[best]['path']} -> {args.run / BEST}", file=sys.stdout)
+    return 0
+
+
+__all__ = [
+    "BEST",
+    "VALIDATION_EPISODES",
+    "SelectArgs",
+    "candidates",
+    "format_rows",
+    "validate",
+]
