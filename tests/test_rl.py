@@ -315,3 +315,23 @@ def test_the_paper_reward_preset_trains_on_the_reward_as_written():
     assert (paper.approach_weight, paper.gg_weight, paper.graspability_cap) == (0.0, 1.0, None)
     assert (paper.graspability, paper.success_on) == ("score_sum", "distance")
     assert TrainConfig(preset="cpu").env_config().reward_config == RewardConfig()
+
+
+def test_the_training_fusion_settings_reach_the_checkpoint_and_name_the_run(tmp_path):
+    from gamma.fusion import FusionConfig
+    from gamma.rl.agent import checkpoint_fusion
+    from gamma.rl.command import TrainRequest, resolve, train_config
+    from gamma.rl.train import POLICY, train
+
+    fusion = FusionConfig(angle_threshold=0.7, min_support=3)
+    cfg = replace(_tiny(tmp_path / "run"), fusion=fusion)
+    train(cfg, progress=False, max_updates=1)
+    assert checkpoint_fusion(tmp_path / "run" / POLICY) == fusion  # what gamma eval runs
+    with pytest.raises(ValueError, match="another configuration"):
+        train(replace(cfg, fusion=None), resume=True, progress=False, max_updates=2)
+    # the command line's options: FusionConfig's fields, the defaults giving None
+    from gamma.cli import parse
+
+    _, args = parse("train", ["--angle-threshold", "0.7", "--min-support", "3"])
+    assert train_config(resolve(args)).fusion == fusion
+    assert train_config(resolve(TrainRequest())).fusion is None

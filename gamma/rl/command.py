@@ -7,17 +7,22 @@ writes ``config.json``, ``checkpoint.pt`` (every ``checkpoint_every`` updates, a
 ``policy.pt`` (for ``gamma eval --methods gamma --checkpoint runs/gamma-fetch/policy.pt``),
 ``train_log.jsonl`` and TensorBoard scalars under ``tb/``, and with a warm start
 (``cpu-dagger``) ``warm_start_log.jsonl`` and ``policy_warm_start.pt`` (the policy before
-PPO); ``--resume`` continues a run from its checkpoint (a larger ``--steps`` extends it).
+PPO), and every ``--snapshot-every`` updates ``snapshots/policy-STEPS.pt`` (``gamma select``
+chooses among them on validation episodes); ``--resume`` continues a run from its checkpoint
+(a larger ``--steps`` extends it).
 """
 
 from __future__ import annotations
 
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+import tyro
+
+from gamma.fusion.config import FusionConfig
 from gamma.outputs import folder_problem
 from gamma.rl.presets import METHODS, PRESETS
 
@@ -49,6 +54,10 @@ class TrainRequest:
     """Env worker processes (None: the preset's; 0: in-process)."""
     checkpoint_every: int | None = None
     """Updates between checkpoints (None: the preset's)."""
+    fusion: tyro.conf.OmitArgPrefixes[FusionConfig] = field(default_factory=FusionConfig)
+    """The training pipeline's fusion settings (gamma.fusion.FusionConfig:
+    --angle-threshold, --voxel-size, --min-support, ...), recorded in the run's config and
+    its checkpoints; the state's K is the preset's."""
     snapshot_every: int = 250
     """Updates between the policies kept in OUT/snapshots/, which `gamma select` evaluates on
     validation episodes (0: none kept)."""
@@ -135,7 +144,8 @@ def train_config(args: TrainRequest):
                        steps=args.steps, preset=args.preset, num_envs=args.envs,
                        num_workers=args.workers, seed=args.seed, out=output_folder(args),
                        device=args.device, checkpoint_every=args.checkpoint_every,
-                       snapshot_every=args.snapshot_every or None)
+                       snapshot_every=args.snapshot_every or None,
+                       fusion=None if args.fusion == FusionConfig() else args.fusion)
 
 
 def output_folder(args: TrainRequest) -> str:

@@ -43,6 +43,7 @@ import numpy as np
 import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
+from gamma.fusion.config import FusionConfig
 from gamma.pipeline import PipelineConfig
 from gamma.rewards import RewardConfig
 from gamma.rl.bc import warm_start
@@ -112,6 +113,9 @@ class TrainConfig:
     device: str = "cpu"
     checkpoint_every: int | None = None
     """Overrides the preset's updates between checkpoints when set."""
+    fusion: FusionConfig | None = None
+    """The fusion map's settings (merge angle, voxel size, support, ...) of the training
+    pipeline; None: FusionConfig()'s. The state's K is the preset's ``n_grasps``."""
     snapshot_every: int | None = 250
     """Updates between the policies kept in ``OUT/snapshots/`` (``policy-STEPS.pt``, STEPS the
     env steps; for choosing a checkpoint on validation episodes, gamma.eval.select); None:
@@ -145,7 +149,8 @@ class TrainConfig:
     def env_config(self) -> LearningEnvConfig:
         p, m = self.train_preset, METHODS[self.method]
         base = PipelineConfig()
-        pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps))
+        pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps),
+                           fusion=self.fusion or base.fusion)
         use_depth = p.use_depth or m.needs_depth
         return LearningEnvConfig(
             robot=self.robot, cluttered=self.cluttered, num_envs=p.num_envs,
