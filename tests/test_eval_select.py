@@ -77,6 +77,9 @@ def test_the_best_policy_is_chosen_and_rows_are_reused(tmp_path, monkeypatch):
     assert calls == []
     select.validate(run, (4, 8), progress=False)
     assert len(calls) == 3
+    calls.clear()
+    select.validate(run, (4, 8), progress=False, stochastic=True)
+    assert len(calls) == 3 and all(c.stochastic for c in calls)
     rows = [json.loads(x) for x in (run / select.ROWS).read_text().splitlines()]
     assert {tuple(r["episodes"]) for r in rows} == {(4, 8)}
 

@@ -43,6 +43,8 @@ class SelectArgs:
     """Grasp detector of the pipeline (as ``gamma eval --detector``)."""
     workers: int = 0
     """Worker processes (0: one per CPU core)."""
+    stochastic: bool = False
+    """The policies sample their actions as in training instead of acting with the mean."""
     no_progress: bool = False
     """Hide the progress bars."""
 
@@ -89,7 +91,7 @@ def check(args: SelectArgs) -> str | None:
 
 
 def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "oracle",
-             workers: int = 0, progress: bool = True) -> list[dict]:
+             workers: int = 0, progress: bool = True, stochastic: bool = False) -> list[dict]:
     """Evaluate every policy of ``run`` on the validation ``episodes`` (START, STOP) and copy
     the best to ``run/policy_best.pt``; returns one row per policy (``validation.jsonl``)."""
     from gamma.eval.runner import EvalConfig, evaluate
@@ -105,21 +107,22 @@ def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "or
                 row = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a line cut short by a killed run: its policy runs again
-            old[(row["sha256"], tuple(row["episodes"]), row["detector"])] = row
+            old[(row["sha256"], tuple(row["episodes"]), row["detector"],
+                 row.get("stochastic", False))] = row
     rows = []
     for steps, path in candidates(run):
         train = read_policy_file(path)["config"]["train"]
         kind = "cluttered" if train["cluttered"] else "noncluttered"
         digest = _sha256(path)
-        row = old.get((digest, (lo, hi), detector))
+        row = old.get((digest, (lo, hi), detector, stochastic))
         if row is None:
             cfg = EvalConfig(method=train["method"], robot=train["robot"], kind=kind, start=lo,
                              n_episodes=hi - lo, detector=detector, workers=workers,
-                             checkpoint=str(path), traces=False)
+                             checkpoint=str(path), traces=False, stochastic=stochastic)
             recs = evaluate(cfg, progress=progress)
             row = {"env_steps": steps,
                    "path": str(path.relative_to(run)), "sha256": digest,
-                   "episodes": [lo, hi], "detector": detector,
+                   "episodes": [lo, hi], "detector": detector, "stochastic": stochastic,
                    "set": eval_set_name(train["robot"], kind, hi, start=lo),
                    "grasp_sr": sum(r["grasp_success"] for r in recs) / len(recs),
                    "gaze_sr": sum(r["gaze_success"] for r in recs) / len(recs),
@@ -147,7 +150,9 @@ def _run_steps(path: Path) -> int | None:
 
 def format_rows(rows: list[dict], best: int) -> str:
     """A Markdown table of the validation rows, the chosen one marked."""
-    head = (f"Validation: {rows[0]['set']}, detector {rows[0]['detector']}; the chosen policy "
+    acting = "sampled actions" if rows[0].get("stochastic") else "the mean action"
+    head = (f"Validation: {rows[0]['set']}, detector {rows[0]['detector']}, {acting}; the "
+            f"chosen policy "
             f"is copied to {BEST}.\n\n| policy | env steps | GraspSR % | GazeSR % | episodes |"
             "\n|---|---|---|---|---|")
     lines = [head]
@@ -161,7 +166,7 @@ def format_rows(rows: list[dict], best: int) -> str:
 
 def run(args: SelectArgs) -> int:
     rows = validate(args.run, args.episodes, args.detector, args.workers,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, stochastic=args.stochastic)
     best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
     print(format_rows(rows, best))
     print(f"\nchosen: {args.run / rows[best]['path']} -> {args.run / BEST}", file=sys.stdout)
