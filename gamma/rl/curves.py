@@ -46,14 +46,14 @@ def pooled_rate(rows: list[dict], key: str = "grasp_sr", window: int = 20) -> np
 
 def plot_runs(logs: dict, png: str | Path, title: str = "", window: int = 20) -> Path:
     """Draw several runs (name -> log path or rows) into ``png``: GraspSR of the training
-    episodes (pooled over ``window`` updates), the episode return and r_gg per step, against
-    env steps; returns its path."""
+    episodes and the share of them ended by a grasp call (both pooled over ``window``
+    updates), the episode return and r_gg per step, against env steps; returns its path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 3.8))
+    fig, axes = plt.subplots(1, 4, figsize=(19, 3.8))
     for i, (name, log) in enumerate(logs.items()):
         rows = read_log(log) if not isinstance(log, list) else log
         if not rows:
@@ -61,15 +61,18 @@ def plot_runs(logs: dict, png: str | Path, title: str = "", window: int = 20) ->
         steps = np.array([r["env_steps"] for r in rows], dtype=float) / 1e6
         color = f"C{i}"
         axes[0].plot(steps, pooled_rate(rows, "grasp_sr", window), color=color, label=name)
-        for ax, key in ((axes[1], "return"), (axes[2], "term/r_gg")):
+        axes[1].plot(steps, pooled_rate(rows, "called", window), color=color)
+        for ax, key in ((axes[2], "return"), (axes[3], "term/r_gg")):
             y = np.array([np.nan if r.get(key) is None else r[key] for r in rows], dtype=float)
             ax.plot(steps, _smooth(y, window), color=color)
     axes[0].set(xlabel="env steps (M)", ylabel="%", title=f"GraspSR of training episodes "
                 f"(pooled over {window} updates)")
     axes[0].legend(fontsize=7)
-    axes[1].set(xlabel="env steps (M)", title="episode return")
-    axes[2].set(xlabel="env steps (M)", title="r_gg (mean per step, weighted)")
-    axes[2].axhline(0.0, color="k", lw=0.5)
+    axes[1].set(xlabel="env steps (M)", ylabel="%", title="training episodes ended by a "
+                "grasp call")
+    axes[2].set(xlabel="env steps (M)", title="episode return")
+    axes[3].set(xlabel="env steps (M)", title="r_gg (mean per step, weighted)")
+    axes[3].axhline(0.0, color="k", lw=0.5)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
