@@ -107,6 +107,8 @@ def test_no_command_line_raises_or_leaves_anything_behind(command, workdir):
     (["train", "--device", "cuda:99", "--out", "gpu-run"], "--device 'cuda:99'"),
     (["train", "--device", "foo", "--out", "gpu-run"], "is not a torch device"),
     (["train", "--steps", "abc"], "Error parsing --steps"),
+    (["train", "--n-grasps", "64", "--out", "r"], "the state's K is the preset's n_grasps"),
+    (["train", "--no-use-fusion", "--out", "r"], "drop --no-use-fusion"),
     (["train", "--bogus"], "Unrecognized options: --bogus"),
     (["sets", "show", "--version", "v0"], "only verify applies"),
     (["grasps-demo", "--seed", "-1"], "--seed: expected >= 0"),

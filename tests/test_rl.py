@@ -317,21 +317,31 @@ def test_the_paper_reward_preset_trains_on_the_reward_as_written():
     assert TrainConfig(preset="cpu").env_config().reward_config == RewardConfig()
 
 
-def test_the_training_fusion_settings_reach_the_checkpoint_and_name_the_run(tmp_path):
+def test_the_training_pipeline_settings_reach_the_checkpoint_and_name_the_run(tmp_path):
     from gamma.fusion import FusionConfig
-    from gamma.rl.agent import checkpoint_fusion
+    from gamma.pipeline import PipelineConfig
+    from gamma.rl.agent import checkpoint_fusion, read_policy_file
     from gamma.rl.command import TrainRequest, resolve, train_config
     from gamma.rl.train import POLICY, train
 
     fusion = FusionConfig(angle_threshold=0.7, min_support=3)
-    cfg = replace(_tiny(tmp_path / "run"), fusion=fusion)
+    pipeline = PipelineConfig(detect_every=5, fusion=fusion)
+    cfg = replace(_tiny(tmp_path / "run"), pipeline=pipeline)
     train(cfg, progress=False, max_updates=1)
     assert checkpoint_fusion(tmp_path / "run" / POLICY) == fusion  # what gamma eval runs
+    env = read_policy_file(tmp_path / "run" / POLICY)["config"]["env"]
+    assert env["pipeline"]["detect_every"] == 5
+    assert env["pipeline"]["state"]["n_grasps"] == 4  # the preset's K
     with pytest.raises(ValueError, match="another configuration"):
-        train(replace(cfg, fusion=None), resume=True, progress=False, max_updates=2)
-    # the command line's options: FusionConfig's fields, the defaults giving None
+        train(replace(cfg, pipeline=None), resume=True, progress=False, max_updates=2)
+    # the command line's options: PipelineConfig's fields, the defaults giving None
     from gamma.cli import parse
 
-    _, args = parse("train", ["--angle-threshold", "0.7", "--min-support", "3"])
-    assert train_config(resolve(args)).fusion == fusion
-    assert train_config(resolve(TrainRequest())).fusion is None
+    _, args = parse("train", ["--angle-threshold", "0.7", "--min-support", "3",
+                              "--detect-every", "5"])
+    assert train_config(resolve(args)).pipeline == pipeline
+    assert train_config(resolve(TrainRequest())).pipeline is None
+    for argv, says in ((["--n-grasps", "64"], "the preset's n_grasps"),
+                       (["--no-use-fusion"], "drop --no-use-fusion")):
+        with pytest.raises(ValueError, match=says):
+            train_config(resolve(parse("train", argv)[1]))

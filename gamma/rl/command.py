@@ -22,8 +22,8 @@ from typing import Literal
 
 import tyro
 
-from gamma.fusion.config import FusionConfig
 from gamma.outputs import folder_problem
+from gamma.pipeline.config import PipelineConfig
 from gamma.rl.presets import METHODS, PRESETS
 
 
@@ -54,10 +54,11 @@ class TrainRequest:
     """Env worker processes (None: the preset's; 0: in-process)."""
     checkpoint_every: int | None = None
     """Updates between checkpoints (None: the preset's)."""
-    fusion: tyro.conf.OmitArgPrefixes[FusionConfig] = field(default_factory=FusionConfig)
-    """The training pipeline's fusion settings (gamma.fusion.FusionConfig:
-    --angle-threshold, --voxel-size, --min-support, ...), recorded in the run's config and
-    its checkpoints; the state's K is the preset's."""
+    pipeline: tyro.conf.OmitArgPrefixes[PipelineConfig] = field(
+        default_factory=PipelineConfig)
+    """The training pipeline's settings (gamma.pipeline.PipelineConfig, each an option:
+    --detect-every, --angle-threshold, --voxel-size, --min-support, --frame, ...), recorded
+    in the run's configuration and its checkpoints; the state's K is the preset's."""
     snapshot_every: int = 250
     """Updates between the policies kept in OUT/snapshots/, which `gamma select` evaluates on
     validation episodes (0: none kept)."""
@@ -145,7 +146,7 @@ def train_config(args: TrainRequest):
                        num_workers=args.workers, seed=args.seed, out=output_folder(args),
                        device=args.device, checkpoint_every=args.checkpoint_every,
                        snapshot_every=args.snapshot_every or None,
-                       fusion=None if args.fusion == FusionConfig() else args.fusion)
+                       pipeline=None if args.pipeline == PipelineConfig() else args.pipeline)
 
 
 def output_folder(args: TrainRequest) -> str:

@@ -43,7 +43,6 @@ import numpy as np
 import torch
 from skrl.utils.spaces.torch import flatten_tensorized_space
 
-from gamma.fusion.config import FusionConfig
 from gamma.pipeline import PipelineConfig
 from gamma.rewards import RewardConfig
 from gamma.rl.bc import warm_start
@@ -113,9 +112,11 @@ class TrainConfig:
     device: str = "cpu"
     checkpoint_every: int | None = None
     """Overrides the preset's updates between checkpoints when set."""
-    fusion: FusionConfig | None = None
-    """The fusion map's settings (merge angle, voxel size, support, ...) of the training
-    pipeline; None: FusionConfig()'s. The state's K is the preset's ``n_grasps``."""
+    pipeline: PipelineConfig | None = None
+    """The training pipeline's settings (the detector's period, the RoI, the fusion map's
+    merge angle, voxel size and support, the state's frame, ...); None: PipelineConfig()'s.
+    Its state's K is the preset's ``n_grasps`` (a pipeline that asks for another K is
+    refused), its ``use_fusion`` the method's."""
     snapshot_every: int | None = 250
     """Updates between the policies kept in ``OUT/snapshots/`` (``policy-STEPS.pt``, STEPS the
     env steps; for choosing a checkpoint on validation episodes, gamma.eval.select); None:
@@ -128,6 +129,14 @@ class TrainConfig:
             raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {self.preset!r}")
         if self.steps < 1:
             raise ValueError(f"steps: must be >= 1, got {self.steps}")
+        if self.pipeline is not None:
+            k, default = self.pipeline.state.n_grasps, PipelineConfig().state.n_grasps
+            if k not in (default, self.train_preset.n_grasps):
+                raise ValueError(f"pipeline.state.n_grasps: the state's K is the preset's "
+                                 f"n_grasps ({self.train_preset.n_grasps}), got {k}")
+            if not self.pipeline.use_fusion:
+                raise ValueError("pipeline.use_fusion: the method fuses or not as it is "
+                                 "defined (gamma-nofusion does not); drop --no-use-fusion")
         if self.snapshot_every is not None and self.snapshot_every < 1:
             raise ValueError(f"snapshot_every: must be >= 1 or None, got {self.snapshot_every}")
         p = self.train_preset
@@ -148,9 +157,8 @@ class TrainConfig:
 
     def env_config(self) -> LearningEnvConfig:
         p, m = self.train_preset, METHODS[self.method]
-        base = PipelineConfig()
-        pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps),
-                           fusion=self.fusion or base.fusion)
+        base = self.pipeline or PipelineConfig()
+        pipeline = replace(base, state=replace(base.state, n_grasps=p.n_grasps))
         use_depth = p.use_depth or m.needs_depth
         return LearningEnvConfig(
             robot=self.robot, cluttered=self.cluttered, num_envs=p.num_envs,
