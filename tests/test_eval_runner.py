@@ -35,6 +35,12 @@ def test_records_are_consistent(records):
             0 <= r["grasp_match_distance"] < 0.1 and 0 <= r["grasp_match_angle_deg"] < 10)
         assert r["failure_cause"] in (None, *FAILURE_CAUSES)
         assert r["detect_views"] == 1
+        # the record names its target's instance, the episode's own
+        from gamma.sim.episodes import eval_episode
+
+        target = eval_episode(r["robot"], r["set"], r["episode"]).target_object
+        assert (r["target_kind"], r["target_instance"]) == (target.kind, target.instance)
+        assert 0 <= r["target_instance"]
     assert "| servo |" in format_table(records)
 
 

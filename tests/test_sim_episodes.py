@@ -225,3 +225,23 @@ def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monk
         assert episodes.available_size("fetch", "noncluttered") == 1000  # others stay usable
     finally:
         episodes._load_set_file.cache_clear()
+
+
+def test_describe_counts_the_instances_the_episodes_hold():
+    from gamma.sim import sets_command
+
+    n = 4
+    want_pool = {(o.kind, o.instance) for c in (False, True) for i in range(n)
+                 for o in training_episode("fetch", i, c).objects}
+    want_targets = {(eval_episode("fetch", "cluttered", i).target_object.kind,
+                     eval_episode("fetch", "cluttered", i).target_object.instance)
+                    for i in range(n)}
+    got_pool = (sets_command.instances("fetch", "noncluttered", "train", n=n)
+                | sets_command.instances("fetch", "cluttered", "train", n=n))
+    assert got_pool == want_pool
+    assert sets_command.instances("fetch", "cluttered", "eval", n=n,
+                                  targets_only=True) == want_targets
+    table = sets_command.describe(["fetch"], ["cluttered"], n=n)
+    overlap = len(want_targets & want_pool)
+    assert (f"| fetch | cluttered | {len(want_targets)} | {len(want_pool)} | {overlap} of "
+            f"{len(want_targets)} |") in table

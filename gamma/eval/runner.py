@@ -267,6 +267,8 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "set_version": DEFAULT_VERSION,
         "episode": index,
         "seed": int(episode.seed),
+        "target_kind": episode.target_object.kind,
+        "target_instance": int(episode.target_object.instance),
         "detector": config.detector,
         "detect_views": config.pipeline.detect_views,
         "mode": config.mode,

@@ -9,7 +9,10 @@
   (``--version v0``: the first 40 or all 1,000 episodes of each v0 set against its pinned set
   digest, about 40 s for all four full sets);
 - ``gamma sets show``: per set, its size, digest and the share of drawn episodes the
-  solvability test rejected, by reason.
+  solvability test rejected, by reason;
+- ``gamma sets describe``: per robot, the object instances (kind and index in the object
+  library) of the training pools' scenes and of each evaluation set's targets, and how many
+  of the targets' instances the training pools contain.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import tyro
 class SetsArgs:
     """Options of ``gamma sets``."""
 
-    action: tyro.conf.Positional[Literal["build", "verify", "show"]]
+    action: tyro.conf.Positional[Literal["build", "verify", "show", "describe"]]
     """What to do with the sets."""
     robots: list[Literal["fetch", "b1z1"]] = field(default_factory=lambda: ["fetch", "b1z1"])
     """Robots."""
@@ -33,8 +36,8 @@ class SetsArgs:
         default_factory=lambda: ["noncluttered", "cluttered"])
     """Set kinds."""
     n: Annotated[int | None, tyro.conf.arg(aliases=("-n",))] = None
-    """Episodes per set (build: the target size, None: 1000; verify: the first n, None: all
-    of them)."""
+    """Episodes per set (build: the target size, None: 1000; verify and describe: the first
+    n of each set and pool, None: all of them)."""
     version: Literal["v1", "v0"] = "v1"
     """Set version (v0: verify only)."""
     workers: int = 1
@@ -90,6 +93,41 @@ def check(args: SetsArgs) -> str | None:
     return None
 
 
+def instances(robot: str, kind: str, split: str, version: str = "v1",
+              n: int | None = None, targets_only: bool = False) -> set[tuple[str, int]]:
+    """(kind, library index) of the objects in the first ``n`` episodes (None: all) of a
+    set (``split="eval"``) or training pool (``"train"``), or of their targets only."""
+    from gamma.sim.episodes import available_size, eval_episode, training_episode
+    from gamma.sim.episodes import training_pool_size as pool_size
+
+    size = available_size(robot, kind, version) if split == "eval" else pool_size(
+        robot, kind, version)
+    out = set()
+    for i in range(size if n is None else min(n, size)):
+        ep = (eval_episode(robot, kind, i, version) if split == "eval"
+              else training_episode(robot, i, kind == "cluttered", version=version))
+        objs = [ep.target_object] if targets_only else ep.objects
+        out |= {(o.kind, int(o.instance)) for o in objs if o.instance >= 0}
+    return out
+
+
+def describe(robots, kinds, version: str = "v1", n: int | None = None) -> str:
+    """Markdown table: per robot and set, the instances of its targets, of the training
+    pools' scenes (both kinds together) and how many targets' instances the pools contain."""
+    lines = [f"Object instances, sets {version}" + (f" (first {n} episodes of each)" if n
+                                                     else "") + ":", "",
+             "| robot | set | target instances | in the training pools' scenes | overlap |",
+             "|---|---|---|---|---|"]
+    for robot in robots:
+        pools = set().union(*(instances(robot, k, "train", version, n) for k in
+                              ("noncluttered", "cluttered")))
+        for kind in kinds:
+            targets = instances(robot, kind, "eval", version, n, targets_only=True)
+            lines.append(f"| {robot} | {kind} | {len(targets)} | {len(pools)} | "
+                         f"{len(targets & pools)} of {len(targets)} |")
+    return "\n".join(lines)
+
+
 #: The largest training pool ``gamma sets build --train`` draws (-n).
 TRAIN_POOL_MAX = 100_000
 
@@ -116,6 +154,9 @@ def run(args: SetsArgs) -> int:
         return 0
     if args.action == "show":
         print(rejection_table(args.robots, args.sets, args.version))
+        return 0
+    if args.action == "describe":
+        print(describe(args.robots, args.sets, args.version, args.n))
         return 0
     bad = 0
     for robot in args.robots:
