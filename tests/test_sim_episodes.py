@@ -245,3 +245,38 @@ def test_describe_counts_the_instances_the_episodes_hold():
     overlap = len(want_targets & want_pool)
     assert (f"| fetch | cluttered | {len(want_targets)} | {len(want_pool)} | {overlap} of "
             f"{len(want_targets)} |") in table
+
+
+def test_v2_scenes_draw_disjoint_instances_for_training_and_evaluation(tmp_path,
+                                                                       monkeypatch):
+    from gamma.sim.episodes import V2_INSTANCES
+    from gamma.sim.scenes.generator import generate_episode
+
+    radius = get_robot("fetch").base_radius
+    seen = {"train": set(), "eval": set()}
+    for split in ("train", "eval"):
+        first, count = V2_INSTANCES[split]
+        cfg = scene_config("fetch", version="v2", split=split)
+        assert (cfg.object_first, cfg.object_pool) == (first, count)
+        for seed in range(6):
+            ep = generate_episode(seed, "fetch", radius, True, cfg)
+            got = {o.instance for o in ep.objects}
+            assert got <= set(range(first, first + count)), (split, got)
+            seen[split] |= {(o.kind, o.instance) for o in ep.objects}
+    assert not seen["train"] & seen["eval"] and seen["train"] and seen["eval"]
+    # v1's scenes are unchanged by the option: the same draw as the default configuration
+    v1 = generate_episode(3, "fetch", radius, True, scene_config("fetch"))
+    assert episode_digest(v1) == episode_digest(
+        generate_episode(3, "fetch", radius, True, scene_config("fetch", version="v1",
+                                                                split="eval")))
+    with pytest.raises(ValueError, match="split"):
+        scene_config("fetch", version="v2", split="test")
+    # no v2 set in the package, none built in an empty cache: the message says how to build
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    episodes._load_set_file.cache_clear()
+    try:
+        with pytest.raises(FileNotFoundError, match="--version v2"):
+            episodes.set_entry("fetch", "noncluttered", "v2")
+    finally:
+        monkeypatch.undo()
+        episodes._load_set_file.cache_clear()

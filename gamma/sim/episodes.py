@@ -17,6 +17,11 @@ episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"nonclu
   version that draws other numbers fails loudly (EpisodeDigestError) instead of silently
   giving other episodes. Training episodes are drawn the same way (first solvable draw of
   the seed).
+- ``"v2"``: as v1, except that the objects of the training pools' scenes and those of the
+  evaluation sets' scenes are disjoint library instances (``V2_INSTANCES``: instances 0-15
+  of each kind train, 16-23 evaluate), so that a v2 evaluation is on unseen objects. Its set
+  file (``sets/v2.json``) is built with ``gamma sets build --version v2`` (``--train`` for the
+  pools); until the package pins one, v2 sets exist only where they were built.
 - ``"v0"``: the first draw of each seed with the default SceneConfig, solvable or not (kept
   to reproduce earlier results; about a fifth of its targets have no feasible grasp). Its
   digests are pinned in V0_SET_DIGESTS / V0_PREFIX_DIGESTS.
@@ -47,7 +52,11 @@ EVAL_SET_SIZE = 1000
 #: Episodes covered by the v0 prefix digests the tests check.
 PREFIX_SIZE = 40
 EVAL_KINDS = tuple(EVAL_SEED_BASE)
-SET_VERSIONS = ("v0", "v1")
+SET_VERSIONS = ("v0", "v1", "v2")
+#: v2: the library instances (first index, count) of each kind that the training pools'
+#: scenes and the evaluation sets' scenes draw their objects from: disjoint, so that every
+#: v2 evaluation is on objects no training scene holds.
+V2_INSTANCES = {"train": (0, 16), "eval": (16, 8)}
 #: The version evaluations use unless told otherwise.
 DEFAULT_VERSION = "v1"
 #: Hex digits of each episode's SHA-256 kept in the set files.
@@ -82,10 +91,17 @@ def _check(robot: str, kind: str, version: str) -> None:
         raise ValueError(f"version: expected one of {SET_VERSIONS}, got {version!r}")
 
 
-def scene_config(robot: str, config: SceneConfig | None = None) -> SceneConfig:
-    """The v1 scene settings for a robot: ``config`` (default SceneConfig) with receptacle
-    heights within the robot's ``support_heights``."""
+def scene_config(robot: str, config: SceneConfig | None = None, version: str = "v1",
+                 split: str = "train") -> SceneConfig:
+    """The scene settings of a version's sets for a robot: ``config`` (default SceneConfig)
+    with receptacle heights within the robot's ``support_heights``; for v2, the objects of
+    the ``split``'s instances (``V2_INSTANCES``: "train" or "eval")."""
     cfg = config or SceneConfig()
+    if version == "v2":
+        if split not in SPLITS:
+            raise ValueError(f"split: expected one of {SPLITS}, got {split!r}")
+        first, count = V2_INSTANCES[split]
+        cfg = replace(cfg, object_first=first, object_pool=count)
     lo, hi = get_robot(robot).support_heights
     a, b = max(cfg.receptacle_height[0], lo), min(cfg.receptacle_height[1], hi)
     if a > b:
@@ -149,12 +165,13 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
         raise ValueError(f"seed: training seeds lie in [0, {TRAIN_SEED_LIMIT}), got {seed}")
     if version == "v0":
         return generate_episode(seed, robot, get_robot(robot).base_radius, cluttered, config)
-    if version != "v1":
+    if version not in SET_VERSIONS:
         raise ValueError(f"version: expected one of {SET_VERSIONS}, got {version!r}")
     kind = "cluttered" if cluttered else "noncluttered"
     if config is None and seed < training_pool_size(robot, kind, version):
         return _pinned_episode(robot, kind, "train", seed, version)
-    return first_solvable_draw(robot, seed, cluttered, scene_config(robot, config))[1]
+    return first_solvable_draw(robot, seed, cluttered,
+                               scene_config(robot, config, version, "train"))[1]
 
 
 def training_seed_limit(robot: str, cluttered: bool) -> int:
@@ -272,7 +289,8 @@ def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
     entry = _entry(version, _set_key(robot, kind))
     if entry is None:
         raise FileNotFoundError(f"{set_file(version)}: no {version} set {robot}/{kind}; build it "
-                                f"with `gamma sets build --robots {robot} --sets {kind}`")
+                                f"with `gamma sets build --robots {robot} --sets {kind} "
+                                f"--version {version}`")
     return entry
 
 
@@ -319,7 +337,7 @@ def _pinned_episode(robot: str, kind: str, split: str, i: int, version: str) -> 
                          f"episodes, asked for episode {i}")
     k = entry["draws"][i]
     draws = episode_draws(_seed(kind, split, i), robot, get_robot(robot).base_radius,
-                          kind == "cluttered", scene_config(robot))
+                          kind == "cluttered", scene_config(robot, version=version, split=split))
     ep = next(islice(draws, k, None))
     got = episode_digest(ep)[:DIGEST_CHARS]
     if got != entry["digests"][i]:
@@ -380,8 +398,9 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
     from tqdm import tqdm
 
     _check(robot, kind, version)
-    if version != "v1":
-        raise ValueError("version: only v1 sets are built from the solvability test")
+    if version == "v0":
+        raise ValueError("version: v0 sets are first draws; only v1 and v2 sets are built "
+                         "from the solvability test")
     if split not in SPLITS:
         raise ValueError(f"split: expected one of {SPLITS}, got {split!r}")
     if not 1 <= n <= (EVAL_SET_SIZE if split == "eval" else TRAIN_SEED_LIMIT):
@@ -414,7 +433,7 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
         _load_set_file.cache_clear()
 
     chunk = 20
-    jobs = [(robot, kind, _seed(kind, split, i)) for i in todo]
+    jobs = [(robot, kind, _seed(kind, split, i), version, split) for i in todo]
     if workers <= 1:
         results = map(_build_one, jobs)
         pool = None
@@ -441,6 +460,7 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
 
 
 def _build_one(job):
-    robot, kind, seed = job
-    k, ep, rejected = first_solvable_draw(robot, seed, kind == "cluttered")
+    robot, kind, seed, version, split = job
+    k, ep, rejected = first_solvable_draw(robot, seed, kind == "cluttered",
+                                          scene_config(robot, version=version, split=split))
     return k, episode_digest(ep)[:DIGEST_CHARS], rejected

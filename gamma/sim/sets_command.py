@@ -38,8 +38,9 @@ class SetsArgs:
     n: Annotated[int | None, tyro.conf.arg(aliases=("-n",))] = None
     """Episodes per set (build: the target size, None: 1000; verify and describe: the first
     n of each set and pool, None: all of them)."""
-    version: Literal["v1", "v0"] = "v1"
-    """Set version (v0: verify only)."""
+    version: Literal["v1", "v2", "v0"] = "v1"
+    """Set version (v0: verify only; v2: evaluation sets on object instances the training
+    pools never hold, gamma.sim.episodes.V2_INSTANCES)."""
     workers: int = 1
     """Build: processes."""
     train: bool = False

@@ -61,6 +61,9 @@ class SceneConfig:
         object_pool: distinct instances per object kind that scenes draw from
             (gamma.sim.scenes.objects.library_object; their grasp annotations are cached);
             0 draws every object anew.
+        object_first: library index of the first of them: scenes draw the instances
+            ``object_first .. object_first + object_pool - 1`` of each kind (another range
+            gives objects that scenes of the default range never hold).
         target_max_min_extent: the target's smallest bounding-box extent is at most this,
             m, so that a parallel gripper of 8-9 cm opening can close on it (distractors may
             be larger).
@@ -81,6 +84,7 @@ class SceneConfig:
     start_distance: tuple[float, float] = (1.0, 2.5)
     start_clearance: float = 0.05
     object_pool: int = 16
+    object_first: int = 0
     target_max_min_extent: float = 0.07
 
 
@@ -236,9 +240,10 @@ def _place_on(rng, rec: Receptacle, radius: float, near=None, within: float = 0.
     return p if np.all(np.abs(local) <= margin) else None
 
 
-def _make_scene_object(i, kind, rng, rec: Receptacle, xy, pool: int) -> SceneObject:
+def _make_scene_object(i, kind, rng, rec: Receptacle, xy, pool: int,
+                       first: int = 0) -> SceneObject:
     if pool > 0:
-        instance = int(rng.integers(pool))
+        instance = first + int(rng.integers(pool))
         parts, mass = library_object(kind, instance)
     else:
         instance = -1
@@ -261,7 +266,7 @@ def _sample_objects(rng, cfg: SceneConfig, receptacles, cluttered: bool):
         kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
         parts_rng = np.random.default_rng(rng.integers(2**63))
         target = _make_scene_object(0, kind, parts_rng, target_rec, (0.0, 0.0),
-                                    cfg.object_pool)
+                                    cfg.object_pool, cfg.object_first)
         bounds = np.stack([part_bounds(p) for p in target.parts])
         extent = bounds[:, 1].max(axis=0) - bounds[:, 0].min(axis=0)
         if extent.min() <= cfg.target_max_min_extent:
@@ -283,7 +288,7 @@ def _sample_objects(rng, cfg: SceneConfig, receptacles, cluttered: bool):
         kind = OBJECT_KINDS[int(rng.integers(len(OBJECT_KINDS)))]
         rec = target_rec if cluttered else receptacles[int(rng.integers(len(receptacles)))]
         obj = _make_scene_object(len(objects), kind, np.random.default_rng(rng.integers(2**63)),
-                                 rec, (0.0, 0.0), cfg.object_pool)
+                                 rec, (0.0, 0.0), cfg.object_pool, cfg.object_first)
         r = _rotated_radius(obj)
         if cluttered:
             xy = _place_on(rng, rec, r, near=target.pos[:2], within=cfg.clutter_radius)

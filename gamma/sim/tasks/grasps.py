@@ -123,11 +123,13 @@ def analytic_grasps(obj: SceneObject, n_yaw: int = 12, max_width: float = 0.075,
 
 
 def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = False,
-                  missing_only: bool = False) -> dict:
+                  missing_only: bool = False, first: int = 0) -> dict:
     """Fill the annotation cache for every library instance scenes can draw.
 
     Args:
         pool: instances per kind (default SceneConfig().object_pool).
+        first: the first instance's library index (v2's evaluation instances:
+            gamma.sim.episodes.V2_INSTANCES["eval"]).
         workers: processes.
         progress: show a progress bar.
         missing_only: annotate only instances without an on-disk cache entry (the others
@@ -142,7 +144,7 @@ def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = Fa
     from gamma.sim.scenes.objects import OBJECT_KINDS
 
     n = SceneConfig().object_pool if pool is None else pool
-    jobs = [(k, i) for k in OBJECT_KINDS for i in range(n)]
+    jobs = [(k, i) for k in OBJECT_KINDS for i in range(first, first + n)]
     result = {}
     if missing_only:
         result = {job: "cached" for job in jobs if _is_cached(job)}
