@@ -215,3 +215,31 @@ def test_the_prior_detector_is_the_built_in_one_with_its_wall_prior():
     assert not plain.config.wall_prior.learned and plain.wall_prior is None
     assert prior.config.wall_prior.learned and prior.wall_prior is not None
     assert prior.config.scoring == plain.config.scoring
+
+
+def test_the_set_version_reaches_the_episodes_and_names_the_records(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    from gamma.eval.runner import config_digest, start_episode
+    from gamma.sim import episodes
+
+    v1 = EvalConfig(method="servo", robot="fetch", kind="noncluttered")
+    # v1's digest is what it was before the setting existed (pinned above as well)
+    assert config_digest(v1) == config_digest(replace(v1, set_version="v1"))
+    # a v2 episode comes from the v2 set: here one built into an empty cache
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    episodes._load_set_file.cache_clear()
+    try:
+        v2 = replace(v1, set_version="v2")
+        with pytest.raises(FileNotFoundError, match="--version v2"):
+            start_episode(v2, 0)
+        calls = []
+        monkeypatch.setattr(episodes, "eval_episode",
+                            lambda *a: calls.append(a) or episodes.training_episode(
+                                "fetch", 0, False))
+        start_episode(v2, 3)
+        assert calls == [("fetch", "noncluttered", 3, "v2")]
+        assert config_digest(v2) != config_digest(v1)
+    finally:
+        monkeypatch.undo()
+        episodes._load_set_file.cache_clear()

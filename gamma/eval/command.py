@@ -162,7 +162,10 @@ def _check_arguments(args) -> str | None:
         return "--ray: Ray is not installed (pip install 'gamma-mm[cluster]')"
     for robot in args.robots:
         for kind in args.sets:
-            size = available_size(robot, kind)
+            try:
+                size = available_size(robot, kind, args.settings.set_version)
+            except FileNotFoundError as err:
+                return str(err)
             lo, hi = args.episodes
             if not 0 <= lo < hi <= size:
                 return (f"-n must select episodes within [0, {size}) of {robot}/{kind} "
@@ -305,7 +308,8 @@ def run_request(args: EvalRequest) -> int:
         (args.out / stale).unlink(missing_ok=True)
     # Records are appended as each episode ends (a killed run keeps them; --resume goes on).
     _write_atomic(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in kept))
-    sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, start=lo) for c in blocks}
+    sets = {f"{c.robot}/{c.kind}": eval_set_name(c.robot, c.kind, hi, c.set_version, start=lo)
+            for c in blocks}
     records: list[dict] = []
     ran = 0
     t0 = time.perf_counter()

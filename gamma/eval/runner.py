@@ -26,7 +26,6 @@ from gamma.eval.settings import EvalSettings
 from gamma.geometry.camera import DepthView
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
 from gamma.seeding import derive_seed
-from gamma.sim.episodes import DEFAULT_VERSION
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
 #: Drop-out of the oracle detector in evaluations (see _make_detector).
@@ -175,7 +174,7 @@ def start_episode(config: EvalConfig, index: int, detector=None):
 
     method = METHODS[config.method]
     sim = _sim(config.robot, config.mode, config.depth_size)
-    episode = eval_episode(config.robot, config.kind, index)
+    episode = eval_episode(config.robot, config.kind, index, config.set_version)
     obs, _ = sim.reset(episode)
     seed = derive_seed(config.seed, index)
     if detector is None:
@@ -264,7 +263,7 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "robot": config.robot,
         "clutter": CLUTTER_NAMES[config.kind],
         "set": config.kind,
-        "set_version": DEFAULT_VERSION,
+        "set_version": config.set_version,
         "episode": index,
         "seed": int(episode.seed),
         "target_kind": episode.target_object.kind,
@@ -325,7 +324,7 @@ def config_digest(config: EvalConfig) -> str:
     d.pop("detector_image")
     if config.perception_image:
         d["detector_image"] = "perception"
-    d["set_version"] = DEFAULT_VERSION
+    d["set_version"] = config.set_version
     # the fusion settings the episodes run with (a learned method's are its checkpoint's)
     d["pipeline"]["fusion"] = asdict(method_pipeline(config).fusion)
     # which fusion settings ran is in pipeline.fusion above; the switch itself names nothing

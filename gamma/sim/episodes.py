@@ -331,7 +331,10 @@ def _pinned_episode(robot: str, kind: str, split: str, i: int, version: str) -> 
     """Episode i of a set file entry: the pinned draw of its seed, digest checked."""
     entry = _entry(version, _set_key(robot, kind, split))
     if entry is None:
-        raise FileNotFoundError(f"{set_file(version)}: no {version} {split} set {robot}/{kind}")
+        how = " --train" if split == "train" else ""
+        raise FileNotFoundError(f"{set_file(version)}: no {version} {split} set {robot}/{kind}; "
+                                f"build it with `gamma sets build --robots {robot} --sets "
+                                f"{kind} --version {version}{how}`")
     if i >= len(entry["draws"]):
         raise IndexError(f"i: the {version} set {robot}/{kind} holds {len(entry['draws'])} "
                          f"episodes, asked for episode {i}")
