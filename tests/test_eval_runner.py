@@ -181,11 +181,11 @@ def test_a_learned_method_runs_with_its_checkpoints_fusion_settings():
     assert config_digest(replace(planner, pipeline=other)) != config_digest(planner)
     assert method_pipeline(EvalConfig(method="spa-frame")).use_fusion is False
     # unless told to fuse with the evaluation's settings: then those, and another digest
-    own = replace(learned, pipeline=other, fusion_from_checkpoint=False)
+    own = replace(learned, pipeline=other, pipeline_from_checkpoint=False)
     assert method_pipeline(own).fusion == other.fusion
     assert config_digest(own) != config_digest(learned)
     # the switch changes nothing for a method without fusion settings of its own
-    assert config_digest(replace(planner, fusion_from_checkpoint=False)) == \
+    assert config_digest(replace(planner, pipeline_from_checkpoint=False)) == \
         config_digest(planner)
 
 
@@ -243,3 +243,29 @@ def test_the_set_version_reaches_the_episodes_and_names_the_records(tmp_path, mo
     finally:
         monkeypatch.undo()
         episodes._load_set_file.cache_clear()
+
+
+def test_a_learned_method_runs_with_its_checkpoints_detector_period_and_roi(tmp_path):
+    """A policy trained with another detector period and RoI runs with them (its grasp state
+    was made so), and the records' digest says so; the evaluation's apply when told."""
+    from dataclasses import replace
+
+    import torch
+
+    from gamma.eval.runner import config_digest, method_pipeline
+    from gamma.pipeline import PipelineConfig
+    from gamma.rl.agent import default_checkpoint
+
+    blob = torch.load(default_checkpoint("gamma", "fetch"), weights_only=True)
+    blob["config"]["env"]["pipeline"].update(detect_every=5, roi_radius=0.08)
+    path = tmp_path / "policy.pt"
+    torch.save(blob, path)
+    cfg = EvalConfig(method="gamma", robot="fetch", checkpoint=str(path))
+    ran = method_pipeline(cfg)
+    assert (ran.detect_every, ran.roi_radius, ran.min_roi_points) == (5, 0.08, 30)
+    assert method_pipeline(replace(cfg, pipeline=PipelineConfig(detect_every=20))) == ran
+    own = replace(cfg, pipeline_from_checkpoint=False)
+    assert method_pipeline(own).detect_every == 10
+    assert config_digest(own) != config_digest(cfg)
+    shipped = EvalConfig(method="gamma", robot="fetch")
+    assert method_pipeline(shipped).detect_every == 10  # the shipped one: the defaults

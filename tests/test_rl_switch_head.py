@@ -57,11 +57,15 @@ def test_log_prob_and_entropy_are_the_normal_and_bernoulli_ones():
     want = (stats.norm.logpdf(taken[:, :-1].numpy(), mean, std).sum(axis=1)
             + np.where(called, np.log(p), np.log1p(-p)))
     np.testing.assert_allclose(out2["log_prob"][:, 0].numpy(), want, rtol=1e-4, atol=1e-4)
-    assert entropy.shape == (32, A)
-    np.testing.assert_allclose(entropy[:, -1].numpy(), stats.bernoulli(p).entropy(),
-                               rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(entropy[:, :-1].numpy(), stats.norm(mean, std).entropy(),
-                               rtol=1e-5)
+    # summed over the dimensions, as skrl's Gaussian's (its PPO takes the batch mean)
+    assert entropy.shape == (32, 1)
+    want_entropy = stats.norm(mean, std).entropy().sum(axis=1) + stats.bernoulli(p).entropy()
+    np.testing.assert_allclose(entropy[:, 0].numpy(), want_entropy, rtol=1e-4, atol=1e-6)
+    with torch.no_grad():  # a Gaussian switch's model gives the same shape
+        gauss = ActorCritic(model.observation_space, model.action_space, "cpu",
+                            PolicyConfig(state_features=8, trunk=(16,)))
+        gauss.act({"observations": x}, role="policy")
+        assert gauss.get_entropy(role="policy").shape == entropy.shape
     # the deterministic switch calls exactly where the probability exceeds 1/2
     with torch.no_grad():
         det = model.policy_mean(x)[:, -1].numpy()

@@ -41,10 +41,11 @@ class Method:
     """Whether the method's pipeline fuses grasps (False: latest predictions only)."""
     description: str = ""
     """One line for ``gamma eval --help``."""
-    fusion: Callable | None = None
-    """``fusion(config) -> FusionConfig``: the fusion settings the method runs with whatever
-    the evaluation's (a learned method: those its checkpoint was trained with, as its state
-    was); None: the evaluation's ``pipeline.fusion``."""
+    pipeline: Callable | None = None
+    """``pipeline(config) -> dict``: pipeline settings the method runs with whatever the
+    evaluation's (a learned method: the fusion, RoI and detector period its checkpoint was
+    trained with, which shaped its state; gamma.rl.agent.checkpoint_pipeline); None: the
+    evaluation's ``pipeline``."""
 
 
 def privileged(make):
@@ -89,20 +90,20 @@ def _learned(name: str):
     return make
 
 
-def _checkpoint_fusion(name: str):
-    def fusion(config):
-        from gamma.rl.agent import checkpoint_fusion, default_checkpoint
+def _checkpoint_pipeline(name: str):
+    def pipeline(config):
+        from gamma.rl.agent import checkpoint_pipeline, default_checkpoint
 
-        return checkpoint_fusion(config.checkpoint or default_checkpoint(name, config.robot))
+        return checkpoint_pipeline(config.checkpoint or default_checkpoint(name, config.robot))
 
-    return fusion
+    return pipeline
 
 
 def _learned_methods() -> dict:
     from gamma.rl.methods import METHODS as PRESETS
 
     return {name: Method(_learned(name), preset.grasp_state.use_fusion,
-                         f"learned (PPO): {preset.description}", _checkpoint_fusion(name))
+                         f"learned (PPO): {preset.description}", _checkpoint_pipeline(name))
             for name, preset in PRESETS.items()}
 
 

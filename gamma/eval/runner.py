@@ -152,8 +152,8 @@ def method_pipeline(config: EvalConfig) -> PipelineConfig:
     its checkpoint's), those."""
     method = METHODS[config.method]
     cfg = replace(config.pipeline, use_fusion=method.use_fusion)
-    if method.fusion is not None and config.fusion_from_checkpoint:
-        cfg = replace(cfg, fusion=method.fusion(config))
+    if method.pipeline is not None and config.pipeline_from_checkpoint:
+        cfg = replace(cfg, **method.pipeline(config))
     return cfg
 
 
@@ -325,10 +325,14 @@ def config_digest(config: EvalConfig) -> str:
     if config.perception_image:
         d["detector_image"] = "perception"
     d["set_version"] = config.set_version
-    # the fusion settings the episodes run with (a learned method's are its checkpoint's)
-    d["pipeline"]["fusion"] = asdict(method_pipeline(config).fusion)
-    # which fusion settings ran is in pipeline.fusion above; the switch itself names nothing
-    d.pop("fusion_from_checkpoint")
+    # the pipeline settings the episodes run with (a learned method's fusion, RoI and detector
+    # period are its checkpoint's); its use_fusion, the method's, is named by the method
+    ran = method_pipeline(config)
+    d["pipeline"]["fusion"] = asdict(ran.fusion)
+    for k in ("roi_radius", "detect_every", "min_roi_points"):
+        d["pipeline"][k] = getattr(ran, k)
+    # which settings ran is in pipeline above; the switch itself names nothing
+    d.pop("pipeline_from_checkpoint")
     # one view is what runs before the option did: their digests stay as they were
     views = d["pipeline"].pop("detect_views")
     if views != 1:

@@ -44,11 +44,12 @@ class EvalSettings:
     """The graspability pipeline of every method, each of its settings an option of its own
     (``--detect-views``, ``--angle-threshold`` of the fusion, ``--n-grasps`` of the state,
     ...): its ``use_fusion`` is each method's own (``--no-use-fusion`` is refused), and a
-    learned method fuses with its checkpoint's fusion settings unless
-    ``fusion_from_checkpoint`` is off."""
-    fusion_from_checkpoint: bool = True
-    """Learned methods fuse with the fusion settings their checkpoint was trained with (its
-    grasp state was fused so); False: with ``pipeline.fusion``, as every other method."""
+    learned method runs with its checkpoint's fusion, RoI and detector period unless
+    ``pipeline_from_checkpoint`` is off (its state rows are always its checkpoint's)."""
+    pipeline_from_checkpoint: bool = True
+    """Learned methods run with the fusion settings, RoI radius, detector period and RoI
+    point minimum their checkpoint was trained with (its grasp state was made so); False:
+    with ``pipeline``'s, as every other method."""
 
     @property
     def perception_image(self) -> bool:

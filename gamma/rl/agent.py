@@ -83,6 +83,23 @@ def _checkpoint_fusion(path: str, mtime_ns: int) -> FusionConfig:
     return _dataclass_from(FusionConfig, blob["config"]["env"]["pipeline"]["fusion"])
 
 
+#: The pipeline settings a learned method runs with from its checkpoint (beside its fusion and
+#: its state): those that shaped the grasp state it was trained on. ``detect_views`` stays the
+#: evaluation's (how many views the detector merges is the detector's side).
+CHECKPOINT_PIPELINE_FIELDS = ("roi_radius", "detect_every", "min_roi_points")
+
+
+def checkpoint_pipeline(path: str | Path) -> dict:
+    """The pipeline settings a ``policy.pt`` was trained with: ``fusion`` (FusionConfig) and
+    the ``CHECKPOINT_PIPELINE_FIELDS`` (its ``env.pipeline``); gamma eval runs it so."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint: {path} does not exist")
+    recorded = read_policy_file(path)["config"]["env"]["pipeline"]
+    out = {k: recorded[k] for k in CHECKPOINT_PIPELINE_FIELDS if recorded.get(k) is not None}
+    return {**out, "fusion": checkpoint_fusion(path)}
+
+
 def checkpoint_fusion(path: str | Path) -> FusionConfig:
     """The fusion settings a ``policy.pt`` was trained with (its ``env.pipeline.fusion``):
     its grasp state was fused so, and so it is evaluated."""
@@ -199,5 +216,13 @@ class LearnedPolicy:
         return a
 
 
-__all__ = ["CHECKPOINT_DIR", "LearnedPolicy", "PolicyObservation", "default_checkpoint",
-           "load_policy", "read_policy_file"]
+__all__ = [
+    "CHECKPOINT_DIR",
+    "CHECKPOINT_PIPELINE_FIELDS",
+    "LearnedPolicy",
+    "PolicyObservation",
+    "checkpoint_pipeline",
+    "default_checkpoint",
+    "load_policy",
+    "read_policy_file",
+]

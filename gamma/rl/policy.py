@@ -196,10 +196,11 @@ class ActorCritic(GaussianMixin, DeterministicMixin, Model):
         return actions, outputs
 
     def get_entropy(self, *, role: str = "") -> torch.Tensor:
-        """(B, A) entropy of the last ``act``'s distribution per action dimension."""
+        """(B, 1) entropy of the last ``act``'s distribution, summed over the action
+        dimensions (as skrl's Gaussian's): the Gaussian's and the Bernoulli switch's."""
         if self.bernoulli_switch and role == "policy":
             normal, switch = self._switch_dists
-            return torch.cat([normal.entropy(), switch.entropy()[:, None]], dim=-1)
+            return (normal.entropy().sum(dim=-1) + switch.entropy())[:, None]
         return GaussianMixin.get_entropy(self, role=role)
 
     def distribution(self, *, role: str = ""):

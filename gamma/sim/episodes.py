@@ -19,9 +19,10 @@ episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"nonclu
   the seed).
 - ``"v2"``: as v1, except that the objects of the training pools' scenes and those of the
   evaluation sets' scenes are disjoint library instances (``V2_INSTANCES``: instances 0-15
-  of each kind train, 16-23 evaluate), so that a v2 evaluation is on unseen objects. Its set
-  file (``sets/v2.json``) is built with ``gamma sets build --version v2`` (``--train`` for the
-  pools); until the package pins one, v2 sets exist only where they were built.
+  of each kind train, 16-23 evaluate), so that a v2 evaluation is on unseen objects. The
+  training split's scenes are v1's, so v2 reads v1's training pools unless its own file has
+  one (``gamma sets build --version v2 --train`` extends them). Its evaluation sets are in
+  ``sets/v2.json`` (``gamma sets build --version v2``).
 - ``"v0"``: the first draw of each seed with the default SceneConfig, solvable or not (kept
   to reproduce earlier results; about a fifth of its targets have no feasible grasp). Its
   digests are pinned in V0_SET_DIGESTS / V0_PREFIX_DIGESTS.
@@ -56,7 +57,8 @@ SET_VERSIONS = ("v0", "v1", "v2")
 #: v2: the library instances (first index, count) of each kind that the training pools'
 #: scenes and the evaluation sets' scenes draw their objects from: disjoint, so that every
 #: v2 evaluation is on objects no training scene holds.
-V2_INSTANCES = {"train": (0, 16), "eval": (16, 8)}
+V2_INSTANCES = {"train": (SceneConfig().object_first, SceneConfig().object_pool),  # v1's
+                "eval": (16, 8)}
 #: The version evaluations use unless told otherwise.
 DEFAULT_VERSION = "v1"
 #: Hex digits of each episode's SHA-256 kept in the set files.
@@ -278,7 +280,11 @@ def _entry(version: str, key: str) -> dict | None:
     data = _load_set_file(version)
     if key in data["conflicts"]:
         raise EpisodeDigestError(data["conflicts"][key])
-    return data["sets"].get(key)
+    entry = data["sets"].get(key)
+    if entry is None and version == "v2" and key.endswith("/train"):
+        # v2's training scenes are v1's (the same instances and settings): its pools too
+        return _entry("v1", key)
+    return entry
 
 
 def set_entry(robot: str, kind: str, version: str = DEFAULT_VERSION) -> dict:
@@ -413,6 +419,8 @@ def build_set(robot: str, kind: str, n: int, version: str = "v1", workers: int =
     data = _read_set_file(path, version)
     key = _set_key(robot, kind, split)
     pinned = _read_set_file(set_file(version), version)["sets"].get(key)
+    if pinned is None and version == "v2" and split == "train":  # v2's pools extend v1's
+        pinned = _read_set_file(set_file("v1"), "v1")["sets"].get(key)
     if key not in data["sets"] and pinned is not None:  # extend the pinned episodes
         data["sets"][key] = json.loads(json.dumps(pinned))
     built_with = {"numpy": numpy.__version__, "scipy": scipy.__version__,
