@@ -81,7 +81,9 @@ def test_the_best_policy_is_chosen_and_rows_are_reused(tmp_path, monkeypatch):
     select.validate(run, (4, 8), progress=False, stochastic=True)
     assert len(calls) == 3 and all(c.stochastic for c in calls)
     rows = [json.loads(x) for x in (run / select.ROWS).read_text().splitlines()]
-    assert {tuple(r["episodes"]) for r in rows} == {(4, 8)}
+    # every measurement is kept: both slices with the mean action, one sampled, three each
+    got = sorted((tuple(r["episodes"]), r["stochastic"]) for r in rows)
+    assert got == [((0, 4), False)] * 3 + [((4, 8), False)] * 3 + [((4, 8), True)] * 3
 
 
 @pytest.mark.parametrize("episodes, says", [((200, 250), "200-999 are for reporting"),

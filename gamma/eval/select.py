@@ -107,14 +107,15 @@ def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "or
                 row = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a line cut short by a killed run: its policy runs again
-            old[(row["sha256"], tuple(row["episodes"]), row["detector"],
-                 row.get("stochastic", False))] = row
+            old[_key(row)] = row
     rows = []
     for steps, path in candidates(run):
         train = read_policy_file(path)["config"]["train"]
         kind = "cluttered" if train["cluttered"] else "noncluttered"
         digest = _sha256(path)
         row = old.get((digest, (lo, hi), detector, stochastic))
+        if row is not None:  # the same file measured so: its place in this run is current
+            row = {**row, "env_steps": steps, "path": str(path.relative_to(run))}
         if row is None:
             cfg = EvalConfig(method=train["method"], robot=train["robot"], kind=kind, start=lo,
                              n_episodes=hi - lo, detector=detector, workers=workers,
@@ -128,12 +129,23 @@ def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "or
                    "gaze_sr": sum(r["gaze_success"] for r in recs) / len(recs),
                    "n": len(recs)}
         rows.append(row)
-        with rows_path.open("w") as fh:  # the rows so far: a killed run keeps them
-            fh.writelines(json.dumps(r) + "\n" for r in rows)
+        # the rows so far beside every earlier one of other episodes or settings: a killed
+        # run keeps them, and a run on other episodes does not drop those measured before
+        mine = {_key(r) for r in rows}
+        kept = [r for k, r in old.items() if k not in mine]
+        tmp = rows_path.with_suffix(".tmp")
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in kept + rows))
+        tmp.replace(rows_path)
     best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
     shutil.copyfile(run / rows[best]["path"], run / BEST)
     (run / "validation.md").write_text(format_rows(rows, best) + "\n")
     return rows
+
+
+def _key(row: dict) -> tuple:
+    """What a validation row measured: the file, the episodes, the detector, the acting."""
+    return (row["sha256"], tuple(row["episodes"]), row["detector"],
+            row.get("stochastic", False))
 
 
 def _run_steps(path: Path) -> int | None:
