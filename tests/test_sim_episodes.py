@@ -264,19 +264,37 @@ def test_v2_scenes_draw_disjoint_instances_for_training_and_evaluation(tmp_path,
             assert got <= set(range(first, first + count)), (split, got)
             seen[split] |= {(o.kind, o.instance) for o in ep.objects}
     assert not seen["train"] & seen["eval"] and seen["train"] and seen["eval"]
-    # v1's scenes are unchanged by the option: the same draw as the default configuration
-    v1 = generate_episode(3, "fetch", radius, True, scene_config("fetch"))
-    assert episode_digest(v1) == episode_digest(
-        generate_episode(3, "fetch", radius, True, scene_config("fetch", version="v1",
-                                                                split="eval")))
     with pytest.raises(ValueError, match="split"):
         scene_config("fetch", version="v2", split="test")
-    # no v2 set in the package, none built in an empty cache: the message says how to build
+    # no B1Z1 v2 set in the package, none built in an empty cache: the message says how
     monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
     episodes._load_set_file.cache_clear()
     try:
         with pytest.raises(FileNotFoundError, match="--version v2"):
-            episodes.set_entry("fetch", "noncluttered", "v2")
+            episodes.set_entry("b1z1", "noncluttered", "v2")
+        # v2's training pools are v1's: the same pinned scenes
+        assert episodes.training_pool_size("fetch", "noncluttered", "v2") == \
+            episodes.training_pool_size("fetch", "noncluttered", "v1") > 0
+        assert episode_digest(training_episode("fetch", 7, False, version="v2")) == \
+            episode_digest(training_episode("fetch", 7, False, version="v1"))
+    finally:
+        monkeypatch.undo()
+        episodes._load_set_file.cache_clear()
+
+
+@pytest.mark.slow
+def test_a_built_v2_episode_loads_back_with_its_unseen_instances(tmp_path, monkeypatch):
+    from gamma.sim.episodes import V2_INSTANCES, build_set
+
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    episodes._load_set_file.cache_clear()
+    try:
+        # a B1Z1 set (none is pinned), built into the empty cache, then loaded through it
+        entry = build_set("b1z1", "noncluttered", 1, "v2", progress=False)
+        ep = eval_episode("b1z1", "noncluttered", 0, "v2")
+        assert episode_digest(ep)[:len(entry["digests"][0])] == entry["digests"][0]
+        first, count = V2_INSTANCES["eval"]
+        assert all(first <= o.instance < first + count for o in ep.objects)
     finally:
         monkeypatch.undo()
         episodes._load_set_file.cache_clear()
