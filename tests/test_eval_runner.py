@@ -225,13 +225,13 @@ def test_the_set_version_reaches_the_episodes_and_names_the_records(tmp_path, mo
 
     v1 = EvalConfig(method="servo", robot="fetch", kind="noncluttered")
     # (v1's digests are pinned above: the setting left them as they were)
-    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
-    episodes._load_set_file.cache_clear()
+    from test_sim_episodes import _without_v2_sets
+
+    _without_v2_sets(tmp_path, monkeypatch)
     try:
         v2 = replace(v1, set_version="v2")
-        # B1Z1 has no v2 set pinned and none is built in this empty cache
         with pytest.raises(FileNotFoundError, match="--version v2"):
-            start_episode(replace(v2, robot="b1z1"), 0)
+            start_episode(v2, 0)
         calls = []
         monkeypatch.setattr(episodes, "eval_episode",
                             lambda *a: calls.append(a) or episodes.training_episode(

@@ -266,12 +266,12 @@ def test_v2_scenes_draw_disjoint_instances_for_training_and_evaluation(tmp_path,
     assert not seen["train"] & seen["eval"] and seen["train"] and seen["eval"]
     with pytest.raises(ValueError, match="split"):
         scene_config("fetch", version="v2", split="test")
-    # no B1Z1 v2 set in the package, none built in an empty cache: the message says how
-    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
-    episodes._load_set_file.cache_clear()
+    # no v2 set pinned (an empty package file) and none built in an empty cache: the
+    # message says how to build it
+    _without_v2_sets(tmp_path, monkeypatch)
     try:
         with pytest.raises(FileNotFoundError, match="--version v2"):
-            episodes.set_entry("b1z1", "noncluttered", "v2")
+            episodes.set_entry("fetch", "noncluttered", "v2")
         # v2's training pools are v1's: the same pinned scenes
         assert episodes.training_pool_size("fetch", "noncluttered", "v2") == \
             episodes.training_pool_size("fetch", "noncluttered", "v1") > 0
@@ -286,15 +286,23 @@ def test_v2_scenes_draw_disjoint_instances_for_training_and_evaluation(tmp_path,
 def test_a_built_v2_episode_loads_back_with_its_unseen_instances(tmp_path, monkeypatch):
     from gamma.sim.episodes import V2_INSTANCES, build_set
 
-    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
-    episodes._load_set_file.cache_clear()
+    _without_v2_sets(tmp_path, monkeypatch)
     try:
-        # a B1Z1 set (none is pinned), built into the empty cache, then loaded through it
-        entry = build_set("b1z1", "noncluttered", 1, "v2", progress=False)
-        ep = eval_episode("b1z1", "noncluttered", 0, "v2")
+        # a set built into the empty cache (nothing pinned to extend), then loaded through it
+        entry = build_set("fetch", "noncluttered", 1, "v2", progress=False)
+        ep = eval_episode("fetch", "noncluttered", 0, "v2")
         assert episode_digest(ep)[:len(entry["digests"][0])] == entry["digests"][0]
         first, count = V2_INSTANCES["eval"]
         assert all(first <= o.instance < first + count for o in ep.objects)
     finally:
         monkeypatch.undo()
         episodes._load_set_file.cache_clear()
+
+
+def _without_v2_sets(tmp_path, monkeypatch):
+    """Neither the package nor the user's cache holds a v2 set (v1's stay as they are)."""
+    pinned = episodes.set_file
+    monkeypatch.setattr(episodes, "set_file", lambda version: tmp_path / "none.json"
+                        if version == "v2" else pinned(version))
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    episodes._load_set_file.cache_clear()
