@@ -175,18 +175,11 @@ def test_checkpoints_leave_the_episodes_running_and_a_resume_without_their_state
 
 @pytest.mark.parametrize("arm_control", ["joint", "ee"])
 def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path, arm_control):
-    from gamma.pipeline import GraspabilityPipeline
     from gamma.rl.agent import LearnedPolicy
     from gamma.rl.train import POLICY, train
-    from gamma.sim.episodes import eval_episode
-    from gamma.sim.robots import get_robot
-    from gamma.sim.tasks.pick import PickSim
 
     train(_tiny(tmp_path, arm_control=arm_control), progress=False, max_updates=1)
-    sim = PickSim(get_robot("fetch"))
-    obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
-    pipe = GraspabilityPipeline(_NoGrasps(), 1)
-    pipe.reset([0], [sim.goal()])
+    sim, obs, pipe = first_evaluation_step()
     policy = LearnedPolicy(tmp_path / POLICY, pipe)
     a1 = policy.act(obs)
     # PickSim's joint action either way (a twist policy's twist converted by its controller)
@@ -195,6 +188,21 @@ def test_learned_policy_acts_from_a_saved_checkpoint(tmp_path, arm_control):
     np.testing.assert_array_equal(a1, policy.act(obs))  # deterministic
     with pytest.raises(FileNotFoundError):
         LearnedPolicy(tmp_path / "missing.pt", pipe)
+
+
+def first_evaluation_step():
+    """(sim, first observation, a reset pipeline whose detector finds nothing) of Fetch
+    non-cluttered evaluation episode 0: what a learned policy acts on in gamma eval."""
+    from gamma.pipeline import GraspabilityPipeline
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.pick import PickSim
+
+    sim = PickSim(get_robot("fetch"))
+    obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
+    pipe = GraspabilityPipeline(_NoGrasps(), 1)
+    pipe.reset([0], [sim.goal()])
+    return sim, obs, pipe
 
 
 class _NoGrasps:

@@ -104,15 +104,11 @@ def test_policy_config_rejects_a_bad_switch():
 def test_ppo_trains_and_evaluates_a_bernoulli_switch(tmp_path, monkeypatch):
     import json
 
-    from test_rl import _NoGrasps
+    from test_rl import first_evaluation_step
 
-    from gamma.pipeline import GraspabilityPipeline
     from gamma.rl.agent import LearnedPolicy
     from gamma.rl.presets import PPOConfig, TrainPreset
     from gamma.rl.train import POLICY, TrainConfig, train
-    from gamma.sim.episodes import eval_episode
-    from gamma.sim.robots import get_robot
-    from gamma.sim.tasks.pick import PickSim
 
     policy = PolicyConfig(pointnet=(8, 8, 8), state_features=8, trunk=(16,),
                           switch_head="bernoulli", call_prior=0.2)
@@ -135,10 +131,7 @@ def test_ppo_trains_and_evaluates_a_bernoulli_switch(tmp_path, monkeypatch):
     # the environments receive +-1 switches, calls at about 0.2 of the 32 steps
     assert len(switches) == 32 and set(switches) == {-1.0, 1.0}
     assert stats.binomtest(switches.count(1.0), 32, 0.2).pvalue > 1e-4
-    sim = PickSim(get_robot("fetch"))
-    obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
-    pipe = GraspabilityPipeline(_NoGrasps(), 1)
-    pipe.reset([0], [sim.goal()])
+    sim, obs, pipe = first_evaluation_step()
     det = LearnedPolicy(out / POLICY, pipe)
     a = det.act(obs)
     assert a.shape == (sim.action_dim,) and a[-1] == -1.0  # p < 1/2: no call

@@ -243,20 +243,14 @@ def test_warm_start_fits_the_teacher_and_checkpoints_before_ppo(tmp_path):
 
 
 def test_servo_method_acts_on_pick_observations_without_the_simulator():
-    from test_rl import _NoGrasps
+    from test_rl import first_evaluation_step
 
     from gamma.eval.methods import METHODS
-    from gamma.pipeline import GraspabilityPipeline
-    from gamma.sim.episodes import eval_episode
     from gamma.sim.robots import get_robot
-    from gamma.sim.tasks.pick import PickSim
 
     make = METHODS["servo"].make
     assert not getattr(make, "privileged", False)
-    sim = PickSim(get_robot("fetch"))
-    obs, _ = sim.reset(eval_episode("fetch", "noncluttered", 0))
-    pipe = GraspabilityPipeline(_NoGrasps(), 1)
-    pipe.reset([0], [sim.goal()])
+    sim, obs, pipe = first_evaluation_step()
     policy = make(get_robot("fetch"), pipe, type("C", (), {"seed": 0})())
     a = policy.act(obs)
     assert a.shape == (sim.action_dim,) and np.all(np.abs(a) <= 1.0)

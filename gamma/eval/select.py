@@ -78,11 +78,12 @@ def check(args: SelectArgs) -> str | None:
         return f"--workers: expected >= 0 (0: one per core), got {args.workers}"
     if not args.run.is_dir():
         return f"{args.run}: no such run folder"
-    if not candidates(args.run):
+    found = candidates(args.run)
+    if not found:
         return f"{args.run}: holds no policy (policy.pt or snapshots/policy-*.pt)"
     from gamma.rl.agent import read_policy_file
 
-    for _, path in candidates(args.run):
+    for _, path in found:
         try:
             read_policy_file(path)
         except (ValueError, FileNotFoundError) as err:
@@ -136,7 +137,7 @@ def validate(run: Path, episodes: tuple[int, int] = (0, 50), detector: str = "or
         tmp = rows_path.with_suffix(".tmp")
         tmp.write_text("".join(json.dumps(r) + "\n" for r in kept + rows))
         tmp.replace(rows_path)
-    best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
+    best = best_row(rows)
     shutil.copyfile(run / rows[best]["path"], run / BEST)
     (run / "validation.md").write_text(format_rows(rows, best) + "\n")
     return rows
@@ -160,6 +161,11 @@ def _run_steps(path: Path) -> int | None:
     return int(torch.load(ckpt, map_location="cpu", weights_only=True)["env_steps"])
 
 
+def best_row(rows: list[dict]) -> int:
+    """Index of the chosen row: the highest GraspSR, the earliest of equals."""
+    return max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
+
+
 def format_rows(rows: list[dict], best: int) -> str:
     """A Markdown table of the validation rows, the chosen one marked."""
     acting = "sampled actions" if rows[0].get("stochastic") else "the mean action"
@@ -179,7 +185,7 @@ def format_rows(rows: list[dict], best: int) -> str:
 def run(args: SelectArgs) -> int:
     rows = validate(args.run, args.episodes, args.detector, args.workers,
                     progress=not args.no_progress, stochastic=args.stochastic)
-    best = max(range(len(rows)), key=lambda i: (rows[i]["grasp_sr"], -i))
+    best = best_row(rows)
     print(format_rows(rows, best))
     print(f"\nchosen: {args.run / rows[best]['path']} -> {args.run / BEST}", file=sys.stdout)
     return 0

@@ -77,36 +77,33 @@ def read_policy_file(path: str | Path, device: str = "cpu") -> dict:
     return blob
 
 
-@functools.lru_cache(maxsize=16)
-def _checkpoint_fusion(path: str, mtime_ns: int) -> FusionConfig:
-    blob = read_policy_file(path)
-    return _dataclass_from(FusionConfig, blob["config"]["env"]["pipeline"]["fusion"])
-
-
 #: The pipeline settings a learned method runs with from its checkpoint (beside its fusion and
 #: its state): those that shaped the grasp state it was trained on. ``detect_views`` stays the
 #: evaluation's (how many views the detector merges is the detector's side).
 CHECKPOINT_PIPELINE_FIELDS = ("roi_radius", "detect_every", "min_roi_points")
 
 
+@functools.lru_cache(maxsize=16)
+def _checkpoint_pipeline(path: str, mtime_ns: int) -> dict:
+    recorded = read_policy_file(path)["config"]["env"]["pipeline"]
+    out = {k: recorded[k] for k in CHECKPOINT_PIPELINE_FIELDS if recorded.get(k) is not None}
+    return {**out, "fusion": _dataclass_from(FusionConfig, recorded["fusion"])}
+
+
 def checkpoint_pipeline(path: str | Path) -> dict:
     """The pipeline settings a ``policy.pt`` was trained with: ``fusion`` (FusionConfig) and
-    the ``CHECKPOINT_PIPELINE_FIELDS`` (its ``env.pipeline``); gamma eval runs it so."""
+    the ``CHECKPOINT_PIPELINE_FIELDS`` (its ``env.pipeline``); gamma eval runs it so. The file
+    is read once per path and modification time (every episode of an evaluation asks)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint: {path} does not exist")
-    recorded = read_policy_file(path)["config"]["env"]["pipeline"]
-    out = {k: recorded[k] for k in CHECKPOINT_PIPELINE_FIELDS if recorded.get(k) is not None}
-    return {**out, "fusion": checkpoint_fusion(path)}
+    return dict(_checkpoint_pipeline(str(path.resolve()), path.stat().st_mtime_ns))
 
 
 def checkpoint_fusion(path: str | Path) -> FusionConfig:
     """The fusion settings a ``policy.pt`` was trained with (its ``env.pipeline.fusion``):
     its grasp state was fused so, and so it is evaluated."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint: {path} does not exist")
-    return _checkpoint_fusion(str(path.resolve()), path.stat().st_mtime_ns)
+    return checkpoint_pipeline(path)["fusion"]
 
 
 def _dataclass_from(cls, d: dict):

@@ -53,7 +53,6 @@ from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS, METHODS, PRESETS, Tr
 from gamma.rl.rollout import Rollout
 from gamma.seeding import derive_seed
 from gamma.sim.episodes import TRAIN_SEED_LIMIT, training_pool_size, training_seed_limit
-from gamma.sim.scenes.generator import SceneConfig
 from gamma.sim.tasks.pick import PickConfig
 
 CHECKPOINT = "checkpoint.pt"
@@ -501,7 +500,7 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
                    **stats.row()}
             if preset.start_curriculum is not None:  # the range of the episodes begun next
                 span = preset.start_curriculum.distance_range(env_steps)
-                row["start_distance"] = list(span or SceneConfig().start_distance)
+                row["start_distance"] = list(span or preset.start_curriculum.FAR)
             tracked = agent.tracking_data
             for k in ("Loss / Policy loss", "Loss / Value loss", "Loss / Entropy loss",
                       "Policy / Standard deviation"):
