@@ -223,6 +223,53 @@ def test_train_resume_takes_the_runs_preset_and_steps(preset, tmp_path):
     assert (fresh.preset, fresh.steps) == (DEFAULT_PRESET, DEFAULT_STEPS)
 
 
+def test_a_bare_resume_takes_every_option_left_at_its_default_from_the_run(tmp_path):
+    import json
+    from dataclasses import asdict, replace
+
+    from gamma.pipeline import PipelineConfig
+    from gamma.rl.command import TrainRequest, resolve, train_config
+    from gamma.rl.presets import PRESETS
+    from gamma.rl.train import _plain
+
+    base = PipelineConfig()
+    pipeline = replace(base, detect_every=5,
+                       fusion=replace(base.fusion, min_support=3, voxel_size=0.02))
+    run = tmp_path / "run"
+    run.mkdir()
+    train = {"method": "reachmm", "robot": "b1z1", "cluttered": True, "seed": 7,
+             "num_envs": 16, "num_workers": 1, "checkpoint_every": 5,
+             "preset": _plain(PRESETS["cpu"]), "steps": 1_000_000,
+             "pipeline": json.loads(json.dumps(asdict(pipeline)))}
+    (run / "config.json").write_text(json.dumps({"train": train}))
+    got = resolve(TrainRequest(resume=True, out=str(run)))
+    assert (got.method, got.robot, got.set, got.seed) == ("reachmm", "b1z1", "cluttered", 7)
+    assert (got.envs, got.workers, got.checkpoint_every) == (16, 1, 5)
+    assert got.pipeline == pipeline and train_config(got).pipeline == pipeline
+    # an option given on the command line is kept (the resume then refuses the change)
+    got = resolve(TrainRequest(resume=True, out=str(run), seed=3, workers=2))
+    assert (got.seed, got.workers, got.method) == (3, 2, "reachmm")
+    # without --resume nothing is read from the folder
+    assert resolve(TrainRequest(out=str(run))).method == "gamma"
+
+
+def test_pipeline_config_round_trips_through_its_dict():
+    import json
+    from dataclasses import asdict, replace
+
+    from gamma.pipeline import PipelineConfig
+
+    base = PipelineConfig()
+    p = replace(base, roi_radius=0.08, detect_views=3,
+                fusion=replace(base.fusion, angle_threshold=0.4, symmetric=False),
+                state=replace(base.state, n_grasps=32))
+    d = json.loads(json.dumps(asdict(p)))
+    assert PipelineConfig.from_dict(d) == p
+    d["a_field_from_elsewhere"] = 1
+    del d["detect_every"]  # a field the record lacks takes its default
+    assert PipelineConfig.from_dict(d) == replace(p, detect_every=base.detect_every)
+
+
 def test_train_resume_reads_the_budget_its_checkpoint_holds(tmp_path):
     # a resume that extended the budget rewrote the checkpoint, not config.json
     import json

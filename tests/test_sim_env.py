@@ -83,6 +83,20 @@ def test_batched_env_autoreset_and_workers_agree():
         np.testing.assert_array_equal(ta, tb)
 
 
+def test_the_step_contact_force_is_returned_in_physics_mode_only():
+    """Kinematic steps have no forces (NaN); physics steps return PickSim's per-step force."""
+    a = np.zeros((1, 3 + 6 + 1), np.float32)
+    a[:, -1] = -1.0
+    with BatchedPickEnv(1, "b1z1", num_workers=0, grasp_source=_no_grasps) as env:
+        env.reset(seed=0)
+        assert np.isnan(env.step(a)[4]["contact_force"]).all()
+    with BatchedPickEnv(1, "b1z1", config=PickConfig(mode="physics"), num_workers=0,
+                        grasp_source=_no_grasps) as env:
+        env.reset(seed=0)
+        force = env.step(a)[4]["contact_force"]
+        assert np.isfinite(force).all() and (force >= 0).all()
+
+
 def test_partial_reset():
     env = BatchedPickEnv(2, "b1z1", num_workers=0, seed=1, grasp_source=_no_grasps)
     try:

@@ -97,6 +97,7 @@ def test_grasp_call_ends_episode_and_step_limit_truncates():
         assert not term and r == pytest.approx(-0.01)
     assert trunc and not info["grasp_success"] and not info["grasp_called"]
     assert np.isnan(info["grasp_match_distance"]) and np.isnan(info["grasp_match_angle_deg"])
+    assert np.isnan(info["gaze_distance"]) and info["goal_in_gripper"] is None
     with pytest.raises(RuntimeError, match="reset"):
         sim.step(_action(sim))
     sim, _, _ = _sim()
@@ -316,3 +317,25 @@ def test_physics_mode_reports_the_robots_contact_force_with_the_scene():
     assert forces[collided].max() > 20.0  # the paper's force threshold: pushing a wall
     ksim, _, _ = _sim()
     assert ksim.step(_action(ksim, base=(1.0, 0.0, 0.0)))[4]["contact_force"] is None
+
+
+def test_the_call_records_the_gaze_errors_and_p_goal_in_the_grasp_frame():
+    """At a call: the gripper camera's distance and angle to p_goal (computed here from the
+    camera's world pose), and p_goal in the grasp frame, from which the perception mount of
+    gamma.sim.tasks.gaze_mounts gives the same errors."""
+    from gamma.sim.tasks.gaze_mounts import perception_mount
+
+    sim, _, _ = _sim()
+    cam, T, goal = sim.gripper.pose(sim.data), sim.gripper_pose(), sim.goal()
+    info = sim.step(_action(sim, grip=1.0))[4]
+    ray = goal - cam[:3, 3]
+    assert info["gaze_distance"] == pytest.approx(np.linalg.norm(ray), abs=1e-9)
+    cos = ray @ cam[:3, 2] / np.linalg.norm(ray)
+    assert info["gaze_angle_deg"] == pytest.approx(math.degrees(math.acos(cos)), abs=1e-6)
+    assert info["gaze_success"] == (info["gaze_distance"] < 0.15
+                                    and info["gaze_angle_deg"] < 10.0)
+    g = np.asarray(info["goal_in_gripper"])
+    np.testing.assert_allclose(T[:3, :3] @ g + T[:3, 3], goal, atol=1e-9)
+    d, a = perception_mount("b1z1").errors(g)
+    assert d[0] == pytest.approx(info["gaze_distance"], abs=1e-6)
+    assert a[0] == pytest.approx(info["gaze_angle_deg"], abs=1e-4)

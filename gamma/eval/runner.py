@@ -279,6 +279,10 @@ def run_episode(config: EvalConfig, index: int, on_step: Callable | None = None)
         "lift_success": info.get("lift_success"),
         "grasp_match_distance": _finite_or_none(info.get("grasp_match_distance", math.nan)),
         "grasp_match_angle_deg": _finite_or_none(info.get("grasp_match_angle_deg", math.nan)),
+        "gaze_distance": _finite_or_none(info.get("gaze_distance", math.nan)),
+        "gaze_angle_deg": _finite_or_none(info.get("gaze_angle_deg", math.nan)),
+        "goal_in_gripper": (None if info.get("goal_in_gripper") is None
+                            else [round(float(v), 6) for v in info["goal_in_gripper"]]),
         "grasp_called": bool(terminated),
         "steps": int(info["steps"]),
         "collisions": int(info["collisions"]),

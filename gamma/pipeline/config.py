@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, is_dataclass
 
 import numpy as np
 
@@ -47,6 +47,27 @@ class PipelineConfig:
                 or self.detect_views < 1:
             raise ValueError(f"PipelineConfig.detect_views: expected an integer >= 1, got "
                              f"{self.detect_views!r}")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PipelineConfig:
+        """The configuration ``dataclasses.asdict`` wrote (a run's ``config.json``, a
+        checkpoint's ``env.pipeline``): nested settings rebuilt, lists as tuples, fields
+        unknown to this version ignored and fields it lacks at their defaults."""
+        return _from_dict(cls, d)
+
+
+def _from_dict(cls, d: dict):
+    out = {}
+    for f in fields(cls):
+        if f.name not in d:
+            continue
+        value, default = d[f.name], getattr(cls(), f.name) if f.init else None
+        if is_dataclass(default) and isinstance(value, dict):
+            value = _from_dict(type(default), value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        out[f.name] = value
+    return cls(**out)
 
 
 __all__ = ["PipelineConfig"]

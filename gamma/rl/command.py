@@ -77,7 +77,10 @@ class TrainRequest:
 def resolve(args: TrainRequest) -> TrainRequest:
     """``args`` with ``preset`` and ``steps`` filled in: those given, else with --resume the
     run folder's own (config.json), else the defaults (gamma.rl.presets.DEFAULT_PRESET,
-    DEFAULT_STEPS).
+    DEFAULT_STEPS). With --resume, every option left at its default (method, robot, set,
+    seed, envs, workers, checkpoint-every and the pipeline's settings) takes the run's own
+    value, so that ``gamma train --resume --out RUN`` continues RUN as it was started (a
+    resume that changes what the run is, is refused by gamma.rl.train).
 
     Raises:
         ValueError: --resume of a run whose preset is none of PRESETS, without --preset.
@@ -87,7 +90,7 @@ def resolve(args: TrainRequest) -> TrainRequest:
     from gamma.rl.presets import DEFAULT_PRESET, DEFAULT_STEPS
 
     preset, steps = args.preset, args.steps
-    if args.resume and (preset is None or steps is None):
+    if args.resume:
         from gamma.rl.train import preset_name, recorded_run
 
         recorded = recorded_run(output_folder(args))
@@ -98,8 +101,25 @@ def resolve(args: TrainRequest) -> TrainRequest:
                     raise ValueError(f"--resume: {output_folder(args)} was trained with a "
                                      f"preset of its own; name the closest with --preset")
             steps = recorded["steps"] if steps is None else steps
+            args = _recorded_defaults(args, recorded)
     return replace(args, preset=DEFAULT_PRESET if preset is None else preset,
                    steps=DEFAULT_STEPS if steps is None else steps)
+
+
+def _recorded_defaults(args: TrainRequest, recorded: dict) -> TrainRequest:
+    """``args`` with the options left at their defaults set to a recorded run's values."""
+    from dataclasses import replace
+
+    default = TrainRequest()
+    names = {"method": "method", "robot": "robot", "seed": "seed", "envs": "num_envs",
+             "workers": "num_workers", "checkpoint_every": "checkpoint_every"}
+    values = {k: recorded[name] for k, name in names.items() if name in recorded}
+    if "cluttered" in recorded:
+        values["set"] = "cluttered" if recorded["cluttered"] else "noncluttered"
+    if recorded.get("pipeline") is not None:
+        values["pipeline"] = PipelineConfig.from_dict(recorded["pipeline"])
+    return replace(args, **{k: v for k, v in values.items()
+                            if getattr(args, k) == getattr(default, k)})
 
 
 def check(args: TrainRequest) -> str | None:

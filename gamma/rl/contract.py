@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cached_property
 
 import gymnasium as gym
 import numpy as np
@@ -140,9 +141,10 @@ class PolicyIO:
         """D, the length of ``"state"``."""
         return state_size(self.robot, self.nearest_grasp_state)
 
-    @property
+    @cached_property
     def observation_space(self) -> gym.spaces.Dict:
-        """One environment's observation space (see the module docstring)."""
+        """One environment's observation space (see the module docstring; built once per
+        contract)."""
         out = {}
         if self.grasp_state.has_rows:
             out["grasps"] = gym.spaces.Box(-np.inf, np.inf, (self.n_grasps, 10), np.float32)

@@ -390,7 +390,7 @@ class GammaVecEnv(gym.vector.VectorEnv):
                 graspability=x["x_g"], graspability_prev=x["x_g_prev"], dgg=x["x_dgg"],
                 dgg_prev=x["x_dgg_prev"], step=info["steps"], ee_to_goal=x["x_ee"],
                 ee_to_goal_prev=x["x_ee_prev"],
-                grasp_called=called, contact_force=np.zeros(self.num_envs),
+                grasp_called=called, contact_force=np.nan_to_num(info["contact_force"]),
                 grasp_success=success, config=replace(c.reward_config, t_max=self.max_steps))
             terms = {k: np.asarray(val, dtype=np.float64) for k, val in t.as_dict().items()}
             terms["r_o2g_weighted"] = c.reward_config.o2g_weight * terms["r_o2g"]

@@ -34,10 +34,13 @@ from gamma.sim.robots import get_robot
 from gamma.sim.tasks.grasps import mesh_annotation_source
 from gamma.sim.tasks.pick import PickConfig, PickSim
 
-#: Per-environment statistics returned by ``step`` (float64 arrays (E,); flags are 0/1, and
-#: ``lift_success`` is NaN in kinematic mode).
+#: Per-environment statistics returned by ``step`` (float64 arrays (E,); flags are 0/1;
+#: ``lift_success`` and ``contact_force`` (the step's largest robot-scene normal force sum, N,
+#: PickSim's ``info["contact_force"]``) are NaN in kinematic mode, which has no forces).
 INFO_KEYS = ("steps", "collisions", "path_length", "gaze_success", "grasp_success",
-             "lift_success", "grasps_available", "grasp_called", "collided", "seed")
+             "lift_success", "grasps_available", "grasp_called", "collided", "seed",
+             "contact_force")
+_NAN_WHEN_MISSING = ("lift_success", "grasps_available", "contact_force")
 
 
 class WorkerExtension:
@@ -171,7 +174,7 @@ class _Worker:
             obs, rew, term, trunc, info = sim.step(actions[j])
             v["_reward"][i], v["_terminated"][i], v["_truncated"][i] = rew, term, trunc
             for k, name in self._info_fields:
-                val = info.get(k, np.nan if k in ("lift_success", "grasps_available") else 0.0)
+                val = info.get(k, np.nan if k in _NAN_WHEN_MISSING else 0.0)
                 v[name][i] = np.nan if val is None else float(val)
             stepped.append(obs)
             infos.append(info)

@@ -50,7 +50,10 @@ Success flags (``info`` of the step that ends an episode): ``gaze_success``,
 ``grasp_success`` (against the target's feasible grasps, ``feasible_grasps``),
 ``lift_success`` (physics mode), ``grasp_called``, and ``grasp_match_distance`` (m) and
 ``grasp_match_angle_deg``, the gripper's errors to the grasp GraspSR matched at the call
-(``success.grasp_match``; NaN when it failed); every step also reports ``collided``, the
+(``success.grasp_match``; NaN when it failed), ``gaze_distance`` (m) and ``gaze_angle_deg``,
+the gripper camera's errors of the gaze test at the call (NaN without a call), and
+``goal_in_gripper``, p_goal in the grasp frame at the call ((3,) m; None without a call), from
+which the gaze test of any camera fixed to the gripper follows; every step also reports ``collided``, the
 running ``collisions`` and ``contact_force`` (physics mode: the largest sum of the normal
 forces between the robot and the scene, the target left out, over the step's physics steps,
 N; None in kinematic mode, which has no forces, and at the grasp call), and a truncated
@@ -470,7 +473,9 @@ class PickSim:
 
     def _failed_flags(self) -> dict:
         flags = {"gaze_success": False, "grasp_success": False,
-                 "grasp_match_distance": math.nan, "grasp_match_angle_deg": math.nan}
+                 "grasp_match_distance": math.nan, "grasp_match_angle_deg": math.nan,
+                 "gaze_distance": math.nan, "gaze_angle_deg": math.nan,
+                 "goal_in_gripper": None}
         if self.config.mode == "physics":
             flags["lift_success"] = False
         flags["grasps_available"] = self._grasps is not None if self._grasps_done else None
@@ -482,6 +487,7 @@ class PickSim:
         goal = self.goal()
         gaze = success.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
                                     cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
+        gaze_d, gaze_a = success.gaze_errors(cam[None, :3, 3], cam[None, :3, 2], goal[None])
         grasps = self.feasible_grasps()
         T = self.gripper_pose()
         distance = angle = math.nan
@@ -493,6 +499,11 @@ class PickSim:
             distance, angle = float(d[0]), float(a[0])
         flags = {"gaze_success": bool(gaze), "grasp_success": not math.isnan(distance),
                  "grasp_match_distance": distance, "grasp_match_angle_deg": angle,
+                 "gaze_distance": float(gaze_d[0]),
+                 "gaze_angle_deg": math.degrees(float(gaze_a[0])),
+                 # p_goal in the grasp frame at the call: the gaze test of any camera fixed
+                 # to the gripper follows from it (gamma.sim.tasks.success.mount_gaze_errors)
+                 "goal_in_gripper": T[:3, :3].T @ (goal - T[:3, 3]),
                  "grasps_available": grasps is not None}
         if cfg.mode == "physics":
             flags["lift_success"] = self._lift_check()
