@@ -7,8 +7,9 @@
    and training curves, drawn from the shipped logs.
 3. A small end-to-end evaluation in the simulator (``gamma eval``): the four policies
    (deterministic: the Gaussian's mean) beside the servo teacher GAMMA was warm-started from,
-   on the first episodes of Fetch's v1 non-cluttered and cluttered sets, with the oracle
-   detector; it prints the table with paired comparisons and writes the figures. The
+   on held-out episodes (from episode ``DEMO_FIRST_EPISODE`` = 200 on: 0-199 have been tuned
+   on) of Fetch's v2 non-cluttered and cluttered sets (objects no training scene holds), with
+   the oracle detector; it prints the table with paired comparisons and writes the figures. The
    sense-plan-act and privileged rows (10-20 s an episode) are left to ``gamma eval``.
 """
 
@@ -24,6 +25,8 @@ from gamma.outputs import folder_problem
 #: The learned rows of the demo, each with a checkpoint shipped for Fetch.
 DEMO_LEARNED = ["gamma", "gamma-nofusion", "reachmm", "hb"]
 DEMO_METHODS = [*DEMO_LEARNED, "servo"]
+#: The demo's first evaluation episode: the first one not tuned on.
+DEMO_FIRST_EPISODE = 200
 
 
 @dataclass
@@ -33,7 +36,7 @@ class DemoArgs:
     out: Path = Path("out")
     """Output folder."""
     episodes: int = 30
-    """Episodes per set in the evaluation."""
+    """Episodes per set in the evaluation (held-out: from episode 200 on)."""
     workers: int = 0
     """Processes (0: one per CPU core)."""
     skip_eval: bool = False
@@ -45,7 +48,8 @@ def check(args: DemoArgs) -> str | None:
     creates nothing."""
     from gamma.sim.episodes import available_size
 
-    size = min(available_size("fetch", kind) for kind in ("noncluttered", "cluttered"))
+    size = min(available_size("fetch", kind) for kind in ("noncluttered", "cluttered")) \
+        - DEMO_FIRST_EPISODE
     if not 1 <= args.episodes <= size:
         return f"--episodes: expected 1 .. {size}, got {args.episodes}"
     if args.workers < 0:
@@ -91,5 +95,6 @@ def run(args: DemoArgs) -> int:
         return 0
     print("\n== 3. end-to-end evaluation in the simulator ==")
     return eval_command.run_request(eval_command.EvalRequest(
-        methods=list(DEMO_METHODS), robots=["fetch"], episodes=(0, args.episodes),
+        methods=list(DEMO_METHODS), robots=["fetch"],
+        episodes=(DEMO_FIRST_EPISODE, DEMO_FIRST_EPISODE + args.episodes),
         settings=EvalSettings(workers=args.workers), out=args.out / "eval"))

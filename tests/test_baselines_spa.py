@@ -304,10 +304,11 @@ def _refers_to(obj, targets, seen=None, depth=0) -> bool:
 
 
 def _episode(robot, index, grasps="fused", detector=None, kind="noncluttered"):
-    """Run one episode; returns (policy, info, per-step (camera pose, goal, phase) list)."""
+    """Run one episode of the v1 sets (the episodes these tests were written on); returns
+    (policy, info, per-step (camera pose, goal, phase) list)."""
     from gamma.eval.runner import EvalConfig, start_episode
 
-    config = EvalConfig(method=f"spa-{grasps}", robot=robot, kind=kind)
+    config = EvalConfig(method=f"spa-{grasps}", robot=robot, kind=kind, set_version="v1")
     sim, _, pipe, policy, obs = start_episode(config, index, detector)
     assert isinstance(policy, SensePlanActPolicy) and policy.spa.grasps == grasps
     trace, done = [], False

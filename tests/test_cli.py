@@ -44,7 +44,7 @@ def test_eval_writes_table_records_and_figures(tmp_path, capsys):
     assert cli.main(["eval", "--methods", "servo", "--robots", "b1z1", "--sets", "cluttered",
                      "-n", "2", "--workers", "1", "--no-progress", "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
-    assert "| servo |" in text and "b1z1/cluttered@v1[0:2]@" in text
+    assert "| servo |" in text and "b1z1/cluttered@v2[0:2]@" in text
     assert len((out / "records.jsonl").read_text().splitlines()) == 2
     for name in ("fig6_graspability.png", "fig5_fused_grasps.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"

@@ -119,7 +119,7 @@ def test_episode_ranges_select_any_slice(tmp_path, capsys):
                  str(out), "--angle-threshold", "0.5"]) == 0
     recs = sorted(_read(out / "records.jsonl"), key=lambda r: r["episode"])
     assert [r["episode"] for r in recs] == [5, 6]
-    assert "b1z1/noncluttered@v1[5:7]@" in (out / "table.md").read_text()
+    assert "b1z1/noncluttered@v2[5:7]@" in (out / "table.md").read_text()
     # the same episode as when it is run on its own
     from gamma.fusion import FusionConfig
     from gamma.pipeline import PipelineConfig

@@ -193,14 +193,15 @@ def test_detect_views_reaches_the_pipeline_and_names_the_digest():
     from gamma.eval.runner import config_digest, method_pipeline
     from gamma.pipeline import PipelineConfig
 
-    one = EvalConfig(detector="antipodal")
-    seven = EvalConfig(detector="antipodal", pipeline=PipelineConfig(detect_views=7))
+    one = EvalConfig(detector="antipodal", set_version="v1")
+    seven = EvalConfig(detector="antipodal", set_version="v1",
+                       pipeline=PipelineConfig(detect_views=7))
     assert method_pipeline(one).detect_views == 1
     assert method_pipeline(seven).detect_views == 7
     # one view is what ran before the setting existed: the digests of those records (as
     # computed before it) stay valid for --resume
     assert config_digest(one) == "6138e8e7af7aaa83"
-    assert config_digest(EvalConfig(method="gamma")) == "cdfb26c074068d3a"
+    assert config_digest(EvalConfig(method="gamma", set_version="v1")) == "cdfb26c074068d3a"
     assert config_digest(seven) != config_digest(one)
     for bad in (0, -2, 2.0, True):
         with pytest.raises(ValueError, match="detect_views"):
@@ -223,7 +224,7 @@ def test_the_set_version_reaches_the_episodes_and_names_the_records(tmp_path, mo
     from gamma.eval.runner import config_digest, start_episode
     from gamma.sim import episodes
 
-    v1 = EvalConfig(method="servo", robot="fetch", kind="noncluttered")
+    v1 = EvalConfig(method="servo", robot="fetch", kind="noncluttered", set_version="v1")
     # (v1's digests are pinned above: the setting left them as they were)
     from test_sim_episodes import _without_v2_sets
 

@@ -223,7 +223,7 @@ def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys, monkeypatch):
                      "fetch", "--sets", "noncluttered", "--episodes", "519:520", "--workers",
                      "1", "--no-progress", "--out", str(out)]) == 0
     text = (out / "table.md").read_text()
-    assert "fetch/noncluttered@v1[519:520]@" in text
+    assert "fetch/noncluttered@v2[519:520]@" in text
     assert all(f"| {m} |" in text for m in learned)
     # a checkpoint that does not exist, or none shipped for the pair: one-line error
     assert cli.main(["eval", "--methods", "gamma", "--robots", "fetch", "-n", "1",

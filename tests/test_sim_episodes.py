@@ -74,16 +74,16 @@ def test_a_changed_episode_fails_loudly(monkeypatch):
     entry = data["sets"]["b1z1/cluttered"]
     entry["digests"][1] = "0" * episodes.DIGEST_CHARS
     monkeypatch.setattr(episodes, "_load_set_file", lambda version: data)
-    eval_episode("b1z1", "cluttered", 0)  # untouched episodes still load
+    eval_episode("b1z1", "cluttered", 0, version="v1")  # untouched episodes still load
     with pytest.raises(EpisodeDigestError, match=r"b1z1/cluttered@v1\[1\].*numpy"):
-        eval_episode("b1z1", "cluttered", 1)
+        eval_episode("b1z1", "cluttered", 1, version="v1")
     # a set file that pins another draw of the seed gives another episode: caught the same way
-    entry["digests"][1] = set_entry("b1z1", "cluttered")["digests"][1]
+    entry["digests"][1] = set_entry("b1z1", "cluttered", "v1")["digests"][1]
     entry["draws"][1] += 1
     with pytest.raises(EpisodeDigestError):
-        eval_episode("b1z1", "cluttered", 1)
+        eval_episode("b1z1", "cluttered", 1, version="v1")
     with pytest.raises(IndexError, match="holds"):
-        eval_episode("b1z1", "cluttered", len(entry["draws"]))
+        eval_episode("b1z1", "cluttered", len(entry["draws"]), version="v1")
 
 
 def test_eval_seeds_are_disjoint_from_training():
@@ -103,7 +103,7 @@ def test_eval_seeds_are_disjoint_from_training():
 
 def test_eval_set_name_names_version_slice_and_digest():
     name = eval_set_name("b1z1", "noncluttered", 3)
-    assert name.startswith("b1z1/noncluttered@v1[0:3]@")
+    assert name.startswith("b1z1/noncluttered@v2[0:3]@")  # v2: the default version
     assert name.endswith(eval_set_digest("b1z1", "noncluttered", 3)[:8])
     assert eval_set_name("b1z1", "noncluttered", 3, "v0").startswith("b1z1/noncluttered@v0[0:3]@")
     # a different slice of the same set has another digest
@@ -206,23 +206,23 @@ def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monk
     monkeypatch.setattr(episodes, "_build_one", lambda job: (0, "f" * 16, ["unreachable"]))
     episodes._load_set_file.cache_clear()
     try:
-        assert episodes.available_size("b1z1", "noncluttered") == n  # no user file yet
-        entry = episodes.build_set("b1z1", "noncluttered", n + 3, progress=False)
+        assert episodes.available_size("b1z1", "noncluttered", "v1") == n  # no user file yet
+        entry = episodes.build_set("b1z1", "noncluttered", n + 3, "v1", progress=False)
         assert episodes.set_file("v1").read_bytes() == package
         user = json.loads(episodes.user_set_file("v1").read_text())["sets"]
         assert list(user) == ["b1z1/noncluttered"]
         assert entry["draws"][:n] == pinned["draws"] and len(entry["draws"]) == n + 3
         assert entry["rejected"]["unreachable"] == pinned["rejected"].get("unreachable", 0) + 3
-        assert episodes.available_size("b1z1", "noncluttered") == n + 3
-        assert episodes.available_size("b1z1", "cluttered") == len(
+        assert episodes.available_size("b1z1", "noncluttered", "v1") == n + 3
+        assert episodes.available_size("b1z1", "cluttered", "v1") == len(
             json.loads(package)["sets"]["b1z1/cluttered"]["draws"])
         user["b1z1/noncluttered"]["digests"][0] = "0" * 16  # no longer the pinned episode 0
         episodes.user_set_file("v1").write_text(json.dumps(
             {"version": "v1", "digest_quantum": episodes.DIGEST_QUANTUM, "sets": user}))
         episodes._load_set_file.cache_clear()
         with pytest.raises(episodes.EpisodeDigestError, match="pinned set's episodes"):
-            episodes.available_size("b1z1", "noncluttered")
-        assert episodes.available_size("fetch", "noncluttered") == 1000  # others stay usable
+            episodes.available_size("b1z1", "noncluttered", "v1")
+        assert episodes.available_size("fetch", "noncluttered", "v1") == 1000  # others stay usable
     finally:
         episodes._load_set_file.cache_clear()
 

@@ -133,7 +133,10 @@ class EndEffectorController:
             raise ValueError(f"actions: expected shape (B, 10) (base 3, twist 6, switch 1), "
                              f"got {a.shape}")
         dq = self.joint_increments_many(arm_joints, a[:, 3:9])
-        return np.concatenate([a[:, :3], dq / self.robot.max_joint_step, a[:, 9:]], axis=1)
+        # the increments are clipped to the joint step, so the quotient is within [-1, 1] but
+        # for its rounding: clipped so that the action stays inside PickSim's action space
+        steps = np.clip(dq / self.robot.max_joint_step, -1.0, 1.0)
+        return np.concatenate([a[:, :3], steps, a[:, 9:]], axis=1)
 
     def pose(self, arm_joints) -> np.ndarray:
         """(4, 4) the grasp frame in the robot's base frame at ``arm_joints``."""

@@ -5,7 +5,7 @@ Training episodes use seeds in ``[0, TRAIN_SEED_LIMIT)``; the evaluation sets us
 episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"noncluttered"`` and
 ``"cluttered"``, in two versions:
 
-- ``"v1"`` (the default): every episode is *solvable* (gamma.sim.tasks.solvable: the target
+- ``"v1"``: every episode is *solvable* (gamma.sim.tasks.solvable: the target
   has a support-clear annotated grasp that the robot reaches by IK, with its pre-grasp, from a
   collision-free base pose), drawn with the robot's receptacle heights
   (``RobotSpec.support_heights``). Episode i is the first solvable draw of seed
@@ -17,7 +17,7 @@ episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"nonclu
   version that draws other numbers fails loudly (EpisodeDigestError) instead of silently
   giving other episodes. Training episodes are drawn the same way (first solvable draw of
   the seed).
-- ``"v2"``: as v1, except that the objects of the training pools' scenes and those of the
+- ``"v2"`` (the default, ``DEFAULT_VERSION``): as v1, except that the objects of the training pools' scenes and those of the
   evaluation sets' scenes are disjoint library instances (``V2_INSTANCES``: instances 0-15
   of each kind train, 16-23 evaluate), so that a v2 evaluation is on unseen objects. The
   training split's scenes are v1's, so v2 reads v1's training pools unless its own file has
@@ -59,8 +59,9 @@ SET_VERSIONS = ("v0", "v1", "v2")
 #: v2 evaluation is on objects no training scene holds.
 V2_INSTANCES = {"train": (SceneConfig().object_first, SceneConfig().object_pool),  # v1's
                 "eval": (16, 8)}
-#: The version evaluations use unless told otherwise.
-DEFAULT_VERSION = "v1"
+#: The version evaluations use unless told otherwise: v2, whose evaluation scenes hold only
+#: object instances no training scene holds (v1 stays loadable, so its figures reproduce).
+DEFAULT_VERSION = "v2"
 #: Hex digits of each episode's SHA-256 kept in the set files.
 DIGEST_CHARS = 16
 
@@ -157,8 +158,8 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
                      version: str = DEFAULT_VERSION) -> Episode:
     """A training episode; ``seed`` must lie in [0, TRAIN_SEED_LIMIT).
 
-    ``version="v1"`` (default) gives the seed's first solvable draw with the robot's scene
-    settings (``scene_config``; ``config`` replaces the default SceneConfig under it). Seeds
+    ``version="v1"`` or ``"v2"`` (the default; the same training episodes) gives the seed's
+    first solvable draw with the robot's scene settings (``scene_config``; ``config`` replaces the default SceneConfig under it). Seeds
     below ``training_pool_size`` (with the default config) read which draw that is from the
     set file, as evaluation episodes do; other seeds run the solvability test (0.01 s to a
     minute: B1Z1 in clutter rejects most draws).

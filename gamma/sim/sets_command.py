@@ -38,7 +38,7 @@ class SetsArgs:
     n: Annotated[int | None, tyro.conf.arg(aliases=("-n",))] = None
     """Episodes per set (build: the target size, None: 1000; verify and describe: the first
     n of each set and pool, None: all of them)."""
-    version: Literal["v1", "v2", "v0"] = "v1"
+    version: Literal["v1", "v2", "v0"] = "v2"
     """Set version (v0: verify only; v2: evaluation sets on object instances the training
     pools never hold, gamma.sim.episodes.V2_INSTANCES)."""
     workers: int = 1
@@ -47,7 +47,7 @@ class SetsArgs:
     """Build: the training pool (seeds 0 .. n-1) instead of the evaluation set."""
 
 
-def rejection_table(robots, kinds, version: str = "v1") -> str:
+def rejection_table(robots, kinds, version: str = "v2") -> str:
     """Markdown table: per set, episodes, drawn, rejected share and reasons."""
     from gamma.sim.episodes import eval_set_name, set_entry
 
@@ -94,7 +94,7 @@ def check(args: SetsArgs) -> str | None:
     return None
 
 
-def instances(robot: str, kind: str, split: str, version: str = "v1",
+def instances(robot: str, kind: str, split: str, version: str = "v2",
               n: int | None = None, targets_only: bool = False) -> set[tuple[str, int]]:
     """(kind, library index) of the objects in the first ``n`` episodes (None: all) of a
     set (``split="eval"``) or training pool (``"train"``), or of their targets only."""
@@ -112,7 +112,7 @@ def instances(robot: str, kind: str, split: str, version: str = "v1",
     return out
 
 
-def describe(robots, kinds, version: str = "v1", n: int | None = None) -> str:
+def describe(robots, kinds, version: str = "v2", n: int | None = None) -> str:
     """Markdown table: per robot and set, the instances of its targets, of the training
     pools' scenes (both kinds together) and how many targets' instances the pools contain."""
     lines = [f"Object instances, sets {version}" + (f" (first {n} episodes of each)" if n
