@@ -72,7 +72,7 @@ def test_render_episode_writes_a_video_of_any_method(method, suffix, tmp_path, c
     out = tmp_path / f"episode{suffix}"
     assert main(["render-episode", "--method", method, "--index", "201", "--max-steps", "3",
                  "--fps", "5", "--out", str(out)]) == 0
-    assert f"{method} fetch/noncluttered[201]: 3 steps" in capsys.readouterr().out
+    assert f"{method} fetch/noncluttered@v2[201]: 3 steps" in capsys.readouterr().out
     if suffix == ".gif":
         gif = Image.open(out)
         assert gif.n_frames == 4 and gif.size == (4 * 240, 32 + 240)
@@ -81,3 +81,11 @@ def test_render_episode_writes_a_video_of_any_method(method, suffix, tmp_path, c
 
         frames = iio.imread(out)
         assert frames.shape == (4, 32 + 240, 4 * 240, 3)
+
+
+def test_render_episode_reaches_the_v1_sets(tmp_path, capsys):
+    out = tmp_path / "strip.png"
+    assert main(["render-episode", "--set-version", "v1", "--index", "202", "--max-steps", "1",
+                 "--frames", "1", "--out", str(out)]) == 0
+    assert "scripted fetch/noncluttered@v1[202]: 1 steps" in capsys.readouterr().out
+    assert out.exists()

@@ -39,6 +39,8 @@ class RenderEpisodeArgs:
     """Robot."""
     kind: Literal["noncluttered", "cluttered"] = "noncluttered"
     """Evaluation set."""
+    set_version: Literal["v1", "v2"] = "v2"
+    """Version of the evaluation sets (as gamma eval --set-version)."""
     index: int | None = None
     """Episode index in the set (None: 200, the first episode not tuned on, or the set's
     last where it holds no more)."""
@@ -67,7 +69,7 @@ def episode_index(args: RenderEpisodeArgs) -> int:
         return args.index
     from gamma.sim.episodes import available_size
 
-    return min(200, available_size(args.robot, args.kind) - 1)
+    return min(200, available_size(args.robot, args.kind, args.set_version) - 1)
 
 
 def check(args: RenderEpisodeArgs) -> str | None:
@@ -75,10 +77,11 @@ def check(args: RenderEpisodeArgs) -> str | None:
     it can run; creates nothing."""
     from gamma.sim.episodes import available_size
 
-    size = available_size(args.robot, args.kind)
+    size = available_size(args.robot, args.kind, args.set_version)
     index = episode_index(args)
     if not 0 <= index < size:
-        return f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}), got {index}"
+        return (f"--index: expected 0 <= index < {size} ({args.robot}/{args.kind}@"
+                f"{args.set_version}), got {index}")
     for name in ("max_steps", "frames", "fps"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -184,9 +187,10 @@ def run(args: RenderEpisodeArgs) -> int:
     index = episode_index(args)  # the command line passed check (gamma.cli runs it first)
     config = EvalConfig(method=args.method, robot=args.robot, kind=args.kind, start=index,
                         n_episodes=1, detector=args.detector, mode=args.mode, seed=args.seed,
+                        set_version=args.set_version,
                         checkpoint=None if args.checkpoint is None else str(args.checkpoint))
     run = EpisodeRun(config, index)
-    name = f"{args.method} {args.robot}/{args.kind}[{index}]"
+    name = f"{args.method} {args.robot}/{args.kind}@{args.set_version}[{index}]"
     frames = [frame(run, None, f"{name}  step 0")]
     steps = 0
     while not run.done and (args.max_steps is None or steps < args.max_steps):
