@@ -33,8 +33,8 @@ def test_habitat_fetch_camera_analytic():
 
 
 def test_habitat_mounts_shift_with_the_grasp_point():
-    a0, b0, c0 = habitat_fetch_mounts(0.0)
-    a1, b1, c1 = habitat_fetch_mounts(0.02)
+    a0, _, c0 = habitat_fetch_mounts(0.0)
+    a1, _, c1 = habitat_fetch_mounts(0.02)
     np.testing.assert_allclose(a1.position, a0.position - [0.02, 0, 0])
     np.testing.assert_allclose(c1.position, c0.position)  # placed relative to the ee point
     np.testing.assert_allclose(a1.axis, a0.axis)

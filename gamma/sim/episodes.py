@@ -17,12 +17,13 @@ episode. Each robot has two evaluation sets of EVAL_SET_SIZE episodes, ``"nonclu
   version that draws other numbers fails loudly (EpisodeDigestError) instead of silently
   giving other episodes. Training episodes are drawn the same way (first solvable draw of
   the seed).
-- ``"v2"`` (the default, ``DEFAULT_VERSION``): as v1, except that the objects of the training pools' scenes and those of the
-  evaluation sets' scenes are disjoint library instances (``V2_INSTANCES``: instances 0-15
-  of each kind train, 16-23 evaluate), so that a v2 evaluation is on unseen objects. The
-  training split's scenes are v1's, so v2 reads v1's training pools unless its own file has
-  one (``gamma sets build --version v2 --train`` extends them). Its evaluation sets are in
-  ``sets/v2.json`` (``gamma sets build --version v2``).
+- ``"v2"`` (the default, ``DEFAULT_VERSION``): as v1, except that the objects of the
+  training pools' scenes and those of the evaluation sets' scenes are disjoint library
+  instances (``V2_INSTANCES``: instances 0-15 of each kind train, 16-23 evaluate), so that a
+  v2 evaluation is on unseen objects. The training split's scenes are v1's, so v2 reads
+  v1's training pools unless its own file has one (``gamma sets build --version v2
+  --train`` extends them). Its evaluation sets are in ``sets/v2.json`` (``gamma sets build
+  --version v2``).
 - ``"v0"``: the first draw of each seed with the default SceneConfig, solvable or not (kept
   to reproduce earlier results; about a fifth of its targets have no feasible grasp). Its
   digests are pinned in V0_SET_DIGESTS / V0_PREFIX_DIGESTS.
@@ -159,10 +160,11 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
     """A training episode; ``seed`` must lie in [0, TRAIN_SEED_LIMIT).
 
     ``version="v1"`` or ``"v2"`` (the default; the same training episodes) gives the seed's
-    first solvable draw with the robot's scene settings (``scene_config``; ``config`` replaces the default SceneConfig under it). Seeds
-    below ``training_pool_size`` (with the default config) read which draw that is from the
-    set file, as evaluation episodes do; other seeds run the solvability test (0.01 s to a
-    minute: B1Z1 in clutter rejects most draws).
+    first solvable draw with the robot's scene settings (``scene_config``; ``config``
+    replaces the default SceneConfig under it). Seeds below ``training_pool_size`` (with the
+    default config) read which draw that is from the set file, as evaluation episodes do;
+    other seeds run the solvability test (0.01 s to a minute: B1Z1 in clutter rejects most
+    draws).
     ``"v0"`` gives the first draw of ``config``."""
     if not 0 <= seed < TRAIN_SEED_LIMIT:
         raise ValueError(f"seed: training seeds lie in [0, {TRAIN_SEED_LIMIT}), got {seed}")

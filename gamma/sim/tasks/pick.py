@@ -53,11 +53,11 @@ Success flags (``info`` of the step that ends an episode): ``gaze_success``,
 (``success.grasp_match``; NaN when it failed), ``gaze_distance`` (m) and ``gaze_angle_deg``,
 the gripper camera's errors of the gaze test at the call (NaN without a call), and
 ``goal_in_gripper``, p_goal in the grasp frame at the call ((3,) m; None without a call), from
-which the gaze test of any camera fixed to the gripper follows; every step also reports ``collided``, the
-running ``collisions`` and ``contact_force`` (physics mode: the largest sum of the normal
-forces between the robot and the scene, the target left out, over the step's physics steps,
-N; None in kinematic mode, which has no forces, and at the grasp call), and a truncated
-episode ``truncated_by_limit``.
+which the gaze test of any camera fixed to the gripper follows; every step also reports
+``collided``, the running ``collisions`` and ``contact_force`` (physics mode: the largest sum
+of the normal forces between the robot and the scene, the target left out, over the step's
+physics steps, N; None in kinematic mode, which has no forces, and at the grasp call), and a
+truncated episode ``truncated_by_limit``.
 
 Reward: the sparse terms of the paper's Sec. V-B, computed by gamma.rewards.task_reward from
 those flags (``PickConfig.reward``: r_success at a call that meets GraspSR by default, r_slack
