@@ -46,7 +46,7 @@ class TrainRequest:
     cpu: PPO from scratch on this project's reward; 1.5M steps in 57 min; 0% (3.5% with sampled actions).
     cpu-paper: cpu with the paper's reward as written; 1e7 steps in about 2 h; 16 GraspSR successes in 33,355 training episodes, 0% on held-out episodes 200-249.
     cpu-paper-curriculum: cpu-paper with starts 0.8-1.2 m from the target at first, widening to 1-2.5 m over 4M steps; 4.1M steps in 44 min; 0% on validation episodes, 0% on held-out 200-299.
-    cpu-paper-bernoulli: cpu-paper with a Bernoulli grasp call (0.005 per step at first); not run yet.
+    cpu-paper-bernoulli: cpu-paper with a Bernoulli grasp call (0.005 per step at first); 4.0M steps in 41 min; no episode ended by a call, 0% on validation episodes.
     paper: the paper's PPO values and network (K = 128, depth CNN); not run here."""  # noqa: E501
     envs: int | None = None
     """E, environments stepped together (None: the preset's)."""
