@@ -62,7 +62,7 @@ def main(argv=None) -> int:
               f" ({100 * recorded.mean():.1f}%)")
         for m in mounts[robot]:
             d, a = m.errors(g)
-            passed = (d < GAZE_MAX_DISTANCE) & (a < GAZE_MAX_ANGLE_DEG)
+            passed = m.passes(g)
             print(f"  {m.name:22s} {passed.sum():4d} of {len(ok)} ({100 * passed.mean():5.1f}%)"
                   f"  distance {_quartiles(d)} m, angle {_quartiles(a)} deg (quartiles)")
             if m.name == "perception":
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
                     print("  ERROR: the perception mount does not reproduce the recorded gaze "
                           "errors", file=sys.stderr)
                     return 1
-                far, off = d >= GAZE_MAX_DISTANCE, a >= GAZE_MAX_ANGLE_DEG
+                far, off = d >= GAZE_MAX_DISTANCE, a >= GAZE_MAX_ANGLE_DEG  # why it fails
                 print(f"    failing: distance only {(far & ~off).sum()}, angle only "
                       f"{(off & ~far).sum()}, both {(far & off).sum()}")
                 view = m.axis

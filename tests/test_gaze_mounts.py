@@ -54,3 +54,7 @@ def test_errors_batched_and_degrees():
     d, a = m.errors([[0.1, 0, 0], [0, 0.2, 0], [0.1, 0.1, 0]])
     np.testing.assert_allclose(d, [0.1, 0.2, math.hypot(0.1, 0.1)])
     np.testing.assert_allclose(a, [0.0, 90.0, 45.0])
+    # GazeSR of the mount: 15 cm and 10 degrees, strict
+    g = [[0.1, 0, 0], [0.16, 0, 0], [0.1, 0.1 * math.tan(math.radians(9.9)), 0],
+         [0.1, 0.1 * math.tan(math.radians(10.1)), 0]]
+    assert m.passes(g).tolist() == [True, False, True, False]

@@ -25,6 +25,7 @@ from gamma.eval.methods import METHODS
 from gamma.eval.settings import EvalSettings
 from gamma.geometry.camera import DepthView
 from gamma.pipeline import GraspabilityPipeline, PipelineConfig
+from gamma.pipeline.config import STATE_SHAPING_FIELDS
 from gamma.seeding import derive_seed
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
@@ -333,7 +334,7 @@ def config_digest(config: EvalConfig) -> str:
     # period are its checkpoint's); its use_fusion, the method's, is named by the method
     ran = method_pipeline(config)
     d["pipeline"]["fusion"] = asdict(ran.fusion)
-    for k in ("roi_radius", "detect_every", "min_roi_points"):
+    for k in STATE_SHAPING_FIELDS:
         d["pipeline"][k] = getattr(ran, k)
     # which settings ran is in pipeline above; the switch itself names nothing
     d.pop("pipeline_from_checkpoint")

@@ -10,6 +10,11 @@ from gamma.encoding.graspability_state import GraspStateConfig
 from gamma.fusion.config import FusionConfig
 from gamma.geometry.camera import ROI_RADIUS
 
+#: The settings besides the fusion's that shape the grasp state a policy is trained on: a
+#: learned method is evaluated with its checkpoint's (gamma.rl.agent.checkpoint_pipeline).
+#: ``detect_views`` is the detector's side, the evaluation's.
+STATE_SHAPING_FIELDS = ("roi_radius", "detect_every", "min_roi_points")
+
 
 @dataclass(frozen=True)
 class PipelineConfig:
@@ -57,17 +62,17 @@ class PipelineConfig:
 
 
 def _from_dict(cls, d: dict):
-    out = {}
+    defaults, out = cls(), {}
     for f in fields(cls):
         if f.name not in d:
             continue
-        value, default = d[f.name], getattr(cls(), f.name) if f.init else None
-        if is_dataclass(default) and isinstance(value, dict):
-            value = _from_dict(type(default), value)
+        value = d[f.name]
+        if is_dataclass(getattr(defaults, f.name)) and isinstance(value, dict):
+            value = _from_dict(type(getattr(defaults, f.name)), value)
         elif isinstance(value, list):
             value = tuple(value)
         out[f.name] = value
     return cls(**out)
 
 
-__all__ = ["PipelineConfig"]
+__all__ = ["STATE_SHAPING_FIELDS", "PipelineConfig"]

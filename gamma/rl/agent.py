@@ -23,6 +23,7 @@ from skrl.utils.spaces.torch import flatten_tensorized_space
 from gamma.encoding.graspability_state import GraspStateConfig, GraspStateEncoder
 from gamma.fusion.config import FusionConfig
 from gamma.grasps import GraspSet
+from gamma.pipeline.config import STATE_SHAPING_FIELDS
 from gamma.rl.contract import PolicyIO
 from gamma.rl.policy import ActorCritic, PolicyConfig
 
@@ -77,10 +78,10 @@ def read_policy_file(path: str | Path, device: str = "cpu") -> dict:
     return blob
 
 
-#: The pipeline settings a learned method runs with from its checkpoint (beside its fusion and
-#: its state): those that shaped the grasp state it was trained on. ``detect_views`` stays the
-#: evaluation's (how many views the detector merges is the detector's side).
-CHECKPOINT_PIPELINE_FIELDS = ("roi_radius", "detect_every", "min_roi_points")
+#: The pipeline settings a learned method runs with from its checkpoint beside its fusion
+#: (gamma.pipeline.config.STATE_SHAPING_FIELDS: those that shaped the grasp state it was
+#: trained on).
+CHECKPOINT_PIPELINE_FIELDS = STATE_SHAPING_FIELDS
 
 
 @functools.lru_cache(maxsize=16)

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gamma.sim.tasks.success import gaze_errors, gaze_passes
+
 #: Habitat's Fetch arm camera in ``gripper_link`` coordinates (habitat-lab FetchRobot params).
 HABITAT_FETCH_CAMERA_POS = (0.0, 0.0, 0.1)
 HABITAT_FETCH_LOOK_AT = (0.1, 0.0, 0.0)
@@ -58,13 +60,19 @@ class GazeMount:
     def errors(self, goal_in_gripper) -> tuple[np.ndarray, np.ndarray]:
         """(distance (N,) m, angle (N,) degrees) of the gaze test for p_goal at
         ``goal_in_gripper`` ((N, 3) or (3,), grasp frame, m)."""
-        from gamma.sim.tasks.success import gaze_errors
+        d, a = self._errors(goal_in_gripper)
+        return d, np.degrees(a)
 
+    def passes(self, goal_in_gripper) -> np.ndarray:
+        """(N,) bool: GazeSR (gamma.sim.tasks.success.gaze_passes) of this camera for p_goal
+        at ``goal_in_gripper`` ((N, 3) or (3,), grasp frame, m)."""
+        return gaze_passes(*self._errors(goal_in_gripper))
+
+    def _errors(self, goal_in_gripper) -> tuple[np.ndarray, np.ndarray]:
         g = np.atleast_2d(np.asarray(goal_in_gripper, dtype=np.float64))
         n = len(g)
-        d, a = gaze_errors(np.repeat(self.position[None], n, 0),
+        return gaze_errors(np.repeat(self.position[None], n, 0),
                            np.repeat(self.axis[None], n, 0), g)
-        return d, np.degrees(a)
 
 
 def _unit(v) -> np.ndarray:

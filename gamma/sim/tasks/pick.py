@@ -485,9 +485,9 @@ class PickSim:
         cfg = self.config
         cam = self.gripper.pose(self.data)
         goal = self.goal()
-        gaze = success.gaze_success(cam[None, :3, 3], cam[None, :3, 2], goal[None],
-                                    cfg.gaze_max_distance, cfg.gaze_max_angle_deg)[0]
         gaze_d, gaze_a = success.gaze_errors(cam[None, :3, 3], cam[None, :3, 2], goal[None])
+        gaze = success.gaze_passes(gaze_d, gaze_a, cfg.gaze_max_distance,
+                                   cfg.gaze_max_angle_deg)[0]
         grasps = self.feasible_grasps()
         T = self.gripper_pose()
         distance = angle = math.nan
@@ -502,7 +502,7 @@ class PickSim:
                  "gaze_distance": float(gaze_d[0]),
                  "gaze_angle_deg": math.degrees(float(gaze_a[0])),
                  # p_goal in the grasp frame at the call: the gaze test of any camera fixed
-                 # to the gripper follows from it (gamma.sim.tasks.success.mount_gaze_errors)
+                 # to the gripper follows from it (gamma.sim.tasks.gaze_mounts)
                  "goal_in_gripper": T[:3, :3].T @ (goal - T[:3, 3]),
                  "grasps_available": grasps is not None}
         if cfg.mode == "physics":

@@ -85,10 +85,22 @@ def gaze_success(camera_pos, camera_axis, target_pos, max_distance: float = GAZE
     Returns:
         (E,) bool.
     """
+    return gaze_passes(*gaze_errors(camera_pos, camera_axis, target_pos), max_distance,
+                       max_angle_deg)
+
+
+def gaze_passes(distance, angle, max_distance: float = GAZE_MAX_DISTANCE,
+                max_angle_deg: float = GAZE_MAX_ANGLE_DEG) -> np.ndarray:
+    """GazeSR flags of the errors ``gaze_errors`` returned: distance (E,) m < max_distance and
+    angle (E,) rad < max_angle_deg (degrees), both strict.
+
+    Returns:
+        (E,) bool.
+    """
     if max_distance <= 0 or not 0 < max_angle_deg <= 180:
         raise ValueError("max_distance, max_angle_deg: must be positive (angle <= 180)")
-    dist, angle = gaze_errors(camera_pos, camera_axis, target_pos)
-    return (dist < max_distance) & (angle < math.radians(max_angle_deg))
+    return (np.asarray(distance) < max_distance) & \
+        (np.asarray(angle) < math.radians(max_angle_deg))
 
 
 def grasp_errors(gripper_pos, gripper_quat, grasp_pos, grasp_quat,
