@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN = $(VENV)/bin
 OUT ?= out
 
-.PHONY: demo test lint bench cgn clean
+.PHONY: demo test test-slow lint bench cgn clean
 
 $(BIN)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -15,9 +15,13 @@ $(BIN)/.installed: pyproject.toml constraints.txt
 demo: $(BIN)/.installed
 	$(BIN)/gamma demo --out $(OUT)
 
+# the suite without its slow end-to-end tests (marker "slow"), which .ci/run runs as well
 test: $(BIN)/.installed
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-slow: $(BIN)/.installed
+	$(BIN)/python -m pytest -q -m slow
 
 # The optional learned detector (gamma.perception.cgn): without its dependencies, whose
 # metadata pins torch 2.1.1, numpy 1.26.2 and scipy 1.11.4; gamma supplies the graph ops.

@@ -100,12 +100,22 @@ def check(command: str, argv: list[str]):
     module, options = parse(command, argv)
     try:
         problem = module.check(options) if hasattr(module, "check") else None
+        if problem is None and hasattr(module, "check_given"):
+            # options whose default is also a value one may give (tyro cannot tell them
+            # apart): the command checks those given on the command line
+            problem = module.check_given(options, given_options(argv))
     except (OSError, ValueError, RuntimeError) as err:  # an unreadable set file, checkpoint..
         lines = str(err).strip().splitlines()
         raise UsageError(f"{type(err).__name__}: {lines[0] if lines else ''}") from None
     if problem is not None:
         raise UsageError(problem)
     return module, options
+
+
+def given_options(argv: list[str]) -> set[str]:
+    """The long options named on a command line (``--name`` of ``--name value`` and
+    ``--name=value``)."""
+    return {tok.split("=", 1)[0] for tok in argv if tok.startswith("--") and len(tok) > 2}
 
 
 class _Parser(argparse.ArgumentParser):

@@ -166,6 +166,7 @@ def test_failure_causes():
     assert failure_cause("no-plan", {}) == "no-plan"
 
 
+@pytest.mark.slow
 def test_render_episode_command(tmp_path, capsys):
     out = tmp_path / "strip.png"
     assert main(["render-episode", "--robot", "fetch", "--method", "scripted", "--max-steps",

@@ -39,6 +39,7 @@ def test_fusion_demo_writes_its_figure(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_eval_writes_table_records_and_figures(tmp_path, capsys):
     out = tmp_path / "eval"
     assert cli.main(["eval", "--methods", "servo", "--robots", "b1z1", "--sets", "cluttered",

@@ -108,6 +108,9 @@ def test_no_command_line_raises_or_leaves_anything_behind(command, workdir):
     (["train", "--device", "foo", "--out", "gpu-run"], "is not a torch device"),
     (["train", "--steps", "abc"], "Error parsing --steps"),
     (["train", "--n-grasps", "64", "--out", "r"], "the state's K is the preset's n_grasps"),
+    # 128 is also the option's default, and still not the K = 32 of the default preset
+    (["train", "--n-grasps", "128", "--out", "r"], "(32 for cpu-dagger), got 128"),
+    (["train", "--n-grasps=128", "--preset", "cpu", "--out", "r"], "(32 for cpu), got 128"),
     (["train", "--no-use-fusion", "--out", "r"], "drop --no-use-fusion"),
     (["train", "--bogus"], "Unrecognized options: --bogus"),
     (["sets", "show", "--version", "v0"], "only verify applies"),
@@ -288,3 +291,16 @@ def test_train_resume_reads_the_budget_its_checkpoint_holds(tmp_path):
     got = resolve(TrainRequest(resume=True, out=str(run)))
     assert (got.preset, got.steps) == ("cpu", 3_000_000)
     assert "--steps must be >= 1, got 0" in check(TrainRequest(steps=0, out=str(tmp_path / "x")))
+
+
+def test_n_grasps_given_is_checked_against_the_preset_even_at_its_default():
+    from gamma.cli import given_options, parse
+    from gamma.rl.command import check_given
+
+    assert given_options(["--n-grasps=128", "--out", "r", "-n", "5", "--"]) == {"--n-grasps",
+                                                                              "--out"}
+    for argv, ok in [(["--n-grasps", "32"], True), (["--n-grasps", "128", "--preset", "paper"],
+                     True), (["--n-grasps", "128"], False), ([], True)]:
+        _, options = parse("train", argv)
+        problem = check_given(options, given_options(argv))
+        assert (problem is None) == ok, (argv, problem)

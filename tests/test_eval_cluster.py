@@ -11,6 +11,7 @@ def _episode(rec):
     return {k: v for k, v in rec.items() if k not in TIMING}
 
 
+@pytest.mark.slow
 def test_ray_runner_gives_the_local_records():
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'gamma-mm[cluster]'")
     from gamma.eval import cluster

@@ -31,6 +31,7 @@ def _episode(rec):
     return {k: v for k, v in rec.items() if k not in TIMING}
 
 
+@pytest.mark.slow
 def test_kill_then_resume_gives_the_uninterrupted_records(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(_gamma(*ARGS, "--out", str(out)), stdout=subprocess.DEVNULL,

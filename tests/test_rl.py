@@ -212,6 +212,7 @@ class _NoGrasps:
         return GraspSet.empty()
 
 
+@pytest.mark.slow
 def test_gamma_eval_runs_the_shipped_checkpoint(tmp_path, capsys, monkeypatch):
     from gamma import cli
     from gamma.rl import agent

@@ -306,3 +306,34 @@ def _without_v2_sets(tmp_path, monkeypatch):
                         if version == "v2" else pinned(version))
     monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
     episodes._load_set_file.cache_clear()
+
+
+def test_the_suites_annotation_list_names_library_instances():
+    import json
+    from pathlib import Path
+
+    from gamma.sim.scenes.objects import OBJECT_KINDS
+    from gamma.sim.tasks.grasps import annotate_pool, pool_instances
+
+    listed = json.loads((Path(__file__).parent / "data" / "suite_instances.json")
+                        .read_text())["instances"]
+    assert listed and len({tuple(x) for x in listed}) == len(listed)
+    everything = set(pool_instances()) | set(pool_instances(8, 16))
+    assert {tuple(x) for x in listed} <= everything
+    assert pool_instances(2, 16)[:2] == [(OBJECT_KINDS[0], 16), (OBJECT_KINDS[0], 17)]
+    with pytest.raises(ValueError, match="instances"):
+        annotate_pool(instances=[("teapot", 1)])
+
+
+def test_cached_instances_are_those_whose_annotation_is_on_disk(tmp_path, monkeypatch):
+    import json
+    from pathlib import Path
+
+    from gamma.sim.tasks.grasps import cached_instances
+
+    # the session start annotated the suite's instances (tests/conftest.py)
+    listed = [tuple(x) for x in json.loads((Path(__file__).parent / "data" /
+                                            "suite_instances.json").read_text())["instances"]]
+    assert cached_instances(listed[:3]) == listed[:3]
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))   # an empty cache holds none
+    assert cached_instances([("box", 0), ("mug", 3)]) == []

@@ -52,7 +52,8 @@ def integrate_base(pose, action, robot: RobotSpec, dt: float) -> np.ndarray:
         (3,) the new pose; the heading is not wrapped. The displacement is taken along the
         midpoint heading (exact for constant-curvature arcs to O(dt^3)).
     """
-    v_fwd, v_lat, w = base_velocity(np.clip(np.asarray(action, dtype=np.float64)[:3], -1, 1),
+    # on Python floats: the same values as numpy's clip and products, at a tenth of the cost
+    v_fwd, v_lat, w = base_velocity([min(max(float(v), -1.0), 1.0) for v in action[:3]],
                                     robot)
     x, y, yaw = (float(v) for v in pose)
     mid = yaw + 0.5 * w * dt
@@ -98,8 +99,11 @@ class RobotController:
         mujoco.mj_collision(m, d)
 
     def _arm_step(self, a: np.ndarray) -> np.ndarray:
-        step = np.clip(a[3:3 + self.robot.n_arm], -1, 1) * self.robot.max_joint_step
-        return np.clip(self.arm_target + step, self._lo, self._hi)
+        # minimum / maximum: np.clip's values, without its dispatch (a third of the step's
+        # Python time)
+        step = np.minimum(np.maximum(a[3:3 + self.robot.n_arm], -1.0), 1.0)
+        return np.minimum(np.maximum(self.arm_target + step * self.robot.max_joint_step,
+                                     self._lo), self._hi)
 
     def kinematic_step(self, a: np.ndarray) -> bool:
         """Write the base and arm of action ``a`` (clipped to [-1, 1]) into qpos; returns

@@ -122,14 +122,30 @@ def analytic_grasps(obj: SceneObject, n_yaw: int = 12, max_width: float = 0.075,
     return GraspSet.from_matrices(np.array(rots), np.array(pos), np.array(scores))
 
 
+def pool_instances(pool: int | None = None, first: int = 0) -> list[tuple[str, int]]:
+    """(kind, library index) of the instances ``first .. first + pool - 1`` of every kind
+    (default pool: SceneConfig().object_pool, the instances training scenes draw)."""
+    from gamma.sim.scenes.generator import SceneConfig
+    from gamma.sim.scenes.objects import OBJECT_KINDS
+
+    n = SceneConfig().object_pool if pool is None else pool
+    return [(k, i) for k in OBJECT_KINDS for i in range(first, first + n)]
+
+
+def cached_instances(instances) -> list[tuple[str, int]]:
+    """The (kind, index) pairs of ``instances`` whose annotation the on-disk cache holds."""
+    return [(str(k), int(i)) for k, i in instances if _is_cached((str(k), int(i)))]
+
+
 def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = False,
-                  missing_only: bool = False, first: int = 0) -> dict:
+                  missing_only: bool = False, first: int = 0, instances=None) -> dict:
     """Fill the annotation cache for every library instance scenes can draw.
 
     Args:
         pool: instances per kind (default SceneConfig().object_pool).
         first: the first instance's library index (v2's evaluation instances:
             gamma.sim.episodes.V2_INSTANCES["eval"]).
+        instances: (kind, index) pairs to annotate instead of ``pool`` and ``first``.
         workers: processes.
         progress: show a progress bar.
         missing_only: annotate only instances without an on-disk cache entry (the others
@@ -140,11 +156,14 @@ def annotate_pool(pool: int | None = None, workers: int = 1, progress: bool = Fa
     """
     from tqdm import tqdm
 
-    from gamma.sim.scenes.generator import SceneConfig
     from gamma.sim.scenes.objects import OBJECT_KINDS
 
-    n = SceneConfig().object_pool if pool is None else pool
-    jobs = [(k, i) for k in OBJECT_KINDS for i in range(first, first + n)]
+    jobs = (pool_instances(pool, first) if instances is None
+            else [(str(k), int(i)) for k, i in instances])
+    unknown = [job for job in jobs if job[0] not in OBJECT_KINDS or job[1] < 0]
+    if unknown:
+        raise ValueError(f"instances: expected (kind, index >= 0) with a kind of "
+                         f"{OBJECT_KINDS}, got {unknown[:3]}")
     result = {}
     if missing_only:
         result = {job: "cached" for job in jobs if _is_cached(job)}
