@@ -254,8 +254,7 @@ def test_spa_acts_from_observations_only():
     """The policy is built from the robot spec and the pipeline alone (no simulator in
     reach) and driven from here: it approaches, observes, plans and executes a grasp
     (B1Z1, evaluation episode 4, oracle detector as in the evaluation)."""
-    from gamma.eval.runner import ORACLE_DROPOUT, ORACLE_VISIBILITY_RADIUS
-    from gamma.perception.oracle import OracleDetector
+    from gamma.perception.oracle import in_loop_oracle
     from gamma.pipeline import GraspabilityPipeline
     from gamma.sim.episodes import eval_episode
     from gamma.sim.tasks.pick import PickSim
@@ -263,8 +262,7 @@ def test_spa_acts_from_observations_only():
     robot = get_robot("b1z1")
     sim = PickSim(robot)
     obs, _ = sim.reset(eval_episode("b1z1", "noncluttered", 4))
-    detector = OracleDetector(sim.feasible_grasps(), seed=0, dropout=ORACLE_DROPOUT,
-                              visibility_radius=ORACLE_VISIBILITY_RADIUS)
+    detector = in_loop_oracle(sim.feasible_grasps(), seed=0)
     pipe = GraspabilityPipeline(detector, 1)
     pipe.reset([0], [obs["goal_world"]])
     policy = SensePlanActPolicy(robot, pipe)

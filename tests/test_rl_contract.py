@@ -22,9 +22,10 @@ from gamma.rl.teacher import ServoTeacher
 from gamma.sim.tasks.pick import PickConfig, PickSim
 
 
-def _env_config(grasp_state: str, arm_control: str, use_depth: bool) -> LearningEnvConfig:
+def _env_config(grasp_state: str, arm_control: str, use_depth: bool,
+                perception: str = "oracle") -> LearningEnvConfig:
     p = PipelineConfig()
-    return LearningEnvConfig(
+    return LearningEnvConfig(perception=perception,
         robot="fetch", num_envs=1, num_workers=0, seed=11, use_depth=use_depth,
         pipeline=replace(p, state=replace(p.state, n_grasps=8)), grasp_state=grasp_state,
         reward="observe_to_grasp" if grasp_state in ("fused", "latest") else "goal_distance",
@@ -40,14 +41,15 @@ def _as_recorded(config: LearningEnvConfig) -> dict:
     return json.loads(json.dumps(asdict(config), default=default))
 
 
-@pytest.mark.parametrize(("grasp_state", "arm_control", "use_depth"),
-                         [("fused", "ee", False), ("latest", "joint", True),
-                          ("reach", "ee", False), ("none", "joint", True)])
+@pytest.mark.parametrize(("grasp_state", "arm_control", "use_depth", "perception"),
+                         [("fused", "ee", False, "oracle"), ("latest", "joint", True, "oracle"),
+                          ("reach", "ee", False, "oracle"), ("none", "joint", True, "oracle"),
+                          ("fused", "ee", False, "standin")])
 def test_training_and_evaluation_feed_the_network_identical_tensors(grasp_state, arm_control,
-                                                                    use_depth):
-    from gamma.perception.oracle import in_loop_oracle
+                                                                    use_depth, perception):
+    from gamma.eval.runner import EvalConfig, _make_detector
 
-    config = _env_config(grasp_state, arm_control, use_depth)
+    config = _env_config(grasp_state, arm_control, use_depth, perception)
     env = GammaVecEnv(config)
     teacher = ServoTeacher("fetch")
     rng = np.random.default_rng(4)
@@ -63,12 +65,14 @@ def test_training_and_evaluation_feed_the_network_identical_tensors(grasp_state,
         seed = episode_seed(config.seed, 0, episode.seed)
         pipeline = None
         if io.grasp_state.uses_map:
-            pipeline = GraspabilityPipeline([in_loop_oracle(sim.feasible_grasps(), seed)], 1,
+            # the evaluation's detector of the same name (gamma eval --detector ...)
+            detector = _make_detector(EvalConfig(detector=perception), sim, seed)
+            pipeline = GraspabilityPipeline([detector], 1,
                                             config.pipeline_config, config.seed * 1_000_003)
             pipeline.reset([0], [sim.goal()], [seed])
         observe = PolicyObservation(pipeline, io, GraspStateConfig(n_grasps=8), seed)
         controller = io.controller()
-        valid_steps = 0
+        valid_steps = predicted_steps = 0
         for t in range(59):  # the episode's steps but the last (the next one starts there)
             if pipeline is not None:
                 out = pipeline.step(pick_obs["gripper_depth"][None],
@@ -76,6 +80,7 @@ def test_training_and_evaluation_feed_the_network_identical_tensors(grasp_state,
                                     pick_obs["gripper_camera_pose"][None],
                                     pick_obs["gripper_pose"][None])
                 valid_steps += int(out.n_valid[0] > 0)
+                predicted_steps += int(out.n_predictions[0] > 0)
             evaluated = {k: torch.as_tensor(v) for k, v in observe(pick_obs).items()}
             assert evaluated.keys() == obs.keys() == set(env.single_observation_space.spaces)
             for k in obs:
@@ -95,8 +100,10 @@ def test_training_and_evaluation_feed_the_network_identical_tensors(grasp_state,
             sim_action = (action if controller is None
                           else controller.joint_action(action, pick_obs["arm_joints"]))
             pick_obs, *_ = sim.step(sim_action)
-        if grasp_state == "fused":
+        if grasp_state == "fused" and perception == "oracle":
             assert valid_steps > 10  # the rows held fused grasps, not only reachability rows
+        if perception == "standin":
+            assert predicted_steps > 0  # the stand-in reported grasps (that both paths fused)
     finally:
         env.close()
 

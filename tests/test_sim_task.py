@@ -151,13 +151,15 @@ def test_grasp_success_ignores_grasps_whose_fingers_pass_through_the_support():
     T = sim.gripper_pose()
     sim2, _, _ = _sim(source=_source_at(T))
     assert len(sim2.target_grasps()) == 1 and len(sim2.feasible_grasps()) == 0
+    np.testing.assert_array_equal(sim2.infeasible_grasps().positions,
+                                  sim2.target_grasps().positions)
     info = sim2.step(_action(sim2, grip=1.0))[4]
     assert info["grasp_called"] and not info["grasp_success"]
     # the same grasp 5 cm higher clears the support and counts
     T_up = T.copy()
     T_up[2, 3] += 0.05
     sim3, _, _ = _sim(source=_source_at(T_up))
-    assert len(sim3.feasible_grasps()) == 1
+    assert len(sim3.feasible_grasps()) == 1 and len(sim3.infeasible_grasps()) == 0
 
 
 def test_a_grasp_call_far_from_the_target_does_nothing():
@@ -339,3 +341,17 @@ def test_the_call_records_the_gaze_errors_and_p_goal_in_the_grasp_frame():
     d, a = perception_mount("b1z1").errors(g)
     assert d[0] == pytest.approx(info["gaze_distance"], abs=1e-6)
     assert a[0] == pytest.approx(info["gaze_angle_deg"], abs=1e-4)
+
+
+def test_feasible_and_infeasible_grasps_split_the_targets_annotation():
+    from gamma.sim.episodes import eval_episode
+
+    sim = PickSim(get_robot("fetch"))
+    sim.reset(eval_episode("fetch", "cluttered", 3))
+    target, feasible, infeasible = (sim.target_grasps(), sim.feasible_grasps(),
+                                    sim.infeasible_grasps())
+    assert len(feasible) > 0 and len(infeasible) > 0
+    assert len(feasible) + len(infeasible) == len(target)
+    both = np.concatenate([feasible.positions, infeasible.positions])
+    key = np.lexsort(both.T)
+    np.testing.assert_array_equal(both[key], target.positions[np.lexsort(target.positions.T)])

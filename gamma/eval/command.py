@@ -377,8 +377,12 @@ def run_request(args: EvalRequest) -> int:
     views = run_settings.pipeline.detect_views
     if views > 1:
         image += f" (the last {views} detection views together)"
+    privileged = {"oracle": " (privileged: it reads the annotation; an upper bound)",
+                  "standin": " (privileged: the annotation through a model of the built-in "
+                             "detector's errors)"}.get(run_settings.detector, "")
     header = (f"Evaluation sets: {', '.join(sets.values())}; detector "
-              f"{run_settings.detector}{sampled} {image}, {run_settings.mode} mode, {w}x{h} "
+              f"{run_settings.detector}{privileged}{sampled} {image}, {run_settings.mode} "
+              f"mode, {w}x{h} "
               f"depth images for the policies; {counted}.")
     _write_atomic(args.out / "table.md", header + "\n\n" + table + "\n")
     meta = {"sets": sets, "args": {k: (v if isinstance(v, dict) else str(v))

@@ -44,7 +44,7 @@ class RenderEpisodeArgs:
     index: int | None = None
     """Episode index in the set (None: 200, the first episode not tuned on, or the set's
     last where it holds no more)."""
-    detector: Literal["oracle", "antipodal", "antipodal-prior", "cgn"] = "oracle"
+    detector: Literal["oracle", "standin", "antipodal", "antipodal-prior", "cgn"] = "oracle"
     """Grasp detector of the pipeline (as gamma eval --detector)."""
     mode: Literal["kinematic", "physics"] = "kinematic"
     """Simulator mode; "physics" also tests the lift."""

@@ -29,13 +29,6 @@ from gamma.pipeline.config import STATE_SHAPING_FIELDS
 from gamma.seeding import derive_seed
 
 CLUTTER_NAMES = {"noncluttered": "non-cluttered", "cluttered": "cluttered"}
-#: Drop-out of the oracle detector in evaluations (see _make_detector).
-ORACLE_DROPOUT = 0.7
-#: A grasp contact counts as seen within this distance of an observed point, metres. The
-#: oracle's default (6 mm) suits dense clouds; a 64x64 gripper camera at 30-40 cm samples the
-#: object every ~6 mm and the annotated contacts sit a few mm off the surface (the opening
-#: exceeds the object's width), so the nearest observed point is 8-15 mm away.
-ORACLE_VISIBILITY_RADIUS = 0.015
 
 
 @dataclass(frozen=True)
@@ -63,21 +56,23 @@ class EvalConfig(EvalSettings):
 def _make_detector(config: EvalConfig, sim, seed: int):
     if config.detector == "oracle":
         from gamma.grasps import GraspSet
-        from gamma.perception.oracle import OracleDetector
+        from gamma.perception.oracle import in_loop_oracle
 
         # The mesh annotations know no support surface: like a real detector's collision
         # check against the scene, the oracle only reports the feasible grasps, those whose
         # fingers clear the surface the target stands on and that do not approach from below
         # (PickSim.feasible_grasps, gamma.sim.tasks.solvable.support_clear; about 1-5% of a
-        # small object's annotations), which are also the grasps GraspSR is measured against.
-        # The oracle's default drop-out (95%) was measured against *all* annotations of
-        # objects in free space; on the feasible ones it would leave nothing, so the
-        # evaluation drops 70% of the visible feasible grasps per call (the fusion benchmark
-        # streams drop 30%).
+        # small object's annotations), which are also the grasps GraspSR is measured against;
+        # with the in-loop drop-out and visibility radius, as in training.
         grasps = sim.feasible_grasps()
-        return OracleDetector(GraspSet.empty() if grasps is None else grasps, seed=seed,
-                              dropout=ORACLE_DROPOUT,
-                              visibility_radius=ORACLE_VISIBILITY_RADIUS)
+        return in_loop_oracle(GraspSet.empty() if grasps is None else grasps, seed)
+    if config.detector == "standin":
+        from gamma.grasps import GraspSet
+        from gamma.perception.standin import StandInDetector
+
+        grasps = sim.feasible_grasps()
+        return StandInDetector(GraspSet.empty() if grasps is None else grasps,
+                               sim.infeasible_grasps(), seed=seed)
     if config.detector == "cgn":
         # one network per process (loading its weights takes seconds); seeded per episode
         if "cgn" not in _DETECTORS:

@@ -39,7 +39,7 @@ class SelectArgs:
     """The training run's folder (``gamma train --out``)."""
     episodes: EpisodeRange = (0, 50)
     """Validation episodes of the set of the run's kind (within 0-199)."""
-    detector: Literal["oracle", "antipodal"] = "oracle"
+    detector: Literal["oracle", "standin", "antipodal"] = "oracle"
     """Grasp detector of the pipeline (as ``gamma eval --detector``)."""
     workers: int = 0
     """Worker processes (0: one per CPU core)."""

@@ -8,13 +8,19 @@ from typing import Literal
 
 from gamma.pipeline.config import PipelineConfig
 
+#: Detectors that read the target's annotation (privileged perception): their rows are not
+#: what a robot could observe.
+PRIVILEGED_DETECTORS = ("oracle", "standin")
+
 
 @dataclass(frozen=True)
 class EvalSettings:
     """What every episode of an evaluation run shares, whichever method, robot and set."""
 
-    detector: Literal["oracle", "antipodal", "antipodal-prior", "cgn"] = "oracle"
-    """Grasp detector of the pipeline: the noisy oracle (fast), the built-in detector, the
+    detector: Literal["oracle", "standin", "antipodal", "antipodal-prior", "cgn"] = "oracle"
+    """Grasp detector of the pipeline: the noisy oracle (fast; privileged, an upper bound),
+    the stand-in (fast; privileged: the annotation through a model of the built-in
+    detector's errors in the loop, gamma.perception.standin), the built-in detector, the
     built-in detector with its learned prior for unseen contact walls
     (``WITH_WALL_PRIOR``, shipped weights), or the learned Contact-GraspNet of
     cgn-pytorch (optional, gamma.perception.cgn; 3-4 s a call on one core)."""
@@ -38,7 +44,7 @@ class EvalSettings:
     wrist camera's density (PickSim.perception_image at PickConfig.perception_size,
     rendered on detection steps only); "policy", the policy's own image (``depth_size``);
     "auto": "perception" for the built-in and learned detectors, "policy" for the oracle
-    (its visibility radius is set for that image)."""
+    and the stand-in (their visibility radius is set for that image)."""
 
     pipeline: PipelineConfig = field(default_factory=PipelineConfig)
     """The graspability pipeline of every method, each of its settings an option of its own
@@ -55,7 +61,7 @@ class EvalSettings:
     def perception_image(self) -> bool:
         """The detector runs on the perception image (``detector_image`` resolved)."""
         if self.detector_image == "auto":
-            return self.detector != "oracle"
+            return self.detector not in PRIVILEGED_DETECTORS
         return self.detector_image == "perception"
 
     def __post_init__(self):

@@ -58,6 +58,8 @@ from gamma.sim.vector import BatchedPickEnv
 GRASP_STATES = tuple(k.value for k in GraspStateKind)
 _EMPTY = GraspSet.empty()
 REWARDS = ("observe_to_grasp", "goal_distance")
+#: The detectors a learning environment runs (``LearningEnvConfig.perception``).
+PERCEPTIONS = ("oracle", "standin")
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,10 @@ class LearningEnvConfig:
             the state.
         start_curriculum: training episodes that start nearer the target at first
             (gamma.sim.curriculum.StartCurriculum), or None (the benchmark's 1-2.5 m).
+        perception: the pipeline's detector in every environment: ``"oracle"`` (the in-loop
+            oracle, gamma.perception.oracle.in_loop_oracle) or ``"standin"`` (the stand-in
+            calibrated to the built-in detector, gamma.perception.standin); both privileged
+            (they read the target's annotation), both fed the policy's gripper image.
     """
 
     robot: str = "fetch"
@@ -108,9 +114,13 @@ class LearningEnvConfig:
     end_effector: EndEffectorConfig = field(default_factory=EndEffectorConfig)
     nearest_grasp_state: bool = False
     start_curriculum: StartCurriculum | None = None
+    perception: Literal["oracle", "standin"] = "oracle"
 
     def __post_init__(self):
         get_robot(self.robot)
+        if self.perception not in PERCEPTIONS:
+            raise ValueError(f"perception: expected one of {PERCEPTIONS}, got "
+                             f"{self.perception!r}")
         if self.arm_control not in ARM_CONTROLS:
             raise ValueError(f"arm_control: expected one of {ARM_CONTROLS}, got "
                              f"{self.arm_control!r}")
@@ -245,17 +255,13 @@ class _ExtensionWorker:
         return out.state, out.reachability, g, out.dgg, out.n_valid
 
     def after_reset(self, js: list[int], obs: list[dict]) -> None:
-        from gamma.perception.oracle import in_loop_oracle
-
         goals, seeds = [], []
         for j, o in zip(js, obs):
             e, sim = self.lo + j, self.sims[j]
             goal = np.asarray(o["goal_world"], dtype=np.float64)
             seed = episode_seed(self.seed, e, sim.episode.seed)
             if self.pipe is not None:
-                feasible = sim.feasible_grasps()
-                self.pipe.detectors[j] = (in_loop_oracle(feasible, seed)
-                                          if feasible is not None else _NoDetector())
+                self.pipe.detectors[j] = self._detector(sim, seed)
             else:
                 self.reach.reset(j, goal, seed)
             goals.append(goal)
@@ -270,6 +276,20 @@ class _ExtensionWorker:
         for k, (j, o) in enumerate(zip(js, obs)):
             self.prev[j] = (float(g[k]), float(dgg[k]), _ee_to_goal(o))
         self._schedule_gripper_images()
+
+    def _detector(self, sim, seed: int):
+        """The episode's detector (``LearningEnvConfig.perception``) on its target's
+        annotation."""
+        feasible = sim.feasible_grasps()
+        if feasible is None:
+            return _NoDetector()
+        if self.c.perception == "standin":
+            from gamma.perception.standin import StandInDetector
+
+            return StandInDetector(feasible, sim.infeasible_grasps(), seed=seed)
+        from gamma.perception.oracle import in_loop_oracle
+
+        return in_loop_oracle(feasible, seed)
 
     def after_step(self, js: list[int], obs: list[dict], infos: list[dict],
                    dones: list[bool]) -> None:

@@ -36,7 +36,11 @@ Training presets:
 - ``cpu-dagger``: ``cpu`` with end-effector twist actions, the nearest grasp in the state, a
   warm start by DAgger from the observation-only servo teacher (gamma.rl.bc,
   gamma.rl.teacher; 5 rounds of 16,384 steps) and then PPO at a learning rate of 1e-4 (the
-  warm-started policy is not to be thrown away by the first updates).
+  warm-started policy is not to be thrown away by the first updates);
+- ``cpu-dagger-standin``: ``cpu-dagger`` whose training pipeline (the teacher's and the
+  policy's) reads the stand-in calibrated to the built-in detector
+  (gamma.perception.standin: misses, infeasible grasps and grasps off the target, as the
+  built-in detector reports them in the loop) instead of the in-loop oracle.
 """
 
 from __future__ import annotations
@@ -113,6 +117,9 @@ class TrainPreset:
     start_curriculum: StartCurriculum | None = None
     """Training episodes that start nearer the target at first, widening to the benchmark's
     1-2.5 m (gamma.sim.curriculum.StartCurriculum); None: the benchmark's from the start."""
+    perception: Literal["oracle", "standin"] = "oracle"
+    """The training pipeline's detector: the in-loop oracle, or the stand-in calibrated to
+    the built-in detector (gamma.perception.standin); both privileged."""
 
     def __post_init__(self):
         if self.warm_start is not None and self.policy.switch_head != "gaussian":
@@ -136,6 +143,8 @@ PRESETS["cpu-paper-bernoulli"] = replace(
 PRESETS["cpu-dagger"] = replace(
     PRESETS["cpu"], ppo=replace(PRESETS["cpu"].ppo, learning_rate=1e-4), arm_control="ee",
     nearest_grasp_state=True, warm_start=WarmStartConfig())
+
+PRESETS["cpu-dagger-standin"] = replace(PRESETS["cpu-dagger"], perception="standin")
 
 #: The preset a run uses when none is named: the shipped policies' recipe.
 DEFAULT_PRESET = "cpu-dagger"

@@ -165,13 +165,15 @@ class TrainConfig:
             pipeline=pipeline,
             grasp_state=m.grasp_state, use_depth=use_depth, reward=m.reward,
             reward_config=p.reward, arm_control=p.arm_control,
-            nearest_grasp_state=p.nearest_grasp_state, start_curriculum=p.start_curriculum)
+            nearest_grasp_state=p.nearest_grasp_state, start_curriculum=p.start_curriculum,
+            perception=p.perception)
 
 
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
 #: checkpoint's run had.
 _PRESET_FIELDS_ADDED = {"arm_control": "joint", "nearest_grasp_state": False,
                         "warm_start": None, "update_threads": 1, "start_curriculum": None,
+                        "perception": "oracle",
                         "reward": json.loads(json.dumps(asdict(RewardConfig())))}
 #: PolicyConfig fields added after checkpoints were shipped, with the value such a run had.
 _POLICY_FIELDS_ADDED = {"switch_head": "gaussian", "call_prior": PolicyConfig().call_prior}

@@ -161,9 +161,13 @@ class PickConfig:
             raise ValueError(f"control_dt: must be positive, got {self.control_dt}")
 
 
-def _yaw_rot(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
+    """(4, 4) rigid transform of MuJoCo's row-major (9,) rotation and (3,) position."""
+    T = np.zeros((4, 4))
+    T[:3, :3] = xmat.reshape(3, 3)
+    T[:3, 3] = xpos
+    T[3, 3] = 1.0
+    return T
 
 
 class PickSim:
@@ -249,6 +253,7 @@ class PickSim:
         self._grasps = None
         self._grasps_done = False
         self._feasible = None
+        self._infeasible = None
         self.done = False
 
     def target_grasps(self):
@@ -272,6 +277,19 @@ class PickSim:
             bottom = lowest_point(self.episode.target_object.mesh, self.target_pose())
             self._feasible = grasps[support_clear(grasps, bottom)]
         return self._feasible
+
+    def infeasible_grasps(self):
+        """The target's other annotated grasps (``target_grasps`` without ``feasible_grasps``:
+        fingers through its support, or approached from below), world frame, at the pose the
+        target had when first asked (GraspSet, or None without annotations): what a real
+        detector may report on the target but a gripper could not execute."""
+        if self._infeasible is None:
+            grasps = self.target_grasps()
+            if grasps is None:
+                return None
+            bottom = lowest_point(self.episode.target_object.mesh, self.target_pose())
+            self._infeasible = grasps[~support_clear(grasps, bottom)]
+        return self._infeasible
 
     # -- saving and restoring an episode in flight ---------------------------------------------
 
@@ -317,18 +335,15 @@ class PickSim:
 
     def base_frame(self) -> np.ndarray:
         """(4, 4) ``T_world_base`` (origin on the floor under the base joint, x forward)."""
-        x, y, yaw = self.base_pose()
-        T = np.eye(4)
-        T[:3, :3] = _yaw_rot(yaw)
-        T[:2, 3] = x, y
-        return T
+        x, y, yaw = self.data.qpos[self.index.base_qpos].tolist()
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, 0.0],
+                         [0.0, 0.0, 0.0, 1.0]])
 
     def gripper_pose(self) -> np.ndarray:
         """(4, 4) ``T_world_grasp`` of the end-effector site (GraspNet axes)."""
-        T = np.eye(4)
-        T[:3, :3] = self.data.site_xmat[self.index.ee_site].reshape(3, 3)
-        T[:3, 3] = self.data.site_xpos[self.index.ee_site]
-        return T
+        site = self.index.ee_site
+        return _pose(self.data.site_xmat[site], self.data.site_xpos[site])
 
     def perception_image(self) -> DepthView:
         """The gripper camera's image at ``PickConfig.perception_size`` in the current state:
@@ -349,10 +364,7 @@ class PickSim:
     def target_pose(self) -> np.ndarray:
         """(4, 4) current ``T_world_object`` of the target."""
         b = self.index.object_body[self.episode.target]
-        T = np.eye(4)
-        T[:3, :3] = self.data.xmat[b].reshape(3, 3)
-        T[:3, 3] = self.data.xpos[b]
-        return T
+        return _pose(self.data.xmat[b], self.data.xpos[b])
 
     def goal(self) -> np.ndarray:
         """(3,) p_goal, the target's current position, world frame, m."""
@@ -383,7 +395,9 @@ class PickSim:
             raise ValueError("action: contains NaN or infinite values")
         a = a.clip(-1.0, 1.0)
         self.steps += 1
-        ee_to_goal = float(np.linalg.norm(self.data.site_xpos[self.index.ee_site] - self.goal()))
+        goal_body = self.index.object_body[self.episode.target]
+        ee_to_goal = float(np.linalg.norm(self.data.site_xpos[self.index.ee_site]
+                                          - self.data.xpos[goal_body]))
         limit = self.config.grasp_call_max_distance
         ignored = bool(a[-1] > 0 and limit is not None and ee_to_goal >= limit)
         if a[-1] > 0 and not ignored:
@@ -397,13 +411,14 @@ class PickSim:
                         grasp_call_ignored=False, contact_force=None)
             return self._obs(), reward, True, False, info
         reward = self._step_reward
-        before = self.base_pose()
+        bx, by = self.data.qpos[self.index.base_qpos[:2]]
         if self.config.mode == "kinematic":
             collided = self.controller.kinematic_step(a)
         else:
             collided = self.controller.physics_step(a)
         self.collisions += int(collided)
-        self.path_length += float(np.hypot(*(self.base_pose()[:2] - before[:2])))
+        x, y = self.data.qpos[self.index.base_qpos[:2]]
+        self.path_length += float(np.hypot(x - bx, y - by))
         truncated = self.steps >= self.max_steps
         info = self._info()
         info["collided"] = bool(collided)

@@ -1,0 +1,216 @@
+"""``StandInDetector``: a fast detector whose output is calibrated to the built-in detector's
+in the simulator's loop (privileged: it reads the target's annotation, as the oracle).
+
+Per call, on the RoI points of the policy's own gripper image (as the in-loop oracle),
+nothing with probability 1 - ``report_probability`` (by the camera's distance), else:
+
+- **true grasps**: each feasible annotated grasp whose contacts are seen (the oracle's
+  visibility test) and that belongs to the episode's detectable share (``detectable``, drawn
+  once) is reported with probability ``recall / detectable``, with Gaussian position noise
+  and a random-axis rotation;
+- **infeasible grasps**: ``infeasible_per_call`` (Poisson mean) of the target's other
+  annotated grasps whose contacts are seen (fingers through the support, approach from
+  below), with the same noise;
+- **off grasps**: ``off_per_call`` (Poisson mean) grasps at random RoI points (the support,
+  neighbours, the target at no annotated pose), approaching along the camera's ray to the
+  point turned by a Gaussian angle, closing about it at random;
+- scores Gaussian per class, clipped to [0, 1]; at most ``max_grasps``, best first.
+
+``StandInConfig``'s defaults are measured by ``benchmarks/detector_in_loop.py`` (the built-in
+detector on the perception image of the shipped policy's own episodes, v2 validation
+episodes of Fetch); docs/perception.md gives the measurement, the stand-in's statistics on
+the same views, and the GraspSR of a fixed policy with each.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from gamma.geometry.rotations import (
+    matrix_to_quat,
+    quat_from_axis_angle,
+    quat_multiply,
+)
+from gamma.geometry.transforms import check_pose
+from gamma.grasps.grasp_set import GraspSet
+from gamma.perception.oracle import IN_LOOP_VISIBILITY_RADIUS, OracleDetector
+from gamma.perception.protocol import clean_points
+
+
+@dataclass(frozen=True)
+class StandInConfig:
+    """The stand-in's error model (per detector call)."""
+
+    report_probability: tuple[float, ...] = (0.46, 0.73)
+    """Probability that a call reports anything at all, by the camera's distance to the RoI
+    points' centroid (bins split at ``report_distance_edges``; one value: any distance)."""
+    report_distance_edges: tuple[float, ...] = (0.2,)
+    """Edges of those distance bins, metres, increasing (one fewer than the
+    probabilities)."""
+    detectable: float = 1.0
+    """Share of the feasible annotated grasps the detector can report at all in an episode
+    (drawn once per detector, i.e. per episode): a real detector reports the same few grasps
+    from one view to the next, which is what the fusion's support counts rely on."""
+    true_approach_std_deg: float | None = 35.0
+    """Prefer the visible feasible grasps that approach along the camera's ray to them: each
+    is weighted by a Gaussian of this std (degrees) in that angle, the per-call probabilities
+    scaled so that the expected number reported stays ``recall`` x visible; None: uniform."""
+    recall: float = 0.0095
+    """Probability that a visible feasible annotated grasp is reported, in a call that
+    reports anything (over all feasible grasps: a detectable one is reported with
+    probability ``recall / detectable``)."""
+    position_std: float = 0.0045
+    """Per-axis Gaussian position noise of reported annotated grasps, metres."""
+    rotation_std_deg: float = 9.0
+    """Angle of their random-axis rotation noise, Gaussian std, degrees."""
+    infeasible_per_call: float = 0.88
+    """Mean number of visible infeasible annotated grasps reported per call (Poisson)."""
+    off_per_call: float = 0.89
+    """Mean number of grasps at random RoI points per call (Poisson)."""
+    off_approach_std_deg: float = 50.0
+    """Std of the angle between an off grasp's approach and the camera ray, degrees."""
+    score_true: tuple[float, float] = (0.81, 0.06)
+    """(mean, std) of the true grasps' scores."""
+    score_infeasible: tuple[float, float] = (0.77, 0.045)
+    """(mean, std) of the infeasible grasps' scores."""
+    score_off: tuple[float, float] = (0.79, 0.065)
+    """(mean, std) of the off grasps' scores."""
+    width: float = 0.08
+    """Opening of the off grasps, metres."""
+    max_grasps: int = 50
+    """Grasps reported at most (the best scores)."""
+    visibility_radius: float = IN_LOOP_VISIBILITY_RADIUS
+    """A contact is seen within this distance of an observed point, metres (the in-loop
+    oracle's)."""
+
+    def __post_init__(self):
+        if not 0 < self.detectable <= 1:
+            raise ValueError(f"StandInConfig.detectable: must be in (0, 1], got "
+                             f"{self.detectable}")
+        if not 0 <= self.recall <= self.detectable:
+            raise ValueError(f"StandInConfig.recall: must be in [0, detectable = "
+                             f"{self.detectable}], got {self.recall}")
+        for name in ("position_std", "rotation_std_deg", "infeasible_per_call",
+                     "off_per_call", "off_approach_std_deg", "visibility_radius"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"StandInConfig.{name}: must be >= 0, got "
+                                 f"{getattr(self, name)}")
+        p, edges = self.report_probability, self.report_distance_edges
+        if len(p) != len(edges) + 1 or not all(0 <= v <= 1 for v in p) \
+                or list(edges) != sorted(edges):
+            raise ValueError(f"StandInConfig.report_probability: expected {len(edges) + 1} "
+                             f"probabilities in [0, 1] for increasing edges {edges}, got {p}")
+        if self.width <= 0:
+            raise ValueError(f"StandInConfig.width: must be positive, got {self.width}")
+        if isinstance(self.max_grasps, bool) or not isinstance(self.max_grasps, int) \
+                or self.max_grasps < 1:
+            raise ValueError(f"StandInConfig.max_grasps: expected an integer >= 1, got "
+                             f"{self.max_grasps!r}")
+
+
+class StandInDetector:
+    """A ``GraspDetector`` calibrated to the built-in detector's errors in the loop.
+
+    Args:
+        feasible: the target's feasible annotated grasps, world frame
+            (``PickSim.feasible_grasps()``).
+        infeasible: the target's other annotated grasps, world frame
+            (``PickSim.infeasible_grasps()``); None: none reported.
+        config: the error model.
+        seed: seed of its generator.
+        **overrides: fields of ``StandInConfig`` replacing ``config``'s.
+    """
+
+    def __init__(self, feasible: GraspSet, infeasible: GraspSet | None = None,
+                 config: StandInConfig = StandInConfig(), seed: int = 0, **overrides):
+        if not isinstance(feasible, GraspSet):
+            raise ValueError("feasible: expected a GraspSet")
+        unknown = set(overrides) - {f.name for f in fields(StandInConfig)}
+        if unknown:
+            raise ValueError(f"overrides: unknown StandInConfig fields {sorted(unknown)}")
+        self.config = cfg = replace(config, **overrides)
+        self.rng = np.random.default_rng(seed)
+        self._true = OracleDetector(feasible, visibility_radius=cfg.visibility_radius)
+        self._detectable = self.rng.random(len(feasible)) < cfg.detectable
+        infeasible = GraspSet.empty() if infeasible is None else infeasible
+        self._infeasible = OracleDetector(infeasible, visibility_radius=cfg.visibility_radius)
+        # the off grasps carry the fields the annotated ones do (so that the sets concatenate)
+        first = feasible if len(feasible) else infeasible
+        self._extra = {name: None if getattr(first, name) is None or len(first) == 0
+                       else float(getattr(first, name)[0]) for name in ("heights", "depths")}
+
+    def _noisy(self, g: GraspSet, score: tuple[float, float]) -> GraspSet:
+        cfg, rng, n = self.config, self.rng, len(g)
+        axis = rng.normal(size=(n, 3))
+        angle = np.radians(rng.normal(0, cfg.rotation_std_deg, size=n))
+        q = quat_multiply(quat_from_axis_angle(axis, angle), g.quaternions)
+        pos = g.positions + rng.normal(0, cfg.position_std, size=(n, 3))
+        return GraspSet(q, pos, self._scores(n, score), widths=g.widths, heights=g.heights,
+                        depths=g.depths)
+
+    def _scores(self, n: int, score: tuple[float, float]) -> np.ndarray:
+        return np.clip(self.rng.normal(score[0], score[1], size=n), 0.0, 1.0)
+
+    def _off(self, pts: np.ndarray, camera_pose: np.ndarray) -> GraspSet:
+        cfg, rng = self.config, self.rng
+        n = int(rng.poisson(cfg.off_per_call))
+        if n == 0 or len(pts) == 0:
+            return GraspSet.empty()
+        pos = pts[rng.integers(len(pts), size=n)]
+        ray = pos - camera_pose[:3, 3]
+        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+        # the approach: the ray turned by a Gaussian angle about a random perpendicular axis
+        tilt = np.radians(rng.normal(0, cfg.off_approach_std_deg, size=n))
+        perp = np.cross(ray, rng.normal(size=(n, 3)))
+        perp /= np.maximum(np.linalg.norm(perp, axis=1, keepdims=True), 1e-12)
+        approach = (ray * np.cos(tilt)[:, None] + np.cross(perp, ray) * np.sin(tilt)[:, None])
+        closing = np.cross(approach, rng.normal(size=(n, 3)))
+        closing /= np.maximum(np.linalg.norm(closing, axis=1, keepdims=True), 1e-12)
+        R = np.stack([approach, closing, np.cross(approach, closing)], axis=-1)
+        extra = {k: None if v is None else np.full(n, v) for k, v in self._extra.items()}
+        return GraspSet(matrix_to_quat(R), pos, self._scores(n, cfg.score_off),
+                        widths=np.full(n, cfg.width), **extra)
+
+    def detect(self, points, camera_pose, *, scene_points=None) -> GraspSet:
+        """Grasps of one view, world frame, best first (``GraspDetector``): ``points`` the
+        RoI's observed points (N, 3), ``camera_pose`` (4, 4) ``T_world_camera``."""
+        camera_pose = check_pose(camera_pose, "camera_pose")
+        cfg, rng = self.config, self.rng
+        pts, _, _ = clean_points(points, "points")
+        if len(pts) == 0:
+            return GraspSet.empty()
+        distance = float(np.linalg.norm(pts.mean(axis=0) - camera_pose[:3, 3]))
+        p_any = cfg.report_probability[int(np.searchsorted(cfg.report_distance_edges,
+                                                            distance, side="right"))]
+        if rng.random() >= p_any:
+            return GraspSet.empty()
+        parts = []
+        seen = np.flatnonzero(self._true.visible(pts) & self._detectable)
+        p = np.full(len(seen), cfg.recall / cfg.detectable)
+        if cfg.true_approach_std_deg is not None and len(seen):
+            g = self._true.annotated[seen]
+            ray = g.positions - camera_pose[:3, 3]
+            ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+            angle = np.degrees(np.arccos(np.clip(np.sum(ray * g.approach, axis=1), -1, 1)))
+            w = np.exp(-0.5 * (angle / max(cfg.true_approach_std_deg, 1e-9)) ** 2)
+            if w.sum() > 0:
+                p = np.minimum(1.0, p * len(seen) * w / w.sum())
+        keep = seen[rng.random(len(seen)) < p]
+        if len(keep):
+            parts.append(self._noisy(self._true.annotated[keep], cfg.score_true))
+        seen = np.flatnonzero(self._infeasible.visible(pts))
+        k = min(int(rng.poisson(cfg.infeasible_per_call)), len(seen))
+        if k:
+            pick = rng.choice(seen, size=k, replace=False)
+            parts.append(self._noisy(self._infeasible.annotated[pick], cfg.score_infeasible))
+        parts.append(self._off(pts, camera_pose))
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return GraspSet.empty()
+        out = GraspSet.concatenate(parts) if len(parts) > 1 else parts[0]
+        return out.sorted_by_score()[: cfg.max_grasps]
+
+
+__all__ = ["StandInConfig", "StandInDetector"]

@@ -1,0 +1,199 @@
+"""What a grasp detector reports in the simulator's loop, measured against the annotation.
+
+Each detector call of an episode is scored against the target's annotated grasps (world
+frame, ``PickSim.target_grasps``) and the feasible ones among them (``feasible_grasps``,
+those GraspSR tests against). A reported grasp is
+
+- ``true``: within ``MATCH_DISTANCE`` and ``MATCH_ANGLE_DEG`` (symmetric about the approach
+  axis) of a feasible annotated grasp; its position and orientation errors are to the
+  nearest such grasp;
+- ``infeasible``: not true, but that close to one of the target's other annotated grasps
+  (fingers through the support, approach from below);
+- ``off``: neither (the support, a neighbour, a wall, or the target at no annotated pose).
+
+Every call also records the feasible grasps visible in the policy's own gripper image (the
+oracle's visibility test, ``OracleDetector.visible``, on that image's RoI points), so that a
+stand-in fed that image can be given the measured recall.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from gamma.grasps.grasp_set import GraspSet
+from gamma.sim.tasks import success
+
+#: A reported grasp matches an annotated one within this distance, metres ...
+MATCH_DISTANCE = 0.02
+#: ... and this angle, degrees (the built-in detector's errors on free objects: 4-5 mm per
+#: axis, 6.5-7.5 degrees RMS, benchmarks/detector.py).
+MATCH_ANGLE_DEG = 20.0
+CLASSES = ("true", "infeasible", "off")
+#: Edges of the camera-to-goal distance bins of ``summarize``, metres.
+DISTANCE_BINS = (0.0, 0.2, 0.3, 0.4, 0.6, np.inf)
+
+
+@dataclass(frozen=True)
+class CallStats:
+    """One detector call, scored.
+
+    Attributes:
+        camera_distance: gripper camera to p_goal, m.
+        n_visible: feasible annotated grasps visible in the policy's gripper image.
+        classes: (D,) str, each reported grasp's class (CLASSES).
+        scores: (D,) reported scores.
+        position_error: (D, 3) reported minus matched feasible position, world frame, m
+            (NaN rows where not ``true``).
+        angle_error_deg: (D,) orientation error to that grasp, degrees (NaN likewise).
+        goal_distance: (D,) reported position to p_goal, m.
+        approach_to_ray_deg: (D,) angle between the reported approach axis and the ray from
+            the camera to the reported position, degrees.
+        n_true_unique: distinct feasible annotated grasps matched by a ``true`` grasp.
+        matched: their indices in the feasible grasps, sorted.
+    """
+
+    camera_distance: float
+    n_visible: int
+    classes: np.ndarray
+    scores: np.ndarray
+    position_error: np.ndarray
+    angle_error_deg: np.ndarray
+    goal_distance: np.ndarray
+    approach_to_ray_deg: np.ndarray
+    n_true_unique: int
+    matched: np.ndarray
+
+
+def _nearest_match(grasps: GraspSet, annotated: GraspSet | None):
+    """(index (D,) of the nearest matching annotated grasp or -1, distance (D,), angle (D,)
+    degrees)."""
+    d = len(grasps)
+    if annotated is None or len(annotated) == 0 or d == 0:
+        return np.full(d, -1), np.full(d, np.nan), np.full(d, np.nan)
+    n = len(annotated)
+    dist, ang = success.grasp_errors(
+        grasps.positions, grasps.quaternions,
+        np.broadcast_to(annotated.positions, (d, n, 3)),
+        np.broadcast_to(annotated.quaternions, (d, n, 4)), symmetric=True)
+    ok = (dist <= MATCH_DISTANCE) & (np.degrees(ang) <= MATCH_ANGLE_DEG)
+    best = np.argmin(np.where(ok, dist, np.inf), axis=1)
+    hit = ok.any(axis=1)
+    rows = np.arange(d)
+    return (np.where(hit, best, -1), np.where(hit, dist[rows, best], np.nan),
+            np.where(hit, np.degrees(ang[rows, best]), np.nan))
+
+
+def score_call(reported: GraspSet, feasible: GraspSet | None, target: GraspSet | None,
+               camera_pose: np.ndarray, goal: np.ndarray, n_visible: int) -> CallStats:
+    """Score one call's ``reported`` grasps (world frame) against the target's ``feasible``
+    and all its ``target`` annotated grasps (world frame; None: no annotation).
+
+    Args:
+        camera_pose: (4, 4) ``T_world_camera`` of the camera the detector read.
+        goal: (3,) p_goal, world frame, m.
+        n_visible: feasible grasps visible in the policy's image (``OracleDetector.visible``).
+    """
+    d = len(reported)
+    idx, _, ang = _nearest_match(reported, feasible)
+    true = idx >= 0
+    other, _, _ = _nearest_match(reported, target)
+    classes = np.where(true, "true", np.where(other >= 0, "infeasible", "off"))
+    err = np.full((d, 3), np.nan)
+    if true.any():
+        err[true] = reported.positions[true] - feasible.positions[idx[true]]
+    ray = reported.positions - camera_pose[:3, 3]
+    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+    cos = np.clip(np.sum(ray * reported.approach, axis=1), -1.0, 1.0)
+    return CallStats(
+        camera_distance=float(np.linalg.norm(camera_pose[:3, 3] - goal)),
+        n_visible=int(n_visible), classes=classes.astype(str),
+        scores=np.asarray(reported.scores, float), position_error=err,
+        angle_error_deg=np.where(true, ang, np.nan),
+        goal_distance=np.linalg.norm(reported.positions - goal, axis=1),
+        approach_to_ray_deg=np.degrees(np.arccos(cos)),
+        n_true_unique=len(np.unique(idx[true])), matched=np.unique(idx[true]))
+
+
+def repeat_share(episode_calls: list[CallStats]) -> tuple[int, int]:
+    """(matched annotated grasps matched again: in an earlier call of the same episode,
+    all matched annotated grasps) over one episode's calls, in order: how consistently a
+    detector reports the same grasps from one view to the next (which the fusion's support
+    counts rely on)."""
+    seen: set[int] = set()
+    again = total = 0
+    for c in episode_calls:
+        m = set(c.matched.tolist())
+        again += len(m & seen)
+        total += len(m)
+        seen |= m
+    return again, total
+
+
+def summarize(calls: list[CallStats]) -> dict:
+    """Per-call and per-grasp figures of a list of scored calls (plain floats, for JSON).
+
+    ``recall``: matched distinct feasible grasps over the feasible grasps visible in the
+    policy's image, summed over calls; ``per_call``: the mean number of each class per call;
+    ``position_std``: per-axis standard deviation of the true grasps' position errors, m;
+    ``angle_rms_deg``; ``score_mean`` / ``score_std`` per class; ``off_goal_distance``:
+    quartiles of the off grasps' distance to p_goal; ``off_approach_to_ray_deg``: their
+    approach's angle to the camera ray, quartiles (``true_approach_to_ray_deg``: the true
+    grasps'); ``calls_with_any``: the share of calls
+    that report anything.
+    """
+    if not calls:
+        raise ValueError("calls: expected at least one scored call")
+    cls = np.concatenate([c.classes for c in calls])
+    scores = np.concatenate([c.scores for c in calls])
+    err = np.concatenate([c.position_error for c in calls])
+    ang = np.concatenate([c.angle_error_deg for c in calls])
+    goal_d = np.concatenate([c.goal_distance for c in calls])
+    ray = np.concatenate([c.approach_to_ray_deg for c in calls])
+    visible = sum(c.n_visible for c in calls)
+    true = cls == "true"
+
+    def q(x):
+        return [float(v) for v in np.quantile(x, [0.25, 0.5, 0.75])] if len(x) else None
+
+    def stat(fn, x):
+        return float(fn(x)) if len(x) else None
+
+    nonempty = [c for c in calls if len(c.classes)]
+    seen_nonempty = sum(c.n_visible for c in nonempty)
+    dist = np.array([c.camera_distance for c in calls])
+    out = {
+        "calls": len(calls),
+        "calls_with_any": float(np.mean([len(c.classes) > 0 for c in calls])),
+        "reported_per_call": float(len(cls) / len(calls)),
+        "per_call": {k: float(np.sum(cls == k) / len(calls)) for k in CLASSES},
+        "visible_per_call": float(visible / len(calls)),
+        "recall": float(sum(c.n_true_unique for c in calls) / visible) if visible else None,
+        "position_std": [float(v) for v in np.std(err[true], axis=0)] if true.any() else None,
+        "angle_rms_deg": stat(lambda a: np.sqrt(np.mean(a ** 2)), ang[true]),
+        "score_mean": {k: stat(np.mean, scores[cls == k]) for k in CLASSES},
+        "score_std": {k: stat(np.std, scores[cls == k]) for k in CLASSES},
+        "off_goal_distance": q(goal_d[cls == "off"]),
+        "off_approach_to_ray_deg": q(ray[cls == "off"]),
+        "true_approach_to_ray_deg": q(ray[true]),
+        "camera_distance": q(dist),
+        # the calls that report anything: how many of each class, and their recall
+        "given_any": {
+            "per_call": {k: float(sum(np.sum(c.classes == k) for c in nonempty)
+                                  / max(len(nonempty), 1)) for k in CLASSES},
+            "recall": (float(sum(c.n_true_unique for c in nonempty) / seen_nonempty)
+                       if seen_nonempty else None)},
+        # the share of calls that report anything, by the camera's distance to p_goal
+        "calls_with_any_by_distance": {
+            f"{lo:.2f}-{hi:.2f}": (float(np.mean([len(c.classes) > 0 for c, d in
+                                                  zip(calls, dist) if lo <= d < hi]))
+                                   if np.any((dist >= lo) & (dist < hi)) else None)
+            for lo, hi in itertools.pairwise(DISTANCE_BINS)},
+    }
+    return out
+
+
+__all__ = ["CLASSES", "MATCH_ANGLE_DEG", "MATCH_DISTANCE", "CallStats", "repeat_share",
+           "score_call", "summarize"]

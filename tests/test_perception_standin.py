@@ -1,0 +1,212 @@
+"""The stand-in detector: what it reports of the annotation, its off-target grasps, and the
+scoring of detector calls against the annotation (gamma.sim.tasks.detector_stats)."""
+
+import numpy as np
+import pytest
+
+from gamma.grasps import GraspSet
+from gamma.perception import GraspDetector
+from gamma.perception.oracle import OracleDetector
+from gamma.perception.standin import StandInConfig, StandInDetector
+from gamma.sim.tasks.detector_stats import score_call, summarize
+
+POSE = np.eye(4)
+QUIET = dict(position_std=0.0, rotation_std_deg=0.0, infeasible_per_call=0.0,
+             off_per_call=0.0, score_true=(0.8, 0.0), max_grasps=10_000,
+             report_probability=(1.0,), report_distance_edges=(), detectable=1.0,
+             true_approach_std_deg=None)
+
+
+def _grasps(n, x0=0.0, z=0.05):
+    """n top-down grasps along a line at x0 + 10i cm (contacts farther apart than the visibility
+    radius), width 4 cm, depth 2 cm."""
+    R = np.array([[0.0, 1, 0], [0, 0, -1], [-1, 0, 0]])   # approach -z, closing +x
+    pos = np.c_[x0 + 0.1 * np.arange(n), np.zeros(n), np.full(n, z)]
+    return GraspSet.from_matrices(np.tile(R, (n, 1, 1)), pos, np.linspace(0.5, 0.9, n),
+                                  widths=np.full(n, 0.04), depths=np.full(n, 0.02))
+
+
+def _seen(g):
+    """Observed points at the +closing contact of every grasp in g."""
+    return g.positions + 0.01 * g.approach + 0.02 * g.closing
+
+
+def test_with_full_recall_and_no_noise_it_reports_exactly_the_visible_feasible_grasps():
+    feasible = _grasps(4)
+    hidden = _grasps(3, x0=5.0)
+    det = StandInDetector(feasible, hidden, StandInConfig(recall=1.0, **QUIET))
+    assert isinstance(det, GraspDetector)
+    pts = _seen(feasible[:3])
+    out = det.detect(pts, POSE)
+    expect = OracleDetector(feasible, visibility_radius=det.config.visibility_radius)
+    assert len(out) == int(expect.visible(pts).sum()) == 3
+    np.testing.assert_allclose(np.sort(out.positions[:, 0]), feasible.positions[:3, 0])
+    assert np.all(out.scores == 0.8)
+    assert len(det.detect(np.zeros((0, 3)), POSE)) == 0
+    assert len(StandInDetector(feasible, hidden, StandInConfig(recall=0.0, **QUIET))
+               .detect(pts, POSE)) == 0
+
+
+def test_recall_is_the_share_of_visible_grasps_reported():
+    feasible = _grasps(2000)
+    det = StandInDetector(feasible, None, StandInConfig(recall=0.3, **QUIET), seed=4)
+    counts = [len(det.detect(_seen(feasible), POSE)) for _ in range(5)]
+    assert np.mean(counts) == pytest.approx(600, rel=0.05)
+
+
+def test_infeasible_grasps_come_from_the_targets_infeasible_annotation():
+    feasible = _grasps(5)
+    infeasible = _grasps(5, x0=5.0, z=-0.01)
+    target = GraspSet.concatenate([feasible, infeasible])
+    cfg = StandInConfig(recall=0.0, **{**QUIET, "infeasible_per_call": 3.0})
+    det = StandInDetector(feasible, infeasible, cfg, seed=1)
+    pts = _seen(target)
+    n = []
+    for _ in range(400):
+        out = det.detect(pts, POSE)
+        assert np.all(out.positions[:, 2] == -0.01)   # never a feasible one
+        assert len(np.unique(out.positions[:, 0])) == len(out)  # each at most once per call
+        n.append(len(out))
+    assert np.mean(n) == pytest.approx(3.0 * 0.97, rel=0.1)   # Poisson(3), at most 5
+
+
+def test_off_grasps_sit_on_observed_points_and_approach_along_the_ray():
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-0.05, 0.05, (300, 3)) + [0.0, 0.0, 0.4]
+    cfg = StandInConfig(recall=0.0, **{**QUIET, "off_per_call": 6.0,
+                                       "off_approach_std_deg": 0.0})
+    det = StandInDetector(GraspSet.empty(), None, cfg, seed=2)
+    counts = []
+    for _ in range(300):
+        out = det.detect(pts, POSE)
+        counts.append(len(out))
+        if not len(out):
+            continue
+        # every position is an observed point; the approach is the camera ray to it
+        d = np.linalg.norm(out.positions[:, None] - pts[None], axis=-1).min(axis=1)
+        assert np.all(d < 1e-12)
+        ray = out.positions / np.linalg.norm(out.positions, axis=1, keepdims=True)
+        np.testing.assert_allclose(out.approach, ray, atol=1e-9)
+        R = out.rotations
+        np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.tile(np.eye(3),
+                                   (len(R), 1, 1)), atol=1e-9)
+        assert np.all(np.diff(out.scores) <= 0) and np.all((out.scores >= 0)
+                                                           & (out.scores <= 1))
+    assert np.mean(counts) == pytest.approx(6.0, rel=0.08)
+    tilted = StandInDetector(GraspSet.empty(), None, StandInConfig(
+        recall=0.0, **{**QUIET, "off_per_call": 50.0, "off_approach_std_deg": 20.0}), seed=3)
+    out = tilted.detect(pts, POSE)
+    ray = out.positions / np.linalg.norm(out.positions, axis=1, keepdims=True)
+    angle = np.degrees(np.arccos(np.clip(np.sum(ray * out.approach, axis=1), -1, 1)))
+    assert np.sqrt(np.mean(angle ** 2)) == pytest.approx(20.0, rel=0.25)
+
+
+def test_the_cap_and_the_bad_settings():
+    feasible = _grasps(100)
+    det = StandInDetector(feasible, None, StandInConfig(recall=1.0, **{**QUIET,
+                                                                       "max_grasps": 7}))
+    assert len(det.detect(_seen(feasible), POSE)) == 7
+    for bad in ({"recall": 1.5}, {"off_per_call": -1.0}, {"max_grasps": 0},
+                {"width": 0.0}, {"position_std": float("nan")}):
+        with pytest.raises(ValueError, match="StandInConfig"):
+            StandInConfig(**bad)
+    with pytest.raises(ValueError, match="unknown StandInConfig fields"):
+        StandInDetector(feasible, bogus=1)
+    with pytest.raises(ValueError, match="camera_pose"):
+        det.detect(_seen(feasible), np.zeros((4, 4)))
+
+
+def test_a_call_is_scored_true_infeasible_or_off():
+    feasible = _grasps(3)
+    infeasible = _grasps(3, x0=5.0, z=-0.01)
+    target = GraspSet.concatenate([feasible, infeasible])
+    shifted = GraspSet(feasible.quaternions[:1], feasible.positions[:1] + [0.005, 0, 0],
+                       np.array([0.9]), widths=feasible.widths[:1], depths=feasible.depths[:1])
+    far = GraspSet(feasible.quaternions[:1], np.array([[1.0, 1.0, 1.0]]), np.array([0.2]),
+                   widths=feasible.widths[:1], depths=feasible.depths[:1])
+    reported = GraspSet.concatenate([shifted, infeasible[1:2], far])
+    camera = np.eye(4)
+    camera[:3, 3] = [0.0, 0.0, 0.5]
+    c = score_call(reported, feasible, target, camera, np.zeros(3), n_visible=3)
+    assert c.classes.tolist() == ["true", "infeasible", "off"]
+    np.testing.assert_allclose(c.position_error[0], [0.005, 0, 0], atol=1e-12)
+    assert c.angle_error_deg[0] == pytest.approx(0.0, abs=1e-6)
+    assert np.isnan(c.position_error[1:]).all() and c.n_true_unique == 1
+    assert c.camera_distance == pytest.approx(0.5)
+    # the approach (-z) and the ray from the camera at z = 0.5 down to z = 0.05: parallel
+    assert c.approach_to_ray_deg[0] == pytest.approx(np.degrees(np.arccos(
+        0.45 / np.linalg.norm([0.005, 0, -0.45]))), abs=1e-6)
+    s = summarize([c, score_call(GraspSet.empty(), feasible, target, camera, np.zeros(3), 2)])
+    assert s["calls"] == 2 and s["calls_with_any"] == 0.5
+    assert s["per_call"] == {"true": 0.5, "infeasible": 0.5, "off": 0.5}
+    assert s["recall"] == pytest.approx(1 / 5)
+    assert s["score_mean"]["off"] == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="at least one"):
+        summarize([])
+
+
+def test_a_call_reports_nothing_with_the_distance_bins_probability():
+    feasible = _grasps(50)
+    cfg = StandInConfig(recall=1.0, **{**QUIET, "report_probability": (0.0, 1.0),
+                                       "report_distance_edges": (0.3,)})
+    det = StandInDetector(feasible, None, cfg)
+    pts = _seen(feasible)
+    near, far = np.eye(4), np.eye(4)
+    near[:3, 3] = pts.mean(axis=0) + [0.0, 0.0, 0.2]
+    far[:3, 3] = pts.mean(axis=0) + [0.0, 0.0, 0.5]
+    assert all(len(det.detect(pts, near)) == 0 for _ in range(20))
+    assert all(len(det.detect(pts, far)) == 50 for _ in range(20))
+    half = StandInDetector(feasible, None, StandInConfig(
+        recall=1.0, **{**QUIET, "report_probability": (0.5,)}), seed=5)
+    assert np.mean([len(half.detect(pts, far)) > 0 for _ in range(400)]) == pytest.approx(
+        0.5, abs=0.08)
+    for bad in ({"report_probability": (0.5, 0.5, 0.5)}, {"report_probability": (1.2, 1.0)},
+                {"report_probability": (1, 1, 1), "report_distance_edges": (0.4, 0.3)}):
+        with pytest.raises(ValueError, match="report_probability"):
+            StandInConfig(**bad)
+
+
+def test_only_the_episodes_detectable_share_is_ever_reported():
+    feasible = _grasps(1000)
+    pts = _seen(feasible)
+    det = StandInDetector(feasible, None, StandInConfig(
+        recall=0.2, **{**QUIET, "detectable": 0.2}), seed=6)
+    first = np.sort(det.detect(pts, POSE).positions[:, 0])
+    assert len(first) == pytest.approx(200, abs=40)
+    for _ in range(3):   # at recall = detectable, every call reports the same grasps
+        np.testing.assert_array_equal(np.sort(det.detect(pts, POSE).positions[:, 0]), first)
+    half = StandInDetector(feasible, None, StandInConfig(
+        recall=0.1, **{**QUIET, "detectable": 0.2}), seed=7)
+    calls = [set(half.detect(pts, POSE).positions[:, 0].round(6)) for _ in range(20)]
+    union = set().union(*calls)
+    assert np.mean([len(c) for c in calls]) == pytest.approx(100, rel=0.15)
+    assert len(union) == pytest.approx(200, abs=40)   # the same subset, half of it each call
+    with pytest.raises(ValueError, match="recall"):
+        StandInConfig(detectable=0.1, recall=0.2)
+
+
+def test_grasps_approaching_along_the_camera_ray_are_preferred_at_the_same_recall():
+    # 400 grasps far below a camera: half approach along the ray (-z, straight down), half
+    # sideways (+x, 90 degrees off it)
+    down = _grasps(200, z=-0.4)
+    side_R = np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1]])   # approach +x
+    side = GraspSet.from_matrices(np.tile(side_R, (200, 1, 1)), down.positions + [0, 2.0, 0],
+                                  np.full(200, 0.5), widths=np.full(200, 0.04),
+                                  depths=np.full(200, 0.02))
+    feasible = GraspSet.concatenate([down, side])
+    pts = np.concatenate([_seen(down), _seen(side)])
+    uniform = StandInDetector(feasible, None, StandInConfig(recall=0.1, **QUIET), seed=8)
+    aligned = StandInDetector(feasible, None, StandInConfig(
+        recall=0.1, **{**QUIET, "true_approach_std_deg": 20.0}), seed=8)
+    above = np.eye(4)
+    above[:3, 3] = [10.0, 1.0, 100.0]
+    n_u, n_a, down_share = [], [], []
+    for _ in range(50):
+        u, a = uniform.detect(pts, above), aligned.detect(pts, above)
+        n_u.append(len(u))
+        n_a.append(len(a))
+        if len(a):
+            down_share.append(np.mean(a.approach[:, 2] < -0.99))
+    assert np.mean(n_u) == pytest.approx(40, rel=0.1)
+    assert np.mean(n_a) == pytest.approx(40, rel=0.1)   # the same expected count ...
+    assert np.mean(down_share) > 0.99                    # ... all of them along the ray
