@@ -354,3 +354,16 @@ def test_the_training_pipeline_settings_reach_the_checkpoint_and_name_the_run(tm
                        (["--no-use-fusion"], "drop --no-use-fusion")):
         with pytest.raises(ValueError, match=says):
             train_config(resolve(parse("train", argv)[1]))
+
+
+def test_only_long_runs_annotate_the_whole_pool_before_they_start(monkeypatch):
+    import gamma.sim.tasks.grasps as grasps
+    from gamma.rl.train import EAGER_ANNOTATION_STEPS, prepare
+
+    calls = []
+    monkeypatch.setattr(grasps, "annotate_pool", lambda **kw: calls.append(kw))
+    prepare(progress=False, workers=2, annotate=False)
+    assert calls == []
+    prepare(progress=False, workers=2, annotate=True)
+    assert calls == [{"workers": 2, "progress": False, "missing_only": True}]
+    assert EAGER_ANNOTATION_STEPS <= 600_000   # the shipped recipe's runs annotate first

@@ -66,6 +66,12 @@ WARM_START_POLICY = "policy_warm_start.pt"
 SNAPSHOTS = "snapshots"
 
 
+#: Runs of at least this many env steps annotate every object of the training pool before
+#: they start (their episodes draw all of them); a shorter run's workers annotate the objects
+#: of the few episodes it draws when they first draw them.
+EAGER_ANNOTATION_STEPS = 100_000
+
+
 def snapshot_path(out: str | Path, env_steps: int) -> Path:
     """``OUT/snapshots/policy-STEPS.pt``: the policy after ``env_steps`` env steps."""
     return Path(out) / SNAPSHOTS / f"policy-{env_steps:010d}.pt"
@@ -423,7 +429,8 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
         (out / "config.json").write_text(json.dumps(cfg_dict, indent=2) + "\n")
         (out / LOG).write_text("")
         (out / WARM_START_LOG).unlink(missing_ok=True)
-    prepare(progress, workers=max(1, preset.num_workers))
+    prepare(progress, workers=max(1, preset.num_workers),
+            annotate=config.steps >= EAGER_ANNOTATION_STEPS)
     torch.manual_seed(config.seed)
     env = GammaVecEnv(config.env_config(), config.device)
     agent, model = make_agent(env, preset, config.device, config.steps, out)
@@ -542,15 +549,17 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     return row
 
 
-def prepare(progress: bool = True, workers: int = 1) -> None:
+def prepare(progress: bool = True, workers: int = 1, annotate: bool = True) -> None:
     """What would otherwise stall the first rollouts: the grasp annotations of the object pool
-    (computed once, with a progress bar, into the on-disk cache) and the fusion kernels
-    (compiled here into numba's on-disk cache, which the env workers then load)."""
+    (``annotate``: computed once, on ``workers`` processes, with a progress bar, into the
+    on-disk cache) and the fusion kernels (compiled here into numba's on-disk cache, which the
+    env workers then load)."""
     from gamma.fusion import BatchedGraspFusion, FusionConfig
     from gamma.geometry.rotations import random_quaternions
     from gamma.sim.tasks.grasps import annotate_pool
 
-    annotate_pool(workers=workers, progress=progress, missing_only=True)
+    if annotate:
+        annotate_pool(workers=workers, progress=progress, missing_only=True)
     rng = np.random.default_rng(0)
     maps = BatchedGraspFusion(FusionConfig(), np.zeros((1, 3)))
     for _ in range(3):
