@@ -43,7 +43,7 @@ class TrainRequest:
     preset: Literal[tuple(sorted(PRESETS))] | None = None
     """Training preset (gamma.rl.presets; None: cpu-dagger, or with --resume the run's own). Time on this project's 2-core CPU machine; GraspSR of the method gamma, oracle detector, Fetch non-cluttered evaluation episodes:
     cpu-dagger (the shipped recipe): DAgger warm start from the servo teacher, then PPO; 600k steps in about 61 min; 74.0% on held-out episodes 800-849.
-    cpu-dagger-standin: cpu-dagger whose teacher and policy read the stand-in calibrated to the built-in detector (gamma.perception.standin) instead of the oracle; not run yet.
+    cpu-dagger-standin: cpu-dagger whose teacher and policy read the stand-in calibrated to the built-in detector (gamma.perception.standin) instead of the oracle; 600k steps in about 14 min; 10% / 17% with the built-in detector on held-out episodes 200-299 (the shipped policy: 56% / 52%).
     cpu: PPO from scratch on this project's reward; 1.5M steps in 57 min; 0% (3.5% with sampled actions).
     cpu-paper: cpu with the paper's reward as written; 1e7 steps in about 2 h; 16 GraspSR successes in 33,355 training episodes, 0% on held-out episodes 200-249.
     cpu-paper-curriculum: cpu-paper with starts 0.8-1.2 m from the target at first, widening to 1-2.5 m over 4M steps; 4.1M steps in 44 min; 0% on validation episodes, 0% on held-out 200-299.

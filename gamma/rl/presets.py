@@ -40,7 +40,8 @@ Training presets:
 - ``cpu-dagger-standin``: ``cpu-dagger`` whose training pipeline (the teacher's and the
   policy's) reads the stand-in calibrated to the built-in detector
   (gamma.perception.standin: misses, infeasible grasps and grasps off the target, as the
-  built-in detector reports them in the loop) instead of the in-loop oracle.
+  built-in detector reports them in the loop) instead of the in-loop oracle (docs/learning.md
+  gives what its first run measured).
 """
 
 from __future__ import annotations
