@@ -75,6 +75,7 @@ import numpy as np
 
 from gamma.geometry.camera import DepthView
 from gamma.geometry.rotations import matrix_to_quat
+from gamma.geometry.transforms import make_pose
 from gamma.rewards import RewardConfig, task_reward
 from gamma.sim.depth import DepthConfig, make_cameras
 from gamma.sim.model import PHYSICS_TIMESTEP, build_model
@@ -159,15 +160,6 @@ class PickConfig:
             raise ValueError(f"max_steps: must be positive, got {self.max_steps}")
         if self.control_dt <= 0:
             raise ValueError(f"control_dt: must be positive, got {self.control_dt}")
-
-
-def _pose(xmat: np.ndarray, xpos: np.ndarray) -> np.ndarray:
-    """(4, 4) rigid transform of MuJoCo's row-major (9,) rotation and (3,) position."""
-    T = np.zeros((4, 4))
-    T[:3, :3] = xmat.reshape(3, 3)
-    T[:3, 3] = xpos
-    T[3, 3] = 1.0
-    return T
 
 
 class PickSim:
@@ -343,7 +335,7 @@ class PickSim:
     def gripper_pose(self) -> np.ndarray:
         """(4, 4) ``T_world_grasp`` of the end-effector site (GraspNet axes)."""
         site = self.index.ee_site
-        return _pose(self.data.site_xmat[site], self.data.site_xpos[site])
+        return make_pose(self.data.site_xmat[site].reshape(3, 3), self.data.site_xpos[site])
 
     def perception_image(self) -> DepthView:
         """The gripper camera's image at ``PickConfig.perception_size`` in the current state:
@@ -364,7 +356,7 @@ class PickSim:
     def target_pose(self) -> np.ndarray:
         """(4, 4) current ``T_world_object`` of the target."""
         b = self.index.object_body[self.episode.target]
-        return _pose(self.data.xmat[b], self.data.xpos[b])
+        return make_pose(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
 
     def goal(self) -> np.ndarray:
         """(3,) p_goal, the target's current position, world frame, m."""
