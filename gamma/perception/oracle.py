@@ -55,6 +55,19 @@ class OracleConfig:
     """Grasps reported at most (the best scores)."""
 
 
+def perturbed_poses(grasps: GraspSet, rng: np.random.Generator, position_std: float,
+                    rotation_std_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy copies of the grasps' poses: (N, 4) quaternions (w, x, y, z) turned by a
+    random-axis rotation of Gaussian angle (std ``rotation_std_deg`` degrees) and (N, 3)
+    positions with per-axis Gaussian noise (std ``position_std``, metres), drawn from
+    ``rng`` in that order."""
+    n = len(grasps)
+    axis = rng.normal(size=(n, 3))
+    angle = np.radians(rng.normal(0, rotation_std_deg, size=n))
+    q = quat_multiply(quat_from_axis_angle(axis, angle), grasps.quaternions)
+    return q, grasps.positions + rng.normal(0, position_std, size=(n, 3))
+
+
 class OracleDetector:
     """A ``GraspDetector`` that perturbs ground-truth grasps.
 
@@ -125,10 +138,7 @@ class OracleDetector:
         src = np.concatenate([vis, np.repeat(vis, dup)])
         g = self.annotated[src]
         n = len(g)
-        axis = rng.normal(size=(n, 3))
-        angle = np.radians(rng.normal(0, cfg.rotation_std_deg, size=n))
-        q = quat_multiply(quat_from_axis_angle(axis, angle), g.quaternions)
-        pos = g.positions + rng.normal(0, cfg.position_std, size=(n, 3))
+        q, pos = perturbed_poses(g, rng, cfg.position_std, cfg.rotation_std_deg)
         scores = np.clip(g.scores + rng.normal(0, cfg.score_std, size=n), 0, 1)
         out = GraspSet(q, pos, scores, widths=g.widths, heights=g.heights, depths=g.depths)
         n_out = rng.poisson(cfg.outlier_rate * n)

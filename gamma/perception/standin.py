@@ -28,14 +28,10 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from gamma.geometry.rotations import (
-    matrix_to_quat,
-    quat_from_axis_angle,
-    quat_multiply,
-)
+from gamma.geometry.rotations import matrix_to_quat
 from gamma.geometry.transforms import check_pose
 from gamma.grasps.grasp_set import GraspSet
-from gamma.perception.oracle import IN_LOOP_VISIBILITY_RADIUS, OracleDetector
+from gamma.perception.oracle import IN_LOOP_VISIBILITY_RADIUS, OracleDetector, perturbed_poses
 from gamma.perception.protocol import clean_points
 
 
@@ -110,6 +106,19 @@ class StandInConfig:
                              f"{self.max_grasps!r}")
 
 
+def _unit(v: np.ndarray) -> np.ndarray:
+    """(N, 3) rows scaled to unit length (a zero row stays zero)."""
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+def approach_to_ray_deg(grasps: GraspSet, camera_position: np.ndarray) -> np.ndarray:
+    """(N,) angle between each grasp's approach axis and the ray from ``camera_position``
+    ((3,), world frame, m) to the grasp point, degrees (0: approaching straight from the
+    camera)."""
+    ray = _unit(grasps.positions - camera_position)
+    return np.degrees(np.arccos(np.clip(np.sum(ray * grasps.approach, axis=1), -1.0, 1.0)))
+
+
 class StandInDetector:
     """A ``GraspDetector`` calibrated to the built-in detector's errors in the loop.
 
@@ -142,13 +151,10 @@ class StandInDetector:
                        else float(getattr(first, name)[0]) for name in ("heights", "depths")}
 
     def _noisy(self, g: GraspSet, score: tuple[float, float]) -> GraspSet:
-        cfg, rng, n = self.config, self.rng, len(g)
-        axis = rng.normal(size=(n, 3))
-        angle = np.radians(rng.normal(0, cfg.rotation_std_deg, size=n))
-        q = quat_multiply(quat_from_axis_angle(axis, angle), g.quaternions)
-        pos = g.positions + rng.normal(0, cfg.position_std, size=(n, 3))
-        return GraspSet(q, pos, self._scores(n, score), widths=g.widths, heights=g.heights,
-                        depths=g.depths)
+        cfg = self.config
+        q, pos = perturbed_poses(g, self.rng, cfg.position_std, cfg.rotation_std_deg)
+        return GraspSet(q, pos, self._scores(len(g), score), widths=g.widths,
+                        heights=g.heights, depths=g.depths)
 
     def _scores(self, n: int, score: tuple[float, float]) -> np.ndarray:
         return np.clip(self.rng.normal(score[0], score[1], size=n), 0.0, 1.0)
@@ -159,15 +165,12 @@ class StandInDetector:
         if n == 0 or len(pts) == 0:
             return GraspSet.empty()
         pos = pts[rng.integers(len(pts), size=n)]
-        ray = pos - camera_pose[:3, 3]
-        ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+        ray = _unit(pos - camera_pose[:3, 3])
         # the approach: the ray turned by a Gaussian angle about a random perpendicular axis
         tilt = np.radians(rng.normal(0, cfg.off_approach_std_deg, size=n))
-        perp = np.cross(ray, rng.normal(size=(n, 3)))
-        perp /= np.maximum(np.linalg.norm(perp, axis=1, keepdims=True), 1e-12)
+        perp = _unit(np.cross(ray, rng.normal(size=(n, 3))))
         approach = (ray * np.cos(tilt)[:, None] + np.cross(perp, ray) * np.sin(tilt)[:, None])
-        closing = np.cross(approach, rng.normal(size=(n, 3)))
-        closing /= np.maximum(np.linalg.norm(closing, axis=1, keepdims=True), 1e-12)
+        closing = _unit(np.cross(approach, rng.normal(size=(n, 3))))
         R = np.stack([approach, closing, np.cross(approach, closing)], axis=-1)
         extra = {k: None if v is None else np.full(n, v) for k, v in self._extra.items()}
         return GraspSet(matrix_to_quat(R), pos, self._scores(n, cfg.score_off),
@@ -188,16 +191,13 @@ class StandInDetector:
             return GraspSet.empty()
         parts = []
         seen = np.flatnonzero(self._true.visible(pts) & self._detectable)
-        p = np.full(len(seen), cfg.recall / cfg.detectable)
+        chance = np.full(len(seen), cfg.recall / cfg.detectable)
         if cfg.true_approach_std_deg is not None and len(seen):
-            g = self._true.annotated[seen]
-            ray = g.positions - camera_pose[:3, 3]
-            ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
-            angle = np.degrees(np.arccos(np.clip(np.sum(ray * g.approach, axis=1), -1, 1)))
+            angle = approach_to_ray_deg(self._true.annotated[seen], camera_pose[:3, 3])
             w = np.exp(-0.5 * (angle / max(cfg.true_approach_std_deg, 1e-9)) ** 2)
             if w.sum() > 0:
-                p = np.minimum(1.0, p * len(seen) * w / w.sum())
-        keep = seen[rng.random(len(seen)) < p]
+                chance = np.minimum(1.0, chance * len(seen) * w / w.sum())
+        keep = seen[rng.random(len(seen)) < chance]
         if len(keep):
             parts.append(self._noisy(self._true.annotated[keep], cfg.score_true))
         seen = np.flatnonzero(self._infeasible.visible(pts))
@@ -213,4 +213,4 @@ class StandInDetector:
         return out.sorted_by_score()[: cfg.max_grasps]
 
 
-__all__ = ["StandInConfig", "StandInDetector"]
+__all__ = ["StandInConfig", "StandInDetector", "approach_to_ray_deg"]

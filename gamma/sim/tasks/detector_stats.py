@@ -4,8 +4,9 @@ Each detector call of an episode is scored against the target's annotated grasps
 frame, ``PickSim.target_grasps``) and the feasible ones among them (``feasible_grasps``,
 those GraspSR tests against). A reported grasp is
 
-- ``true``: within ``MATCH_DISTANCE`` and ``MATCH_ANGLE_DEG`` (symmetric about the approach
-  axis) of a feasible annotated grasp; its position and orientation errors are to the
+- ``true``: within ``MATCH_DISTANCE`` and ``MATCH_ANGLE_DEG`` (strictly, symmetric about the
+  approach axis: GraspSR's test, ``success.grasp_match_index``, at these tolerances) of a
+  feasible annotated grasp; its position and orientation errors are to the
   nearest such grasp;
 - ``infeasible``: not true, but that close to one of the target's other annotated grasps
   (fingers through the support, approach from below);
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gamma.grasps.grasp_set import GraspSet
+from gamma.perception.standin import approach_to_ray_deg
 from gamma.sim.tasks import success
 
 #: A reported grasp matches an annotated one within this distance, metres ...
@@ -74,16 +76,10 @@ def _nearest_match(grasps: GraspSet, annotated: GraspSet | None):
     if annotated is None or len(annotated) == 0 or d == 0:
         return np.full(d, -1), np.full(d, np.nan), np.full(d, np.nan)
     n = len(annotated)
-    dist, ang = success.grasp_errors(
-        grasps.positions, grasps.quaternions,
-        np.broadcast_to(annotated.positions, (d, n, 3)),
-        np.broadcast_to(annotated.quaternions, (d, n, 4)), symmetric=True)
-    ok = (dist <= MATCH_DISTANCE) & (np.degrees(ang) <= MATCH_ANGLE_DEG)
-    best = np.argmin(np.where(ok, dist, np.inf), axis=1)
-    hit = ok.any(axis=1)
-    rows = np.arange(d)
-    return (np.where(hit, best, -1), np.where(hit, dist[rows, best], np.nan),
-            np.where(hit, np.degrees(ang[rows, best]), np.nan))
+    return success.grasp_match_index(
+        grasps.positions, grasps.quaternions, np.broadcast_to(annotated.positions, (d, n, 3)),
+        np.broadcast_to(annotated.quaternions, (d, n, 4)), max_distance=MATCH_DISTANCE,
+        max_angle_deg=MATCH_ANGLE_DEG, symmetric=True)
 
 
 def score_call(reported: GraspSet, feasible: GraspSet | None, target: GraspSet | None,
@@ -104,16 +100,13 @@ def score_call(reported: GraspSet, feasible: GraspSet | None, target: GraspSet |
     err = np.full((d, 3), np.nan)
     if true.any():
         err[true] = reported.positions[true] - feasible.positions[idx[true]]
-    ray = reported.positions - camera_pose[:3, 3]
-    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
-    cos = np.clip(np.sum(ray * reported.approach, axis=1), -1.0, 1.0)
     return CallStats(
         camera_distance=float(np.linalg.norm(camera_pose[:3, 3] - goal)),
         n_visible=int(n_visible), classes=classes.astype(str),
         scores=np.asarray(reported.scores, float), position_error=err,
         angle_error_deg=np.where(true, ang, np.nan),
         goal_distance=np.linalg.norm(reported.positions - goal, axis=1),
-        approach_to_ray_deg=np.degrees(np.arccos(cos)),
+        approach_to_ray_deg=approach_to_ray_deg(reported, camera_pose[:3, 3]),
         n_true_unique=len(np.unique(idx[true])), matched=np.unique(idx[true]))
 
 

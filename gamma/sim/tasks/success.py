@@ -180,14 +180,25 @@ def grasp_match(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=Non
         distance: (E,) m to that grasp; NaN where none matches (``grasp_success`` False).
         angle: (E,) its orientation error, degrees; NaN likewise.
     """
+    return grasp_match_index(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask,
+                             max_distance, max_angle_deg, symmetric)[1:]
+
+
+def grasp_match_index(gripper_pos, gripper_quat, grasp_pos, grasp_quat, grasp_mask=None,
+                      max_distance: float = GRASP_MAX_DISTANCE,
+                      max_angle_deg: float = GRASP_MAX_ANGLE_DEG,
+                      symmetric: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``grasp_match`` with the matched grasp's index: (index (E,) into each row's N grasps,
+    -1 where none matches; distance (E,) m; angle (E,) degrees)."""
     dist, angle, ok = _grasp_matches(gripper_pos, gripper_quat, grasp_pos, grasp_quat,
                                      grasp_mask, max_distance, max_angle_deg, symmetric)
+    e = ok.shape[0]
     if ok.shape[1] == 0:
-        return np.full(ok.shape[0], np.nan), np.full(ok.shape[0], np.nan)
+        return np.full(e, -1), np.full(e, np.nan), np.full(e, np.nan)
     best = np.argmin(np.where(ok, dist, np.inf), axis=1)
     rows = np.arange(len(best))
     hit = ok.any(axis=1)
-    return (np.where(hit, dist[rows, best], np.nan),
+    return (np.where(hit, best, -1), np.where(hit, dist[rows, best], np.nan),
             np.where(hit, np.degrees(angle[rows, best]), np.nan))
 
 
