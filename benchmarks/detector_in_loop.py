@@ -38,7 +38,7 @@ class _Recorder:
         self.others = None
 
     def detect(self, points, camera_pose, *, scene_points=None):
-        from gamma.geometry.camera import depth_to_world_points
+        from gamma.geometry.camera import depth_to_world_points, roi_mask
         from gamma.sim.tasks.detector_stats import score_call
 
         t0 = time.perf_counter()
@@ -49,7 +49,7 @@ class _Recorder:
         # the policy's own gripper image: what the oracle and the stand-in read in training
         pts, _ = depth_to_world_points(obs["gripper_depth"], obs["gripper_intrinsics"],
                                        obs["gripper_camera_pose"])
-        inside = np.linalg.norm(pts - goal, axis=1) < self.roi_radius
+        inside = roi_mask(pts, goal, self.roi_radius)
         roi, scene = pts[inside], pts[~inside]
         oracle, standin = self.others
         n_visible = int(oracle.visible(roi).sum()) if len(roi) else 0
@@ -72,8 +72,7 @@ def _episode(job):
     torch.set_num_threads(1)
     from gamma.eval.runner import EpisodeRun, EvalConfig
     from gamma.perception.detector import AntipodalDetector
-    from gamma.perception.oracle import in_loop_oracle
-    from gamma.perception.standin import StandInDetector
+    from gamma.sim.tasks.grasps import privileged_detector
 
     robot, kind, index, method = job
     config = EvalConfig(method=method, robot=robot, kind=kind, detector="antipodal",
@@ -85,8 +84,8 @@ def _episode(job):
     if feasible is None or len(feasible) == 0:
         return None
     seed = 1000 + index
-    rec.others = (in_loop_oracle(feasible, seed),
-                  StandInDetector(feasible, run.sim.infeasible_grasps(), seed=seed))
+    rec.others = (privileged_detector("oracle", run.sim, seed),
+                  privileged_detector("standin", run.sim, seed))
     while not run.done:
         run.step()
     return (rec.calls, rec.seconds, bool(run.info.get("grasp_success")))

@@ -355,3 +355,19 @@ def test_feasible_and_infeasible_grasps_split_the_targets_annotation():
     both = np.concatenate([feasible.positions, infeasible.positions])
     key = np.lexsort(both.T)
     np.testing.assert_array_equal(both[key], target.positions[np.lexsort(target.positions.T)])
+
+
+def test_the_privileged_detectors_read_the_targets_annotation():
+    from gamma.perception.oracle import OracleDetector
+    from gamma.perception.standin import StandInDetector
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.tasks.grasps import privileged_detector
+
+    sim = PickSim(get_robot("fetch"))
+    sim.reset(eval_episode("fetch", "noncluttered", 2))
+    oracle = privileged_detector("oracle", sim, 3)
+    assert isinstance(oracle, OracleDetector)
+    np.testing.assert_array_equal(oracle.annotated.positions, sim.feasible_grasps().positions)
+    assert isinstance(privileged_detector("standin", sim, 3), StandInDetector)
+    with pytest.raises(ValueError, match="'oracle' or 'standin'"):
+        privileged_detector("antipodal", sim, 3)

@@ -54,25 +54,17 @@ class EvalConfig(EvalSettings):
 
 
 def _make_detector(config: EvalConfig, sim, seed: int):
-    if config.detector == "oracle":
-        from gamma.grasps import GraspSet
-        from gamma.perception.oracle import in_loop_oracle
+    if config.detector in ("oracle", "standin"):
+        from gamma.sim.tasks.grasps import privileged_detector
 
         # The mesh annotations know no support surface: like a real detector's collision
         # check against the scene, the oracle only reports the feasible grasps, those whose
         # fingers clear the surface the target stands on and that do not approach from below
         # (PickSim.feasible_grasps, gamma.sim.tasks.solvable.support_clear; about 1-5% of a
         # small object's annotations), which are also the grasps GraspSR is measured against;
-        # with the in-loop drop-out and visibility radius, as in training.
-        grasps = sim.feasible_grasps()
-        return in_loop_oracle(GraspSet.empty() if grasps is None else grasps, seed)
-    if config.detector == "standin":
-        from gamma.grasps import GraspSet
-        from gamma.perception.standin import StandInDetector
-
-        grasps = sim.feasible_grasps()
-        return StandInDetector(GraspSet.empty() if grasps is None else grasps,
-                               sim.infeasible_grasps(), seed=seed)
+        # with the in-loop drop-out and visibility radius, as in training (the stand-in as
+        # in training too)
+        return privileged_detector(config.detector, sim, seed)
     if config.detector == "cgn":
         # one network per process (loading its weights takes seconds); seeded per episode
         if "cgn" not in _DETECTORS:

@@ -280,16 +280,11 @@ class _ExtensionWorker:
     def _detector(self, sim, seed: int):
         """The episode's detector (``LearningEnvConfig.perception``) on its target's
         annotation."""
-        feasible = sim.feasible_grasps()
-        if feasible is None:
+        from gamma.sim.tasks.grasps import privileged_detector
+
+        if sim.feasible_grasps() is None:
             return _NoDetector()
-        if self.c.perception == "standin":
-            from gamma.perception.standin import StandInDetector
-
-            return StandInDetector(feasible, sim.infeasible_grasps(), seed=seed)
-        from gamma.perception.oracle import in_loop_oracle
-
-        return in_loop_oracle(feasible, seed)
+        return privileged_detector(self.c.perception, sim, seed)
 
     def after_step(self, js: list[int], obs: list[dict], infos: list[dict],
                    dones: list[bool]) -> None:

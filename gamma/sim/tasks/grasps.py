@@ -59,6 +59,26 @@ def mesh_annotation_source(obj: SceneObject) -> GraspSet | None:
     return grasps
 
 
+def privileged_detector(name: str, sim, seed: int):
+    """The privileged detector ``name`` of the episode running in ``sim`` (a PickSim): it
+    reads the target's annotation (GraspSR's feasible grasps, none without annotations).
+
+    ``"oracle"``: the in-loop oracle (gamma.perception.oracle.in_loop_oracle); ``"standin"``:
+    the stand-in calibrated to the built-in detector (gamma.perception.standin), which also
+    reports the target's infeasible grasps. ``seed``: its generator's. ValueError otherwise."""
+    feasible = sim.feasible_grasps()
+    feasible = GraspSet.empty() if feasible is None else feasible
+    if name == "oracle":
+        from gamma.perception.oracle import in_loop_oracle
+
+        return in_loop_oracle(feasible, seed)
+    if name == "standin":
+        from gamma.perception.standin import StandInDetector
+
+        return StandInDetector(feasible, sim.infeasible_grasps(), seed=seed)
+    raise ValueError(f"name: expected 'oracle' or 'standin', got {name!r}")
+
+
 def world_grasps(obj: SceneObject, source: GraspSource = mesh_annotation_source,
                  pose: np.ndarray | None = None) -> GraspSet | None:
     """The grasps of ``obj`` in the world frame.
