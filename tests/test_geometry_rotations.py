@@ -448,3 +448,24 @@ def test_rotation_log_against_scipy_including_half_turns():
         assert np.isclose(np.linalg.norm(v), np.pi) and np.isclose(abs(v @ axis), np.pi)
     with pytest.raises(ValueError, match="R"):
         rotation_log(np.eye(4))
+
+
+def test_rotation_log_of_a_batch_is_each_matrix_log_exactly():
+    """A (2, N, 3, 3) batch, with identities and half turns among random rotations, gives
+    bit for bit what each matrix gives alone, in the batch's shape."""
+    from scipy.spatial.transform import Rotation
+
+    from gamma.geometry.rotations import rotation_log
+
+    R = Rotation.random(30, np.random.default_rng(3)).as_matrix()
+    R[4] = np.eye(3)
+    R[7] = Rotation.from_rotvec([0.0, np.pi, 0.0]).as_matrix()
+    R[9] = Rotation.from_rotvec([1e-8, 0.0, 0.0]).as_matrix()
+    batch = R.reshape(2, 15, 3, 3)
+    out = rotation_log(batch)
+    assert out.shape == (2, 15, 3)
+    np.testing.assert_array_equal(out.reshape(30, 3), np.stack([rotation_log(r) for r in R]))
+    np.testing.assert_allclose(out.reshape(30, 3)[[0, 1, 2, 3, 5]],
+                               Rotation.from_matrix(R[[0, 1, 2, 3, 5]]).as_rotvec(), atol=1e-7)
+    with pytest.raises(ValueError, match="R"):
+        rotation_log(np.eye(3)[0])

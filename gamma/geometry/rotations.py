@@ -280,29 +280,34 @@ def slerp(q0, q1, w) -> np.ndarray:
 
 
 def rotation_log(R) -> np.ndarray:
-    """The rotation vector (axis * angle, rad) of a rotation matrix: the log map of SO(3).
+    """The rotation vectors (axis * angle, rad) of rotation matrices: the log map of SO(3).
 
     Args:
-        R: (3, 3) rotation matrix.
+        R: (..., 3, 3) rotation matrices.
 
     Returns:
-        (3,) rotation vector, angle in [0, pi] (at pi either of the two axes).
+        (..., 3) rotation vectors, angle in [0, pi] (at pi either of the two axes).
     """
     R = np.asarray(R, dtype=np.float64)
-    if R.shape != (3, 3):
-        raise ValueError(f"R: expected shape (3, 3), got {R.shape}")
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise ValueError(f"R: expected shape (..., 3, 3), got {R.shape}")
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
+    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
     angle = np.arccos(cos)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    s = np.linalg.norm(v)
-    if s < 1e-9:
-        if angle < 1e-6:
-            return np.zeros(3)
-        # angle ~ pi: the axis is the column of R + I with the largest norm
-        M = R + np.eye(3)
-        axis = M[:, np.argmax(np.linalg.norm(M, axis=0))]
-        return axis / np.linalg.norm(axis) * angle
-    return v / s * angle
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]],
+                 axis=-1)
+    s = np.linalg.norm(v, axis=-1)
+    small = s < 1e-9
+    out = v / np.where(small, 1.0, s)[:, None] * angle[:, None]
+    for i in np.flatnonzero(small):
+        if angle[i] < 1e-6:
+            out[i] = 0.0
+        else:  # angle ~ pi: the axis is the column of R + I with the largest norm
+            M = R[i] + np.eye(3)
+            axis = M[:, np.argmax(np.linalg.norm(M, axis=0))]
+            out[i] = axis / np.linalg.norm(axis) * angle[i]
+    return out.reshape(*shape, 3)
 
 
 def random_quaternions(n: int, rng: np.random.Generator | int | None = None,

@@ -15,8 +15,9 @@ from gamma.geometry.rotations import rotation_log
 
 
 def rotation_error(R_target: np.ndarray, R_current: np.ndarray) -> np.ndarray:
-    """(3,) rotation vector (axis * angle, world frame, rad) taking R_current to R_target."""
-    return rotation_log(R_target @ R_current.T)
+    """(..., 3) rotation vectors (axis * angle, world frame, rad) taking R_current to
+    R_target, both (..., 3, 3)."""
+    return rotation_log(R_target @ np.swapaxes(R_current, -1, -2))
 
 
 def dls_twist(model: mujoco.MjModel, data: mujoco.MjData, site_id: int, dof: np.ndarray,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from gamma.sim.ik import dls_step, rotation_error
+from gamma.sim.ik import dls_twists, rotation_error
 
 #: ``free(base, q) -> bool``: is the robot at base pose (3,) with arm joints (n_arm,) clear?
 FreeTest = Callable[[np.ndarray, np.ndarray], bool]
@@ -140,39 +140,99 @@ class ArmKinematics:
         return d
 
     def solve(self, base, T_target, q0, iters: int | None = None):
-        """Arm joints reaching T_target (4, 4) from ``base``; (q, pos_err m, rot_err rad)."""
+        """Arm joints reaching T_target (4, 4) from ``base``; (q, pos_err m, rot_err rad).
+
+        One solve of ``solve_many``."""
+        q, pos_err, rot_err = self.solve_many(np.asarray(base, dtype=np.float64)[None],
+                                              np.asarray(T_target, dtype=np.float64)[None],
+                                              np.asarray(q0, dtype=np.float64)[None], iters)
+        return q[0], float(pos_err[0]), float(rot_err[0])
+
+    def solve_many(self, bases: np.ndarray, T_targets: np.ndarray, q0: np.ndarray,
+                   iters: int | None = None):
+        """B independent IK solves, stepped together (damped least squares, the site
+        Jacobians from MuJoCo one solve at a time, the steps solved as one batch): solve i
+        reaches ``T_targets[i]`` from base pose ``bases[i]`` starting at joints ``q0[i]``, and
+        stops when its step falls below 1e-5.
+
+        Args:
+            bases: (B, 3) base poses (x, y, yaw), m and rad.
+            T_targets: (B, 4, 4) target poses ``T_world_ee``.
+            q0: (B, n_arm) starting arm joints.
+            iters: damped least-squares iterations (None: ``config.ik_iters``).
+
+        Returns:
+            (q (B, n_arm), pos_err (B,) m, rot_err (B,) rad) at the solves' last joints.
+        """
         m, d, ix = self.model, self.data, self.index
+        bases = np.asarray(bases, dtype=np.float64).reshape(-1, 3)
+        T_targets = np.asarray(T_targets, dtype=np.float64).reshape(-1, 4, 4)
+        q = np.array(q0, dtype=np.float64).reshape(len(bases), -1)
+        if not len(bases) == len(T_targets) == len(q):
+            raise ValueError(f"bases, T_targets, q0: expected one of each per solve, got "
+                             f"{len(bases)}, {len(T_targets)}, {len(q)}")
+        site, dof = ix.ee_site, ix.arm_dof
         d.qpos[:] = self._qpos
-        d.qpos[ix.base_qpos] = base
-        q = np.array(q0, dtype=np.float64)
+        active = np.arange(len(q))
         for _ in range(self.config.ik_iters if iters is None else iters):
-            d.qpos[ix.arm_qpos] = q
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            dq = dls_step(m, d, ix.ee_site, ix.arm_dof, T_target[:3, 3], T_target[:3, :3],
-                          damping=0.05, rot_weight=0.3)
-            if np.abs(dq).max() < 1e-5:
+            if len(active) == 0:
                 break
-            q = np.clip(q + np.clip(dq, -0.3, 0.3), self._lo, self._hi)
-        d.qpos[ix.arm_qpos] = q
-        mujoco.mj_kinematics(m, d)
-        pos_err = float(np.linalg.norm(T_target[:3, 3] - d.site_xpos[ix.ee_site]))
-        rot_err = float(np.linalg.norm(rotation_error(T_target[:3, :3],
-                                                      d.site_xmat[ix.ee_site].reshape(3, 3))))
+            jacp, jacr = np.empty((2, len(active), 3, m.nv))
+            xpos, R_now = np.empty((len(active), 3)), np.empty((len(active), 9))
+            for j, i in enumerate(active):
+                d.qpos[ix.base_qpos] = bases[i]
+                d.qpos[ix.arm_qpos] = q[i]
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_jacSite(m, d, jacp[j], jacr[j], site)
+                xpos[j], R_now[j] = d.site_xpos[site], d.site_xmat[site]
+            # each (3, n) Jacobian column-major, as MuJoCo's (3, nv) rows indexed by dof
+            # give them: the products below then round as a single solve's always did
+            Jp = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
+            Jr = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
+            Jp[:], Jr[:] = jacp[:, :, dof], jacr[:, :, dof]
+            dp = T_targets[active, :3, 3] - xpos
+            R_now = R_now.reshape(-1, 3, 3)
+            drot = rotation_error(T_targets[active, :3, :3], R_now)
+            dq = dls_twists(Jp, Jr, dp, drot, damping=0.05, rot_weight=0.3)
+            moving = np.abs(dq).max(axis=1) >= 1e-5
+            active, dq = active[moving], dq[moving]
+            q[active] = np.minimum(np.maximum(q[active] + np.minimum(np.maximum(dq, -0.3), 0.3),
+                                              self._lo), self._hi)
+        pos_err, rot_err = np.empty(len(q)), np.empty(len(q))
+        for i in range(len(q)):
+            d.qpos[ix.base_qpos] = bases[i]
+            d.qpos[ix.arm_qpos] = q[i]
+            mujoco.mj_kinematics(m, d)
+            pos_err[i] = np.linalg.norm(T_targets[i, :3, 3] - d.site_xpos[site])
+            rot_err[i] = np.linalg.norm(rotation_error(T_targets[i, :3, :3],
+                                                        d.site_xmat[site].reshape(3, 3)))
         return q, pos_err, rot_err
 
     def solve_grasp(self, base, T: np.ndarray, T_pre: np.ndarray, seed):
         """Arm joints (q, q_pre) reaching grasp T and pre-grasp T_pre from ``base`` within the
         IK tolerances (twice as loose for the pre-grasp), IK started from ``seed``; or None.
         No collision check."""
+        return self.solve_grasps(np.asarray(base, dtype=np.float64)[None], T, T_pre, seed)[0]
+
+    def solve_grasps(self, bases: np.ndarray, T: np.ndarray, T_pre: np.ndarray, seed):
+        """``solve_grasp`` of one grasp from each of B base poses (B, 3), solved together:
+        a list of B (q, q_pre) or None."""
         cfg = self.config
-        q, pe, re = self.solve(base, T, seed)
-        if pe > cfg.ik_pos_tol or re > cfg.ik_rot_tol:
-            return None
-        q_pre, pe2, re2 = self.solve(base, T_pre, q)
-        if pe2 > 2 * cfg.ik_pos_tol or re2 > 2 * cfg.ik_rot_tol:
-            return None
-        return q, q_pre
+        bases = np.asarray(bases, dtype=np.float64).reshape(-1, 3)
+        B = len(bases)
+        seeds = np.broadcast_to(np.asarray(seed, dtype=np.float64), (B, len(self._lo)))
+        q, pe, re = self.solve_many(bases, np.broadcast_to(T, (B, 4, 4)), seeds)
+        ok = np.flatnonzero((pe <= cfg.ik_pos_tol) & (re <= cfg.ik_rot_tol))
+        out: list = [None] * B
+        if len(ok) == 0:
+            return out
+        q_pre, pe2, re2 = self.solve_many(bases[ok], np.broadcast_to(T_pre, (len(ok), 4, 4)),
+                                          q[ok])
+        for j, i in enumerate(ok):
+            if pe2[j] <= 2 * cfg.ik_pos_tol and re2[j] <= 2 * cfg.ik_rot_tol:
+                out[i] = (q[i], q_pre[j])
+        return out
 
 
 def line_free(free: FreeTest, base, q0, q1, n: int = 8) -> bool:
@@ -185,10 +245,12 @@ def line_free(free: FreeTest, base, q0, q1, n: int = 8) -> bool:
 def reachable_from(kin: ArmKinematics, free: FreeTest, T: np.ndarray, bases, seed):
     """The first base pose of ``bases`` from which grasp T (4, 4) and its pre-grasp solve by IK
     with the robot clear at the pre-grasp, at the grasp and along the straight joint move
-    between them: (base, q_grasp, q_pre), or None."""
+    between them: (base, q_grasp, q_pre), or None. The IK of every base pose is solved
+    together (``ArmKinematics.solve_grasps``), the collision tests in order."""
+    if len(bases) == 0:
+        return None
     T_pre = pregrasp_pose(T, kin.config.pregrasp)
-    for base in bases:
-        solved = kin.solve_grasp(base, T, T_pre, seed)
+    for base, solved in zip(bases, kin.solve_grasps(np.stack(bases), T, T_pre, seed)):
         if solved is None:
             continue
         q, q_pre = solved
