@@ -242,13 +242,14 @@ def test_a_bare_resume_takes_every_option_left_at_its_default_from_the_run(tmp_p
     run.mkdir()
     train = {"method": "reachmm", "robot": "b1z1", "cluttered": True, "seed": 7,
              "num_envs": 16, "num_workers": 1, "checkpoint_every": 5,
-             "preset": _plain(PRESETS["cpu"]), "steps": 1_000_000,
+             "preset": _plain(PRESETS["cpu"]), "steps": 1_000_000, "training_pool": 40,
              "pipeline": json.loads(json.dumps(asdict(pipeline)))}
     (run / "config.json").write_text(json.dumps({"train": train}))
     got = resolve(TrainRequest(resume=True, out=str(run)))
     assert (got.method, got.robot, got.set, got.seed) == ("reachmm", "b1z1", "cluttered", 7)
     assert (got.envs, got.workers, got.checkpoint_every) == (16, 1, 5)
     assert got.pipeline == pipeline and train_config(got).pipeline == pipeline
+    assert got.training_pool == 40 and train_config(got).training_pool == 40
     # an option given on the command line is kept (the resume then refuses the change)
     got = resolve(TrainRequest(resume=True, out=str(run), seed=3, workers=2))
     assert (got.seed, got.workers, got.method) == (3, 2, "reachmm")

@@ -96,3 +96,19 @@ def test_reporting_slices_are_refused(tmp_path, episodes, says):
     assert "no such run folder" in select.check(select.SelectArgs(run=tmp_path / "nope"))
     (run / "policy.pt").write_text("not a checkpoint")
     assert "not a policy checkpoint" in select.check(select.SelectArgs(run=run))
+
+
+def test_the_policy_ppo_started_from_is_a_candidate_first(tmp_path):
+    """A fine-tune keeps its start (policy_warm_start.pt, 0 env steps): gamma select measures
+    it before the snapshots, so a run whose PPO added nothing ships its start."""
+    from dataclasses import replace
+
+    from gamma.rl.train import train
+
+    cfg = _tiny_run(tmp_path / "source", updates=1)
+    tuned = replace(cfg, out=str(tmp_path / "tuned"),
+                    init_policy=str(tmp_path / "source" / "policy.pt"))
+    train(tuned, progress=False, max_updates=2)
+    found = select.candidates(tmp_path / "tuned")
+    assert [(s, p.name) for s, p in found] == [
+        (0, "policy_warm_start.pt"), (16, "policy-0000000016.pt"), (32, "policy-0000000032.pt")]

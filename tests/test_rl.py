@@ -367,3 +367,54 @@ def test_only_long_runs_annotate_the_whole_pool_before_they_start(monkeypatch):
     prepare(progress=False, workers=2, annotate=True)
     assert calls == [{"workers": 2, "progress": False, "missing_only": True}]
     assert EAGER_ANNOTATION_STEPS <= 600_000   # the shipped recipe's runs annotate first
+
+
+def test_a_run_records_its_training_pool_and_resumes_only_on_it(tmp_path):
+    """training_pool=3 is what the run records (the whole pinned pool without it); a resume
+    asking for another pool is refused."""
+    import json
+
+    from gamma.rl.train import train
+    from gamma.sim.episodes import training_pool_size
+
+    train(replace(_tiny(tmp_path / "three"), training_pool=3), progress=False, max_updates=1)
+    assert json.loads((tmp_path / "three" / "config.json").read_text())["train"][
+        "training_pool"] == 3
+    with pytest.raises(ValueError, match="training_pool"):
+        train(replace(_tiny(tmp_path / "three"), training_pool=4), resume=True, progress=False,
+              max_updates=2)
+    train(_tiny(tmp_path / "all"), progress=False, max_updates=1)
+    assert json.loads((tmp_path / "all" / "config.json").read_text())["train"][
+        "training_pool"] == training_pool_size("fetch", "noncluttered")
+    with pytest.raises(ValueError, match="training_pool"):
+        replace(_tiny(tmp_path / "x"), training_pool=0)
+
+
+def test_a_run_started_from_a_policy_file_starts_from_its_weights(tmp_path):
+    """init_policy: the new run's network and scaler before its first update (kept as its
+    warm-start policy) are the file's, no DAgger runs, the file's digest is recorded; a file
+    of another network is refused."""
+    import hashlib
+    import json
+
+    from gamma.rl.train import POLICY, WARM_START_POLICY, train
+
+    train(_tiny(tmp_path / "a"), progress=False, max_updates=2)
+    source = tmp_path / "a" / POLICY
+    train(replace(_tiny(tmp_path / "b"), init_policy=str(source)), progress=False,
+          max_updates=0)
+    a, b = (torch.load(p, weights_only=True) for p in (source, tmp_path / "b" / WARM_START_POLICY))
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    for k in a["observation_scaler"]:
+        torch.testing.assert_close(a["observation_scaler"][k], b["observation_scaler"][k])
+    assert not (tmp_path / "b" / "warm_start_log.jsonl").exists()
+    train_cfg = json.loads((tmp_path / "b" / "config.json").read_text())["train"]
+    assert train_cfg["init_policy_sha256"] == hashlib.sha256(source.read_bytes()).hexdigest()
+    other = replace(_tiny(tmp_path / "c"), init_policy=str(source))
+    other = replace(other, preset=replace(other.preset, policy=replace(
+        other.preset.policy, pointnet=(8, 8, 16))))
+    with pytest.raises(ValueError, match="another network"):
+        train(other, progress=False, max_updates=0)
+    with pytest.raises(ValueError, match="init_policy"):
+        replace(_tiny(tmp_path / "d"), init_policy=str(tmp_path / "missing.pt"))

@@ -147,3 +147,26 @@ def test_a_killed_worker_is_named_and_the_others_closed():
             env.step(np.zeros((4, env.action_dim)))
     finally:
         env.close()
+
+
+def test_training_pool_limits_the_draws_to_its_first_seeds():
+    """training_pool=2: every episode of 3 environments over 4 resets is training seed 0 or 1
+    of the pinned pool (their targets' positions); a pool larger than the pinned one, or
+    empty, is refused."""
+    from gamma.sim.episodes import training_episode, training_pool_size
+
+    goals = np.stack([training_episode("b1z1", s, False).goal for s in (0, 1)])
+    with BatchedPickEnv(3, "b1z1", num_workers=0, seed=3, grasp_source=_no_grasps,
+                        training_pool=2) as env:
+        seen = []
+        for k in range(4):
+            g = env.reset(seed=k)["goal_world"]
+            d = np.linalg.norm(g[:, None, :] - goals[None].astype(np.float32), axis=-1)
+            assert (d.min(axis=1) < 1e-6).all()
+            seen += d.argmin(axis=1).tolist()
+        assert set(seen) == {0, 1}
+    size = training_pool_size("b1z1", "noncluttered")
+    for bad in (0, size + 1):
+        with pytest.raises(ValueError, match="pool"):
+            BatchedPickEnv(1, "b1z1", num_workers=0, grasp_source=_no_grasps,
+                           training_pool=bad)

@@ -50,12 +50,16 @@ class SelectArgs:
 
 
 def candidates(run: Path) -> list[tuple[int | None, Path]]:
-    """(env steps, path) of every policy of a run, in training order: its snapshots, then
-    its last policy (``policy.pt``, written with ``checkpoint.pt``, whose env steps it takes;
-    None without one) unless the last snapshot is of the same update."""
-    from gamma.rl.train import POLICY, snapshots
+    """(env steps, path) of every policy of a run, in training order: the policy PPO started
+    from (``policy_warm_start.pt``, of a warm start or a fine-tune's policy file) where the
+    run kept it, its snapshots, then its last policy (``policy.pt``, written with
+    ``checkpoint.pt``, whose env steps it takes; None without one) unless the last snapshot
+    is of the same update."""
+    from gamma.rl.train import POLICY, WARM_START_POLICY, snapshots
 
-    found = snapshots(run)
+    start = run / WARM_START_POLICY
+    found = [(_file_steps(start), start)] if start.is_file() else []
+    found += snapshots(run)
     last = run / POLICY
     if last.is_file():
         steps = _run_steps(last)
@@ -147,6 +151,14 @@ def _key(row: dict) -> tuple:
     """What a validation row measured: the file, the episodes, the detector, the acting."""
     return (row["sha256"], tuple(row["episodes"]), row["detector"],
             row.get("stochastic", False))
+
+
+def _file_steps(path: Path) -> int | None:
+    """The env steps a policy file records (None: written before they were recorded)."""
+    import torch
+
+    steps = torch.load(path, map_location="cpu", weights_only=True).get("env_steps")
+    return None if steps is None else int(steps)
 
 
 def _run_steps(path: Path) -> int | None:

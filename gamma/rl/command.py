@@ -65,6 +65,12 @@ class TrainRequest:
     validation episodes (0: none kept)."""
     seed: int = 0
     """Seed of the networks, the action noise and the episode draws."""
+    init_policy: str | None = None
+    """Start PPO from this policy file's network (policy.pt of an earlier run; the preset's
+    network) instead of the preset's warm start: a fine-tune."""
+    training_pool: int | None = None
+    """Draw the training episodes from the first N seeds of the pinned training pool (None:
+    all of it, `gamma sets describe`; with --resume, the run's own)."""
     out: str | None = None
     """Output folder (None: runs/METHOD-ROBOT)."""
     device: str = "cpu"
@@ -113,7 +119,8 @@ def _recorded_defaults(args: TrainRequest, recorded: dict) -> TrainRequest:
 
     default = TrainRequest()
     names = {"method": "method", "robot": "robot", "seed": "seed", "envs": "num_envs",
-             "workers": "num_workers", "checkpoint_every": "checkpoint_every"}
+             "workers": "num_workers", "checkpoint_every": "checkpoint_every",
+             "training_pool": "training_pool", "init_policy": "init_policy"}
     values = {k: recorded[name] for k, name in names.items() if name in recorded}
     if "cluttered" in recorded:
         values["set"] = "cluttered" if recorded["cluttered"] else "noncluttered"
@@ -181,6 +188,7 @@ def train_config(args: TrainRequest):
     return TrainConfig(method=args.method, robot=args.robot, cluttered=args.set == "cluttered",
                        steps=args.steps, preset=args.preset, num_envs=args.envs,
                        num_workers=args.workers, seed=args.seed, out=output_folder(args),
+                       training_pool=args.training_pool, init_policy=args.init_policy,
                        device=args.device, checkpoint_every=args.checkpoint_every,
                        snapshot_every=args.snapshot_every or None,
                        pipeline=None if args.pipeline == PipelineConfig() else args.pipeline)

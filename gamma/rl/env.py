@@ -96,6 +96,8 @@ class LearningEnvConfig:
             oracle, gamma.perception.oracle.in_loop_oracle) or ``"standin"`` (the stand-in
             calibrated to the built-in detector, gamma.perception.standin); both privileged
             (they read the target's annotation), both fed the policy's gripper image.
+        training_pool: the episodes are drawn from the first this many seeds of the pinned
+            training pool (None: all of it; gamma.sim.episodes.training_seed_limit).
     """
 
     robot: str = "fetch"
@@ -115,6 +117,7 @@ class LearningEnvConfig:
     nearest_grasp_state: bool = False
     start_curriculum: StartCurriculum | None = None
     perception: Literal["oracle", "standin"] = "oracle"
+    training_pool: int | None = None
 
     def __post_init__(self):
         get_robot(self.robot)
@@ -346,7 +349,8 @@ class GammaVecEnv(gym.vector.VectorEnv):
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, c.num_envs)
         self.env = BatchedPickEnv(c.num_envs, c.robot, c.cluttered, c.pick, c.num_workers,
                                   c.seed, extension=GraspabilityExtension(c),
-                                  start_curriculum=c.start_curriculum)
+                                  start_curriculum=c.start_curriculum,
+                                  training_pool=c.training_pool)
         self.x = self.env.extra
 
     def _obs(self, final: bool = False) -> dict[str, torch.Tensor]:

@@ -31,6 +31,7 @@ at most ``checkpoint_every`` updates.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -126,6 +127,13 @@ class TrainConfig:
     """Updates between the policies kept in ``OUT/snapshots/`` (``policy-STEPS.pt``, STEPS the
     env steps; for choosing a checkpoint on validation episodes, gamma.eval.select); None:
     none kept."""
+    training_pool: int | None = None
+    """Draw the episodes from the first this many seeds of the pinned training pool (None:
+    all of it); recorded, with the pool's size, as ``training_pool``."""
+    init_policy: str | None = None
+    """A policy file (``policy.pt`` of an earlier run) whose network weights and observation
+    scaler PPO starts from, in place of the preset's warm start (a fine-tune); its network
+    must be the preset's. Recorded with the file's SHA-256."""
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -142,6 +150,13 @@ class TrainConfig:
             if not self.pipeline.use_fusion:
                 raise ValueError("pipeline.use_fusion: the method fuses or not as it is "
                                  "defined (gamma-nofusion does not); drop --no-use-fusion")
+        if self.init_policy is not None and not Path(self.init_policy).is_file():
+            raise ValueError(f"init_policy: no file {self.init_policy}")
+        if self.training_pool is not None:
+            try:
+                training_seed_limit(self.robot, self.cluttered, self.training_pool)
+            except ValueError as err:
+                raise ValueError(f"training_pool: {str(err).removeprefix('pool: ')}") from None
         if self.snapshot_every is not None and self.snapshot_every < 1:
             raise ValueError(f"snapshot_every: must be >= 1 or None, got {self.snapshot_every}")
         p = self.train_preset
@@ -172,7 +187,7 @@ class TrainConfig:
             grasp_state=m.grasp_state, use_depth=use_depth, reward=m.reward,
             reward_config=p.reward, arm_control=p.arm_control,
             nearest_grasp_state=p.nearest_grasp_state, start_curriculum=p.start_curriculum,
-            perception=p.perception)
+            perception=p.perception, training_pool=self.training_pool)
 
 
 #: TrainPreset fields added after checkpoints were shipped, with the value such a
@@ -214,9 +229,10 @@ _OVERRIDDEN = ("num_envs", "num_workers", "checkpoint_every", "update_threads")
 
 
 def _pinned_seed_limit(robot: str, cluttered: bool) -> int:
-    """gamma.sim.episodes.training_seed_limit of the package's pinned pool alone."""
+    """gamma.sim.episodes.training_seed_limit of the package's v1 pool alone: what a run that
+    did not record its pool drew from."""
     kind = "cluttered" if cluttered else "noncluttered"
-    return training_pool_size(robot, kind, pinned=True) or TRAIN_SEED_LIMIT
+    return training_pool_size(robot, kind, "v1", pinned=True) or TRAIN_SEED_LIMIT
 
 
 def recorded_run(out: str | Path) -> dict | None:
@@ -394,9 +410,10 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     torch.set_num_threads(preset.torch_threads)
     # the training pool the episodes are drawn from (a user's extension of the pinned one,
     # gamma sets build --train, changes the draws: a run resumes only on the pool it began on)
-    pool = training_seed_limit(config.robot, config.cluttered)
+    pool = training_seed_limit(config.robot, config.cluttered, config.training_pool)
+    init = _init_record(config.init_policy)
     cfg_dict = _plain({"train": asdict(config) | {"preset": _plain(preset),
-                                                  "training_pool": pool},
+                                                  "training_pool": pool} | init,
                        "env": asdict(config.env_config()),
                        "versions": {"torch": torch.__version__}})
     ckpt_path = out / CHECKPOINT
@@ -437,22 +454,27 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     rollouts, E = preset.ppo.rollouts, env.num_envs
     updates = env_steps = 0
     wall = 0.0
-    warm = preset.warm_start
+    warm = preset.warm_start if config.init_policy is None else None
     warm_steps = warm.env_steps(E) if warm is not None else 0
     if ckpt is not None:
         _load_state(agent, ckpt["modules"])
         updates, env_steps, wall = ckpt["updates"], ckpt["env_steps"], ckpt["wall_seconds"]
         torch.set_rng_state(ckpt["torch_rng"])
-    elif warm is not None:
-        t0 = time.perf_counter()
-        warm_start(env, agent, model, warm, seed=config.seed, log_path=out / WARM_START_LOG,
-                   progress=progress, fit_threads=preset.update_threads)
-        env_steps, wall = warm_steps, time.perf_counter() - t0
+    elif warm is not None or config.init_policy is not None:
+        if config.init_policy is not None:  # a fine-tune: the file's network is the start
+            _load_policy_file(agent, model, config.init_policy, config.device)
+        else:
+            t0 = time.perf_counter()
+            warm_start(env, agent, model, warm, seed=config.seed,
+                       log_path=out / WARM_START_LOG, progress=progress,
+                       fit_threads=preset.update_threads)
+            env_steps, wall = warm_steps, time.perf_counter() - t0
         _atomic_save({"modules": _state(agent), "updates": 0, "env_steps": env_steps,
                       "wall_seconds": wall, "torch_rng": torch.get_rng_state(),
                       "config": cfg_dict}, ckpt_path)
         save_policy(agent, model, cfg_dict, out / POLICY)
-        save_policy(agent, model, cfg_dict, out / WARM_START_POLICY)  # kept, to compare
+        # kept, to compare: gamma select measures it beside the PPO policies
+        save_policy(agent, model, cfg_dict, out / WARM_START_POLICY, env_steps)
     # a new agent starts at an update boundary, as every run and every resume does
     total_updates = math.ceil(max(config.steps - warm_steps, 0) / (rollouts * E))
     if max_updates is not None:
@@ -569,12 +591,37 @@ def prepare(progress: bool = True, workers: int = 1, annotate: bool = True) -> N
     maps.distance_to_grasps(random_quaternions(1, rng), np.zeros((1, 3)))
 
 
-def save_policy(agent, model, cfg_dict: dict, path: Path) -> None:
-    """What evaluation loads: network weights, the observation scaler and the configuration."""
+def _init_record(path: str | None) -> dict:
+    """What a run started from a policy file records of it: its SHA-256 (none without)."""
+    if path is None:
+        return {}
+    return {"init_policy_sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+
+
+def _load_policy_file(agent, model, path: str, device: str) -> None:
+    """Load a policy file's network weights and observation scaler into a new agent."""
+    saved = torch.load(path, map_location=device, weights_only=True)
+    scaler = agent.checkpoint_modules.get("observation_preprocessor")
+    if (scaler is None) != (saved.get("observation_scaler") is None):
+        raise ValueError(f"init_policy: {path} and the preset differ in the observation "
+                         f"scaler")
+    try:
+        model.load_state_dict(saved["model"])
+        if scaler is not None:
+            scaler.load_state_dict(saved["observation_scaler"])
+    except RuntimeError as err:
+        raise ValueError(f"init_policy: {path} holds another network or observation than "
+                         f"the preset's ({str(err).splitlines()[-1].strip()})") from None
+
+
+def save_policy(agent, model, cfg_dict: dict, path: Path, env_steps: int | None = None) -> None:
+    """What evaluation loads: network weights, the observation scaler and the configuration
+    (and the env steps the policy was trained for, where given)."""
     scaler = agent.checkpoint_modules.get("observation_preprocessor")
     _atomic_save({"model": model.state_dict(),
                   "observation_scaler": None if scaler is None else scaler.state_dict(),
-                  "config": cfg_dict}, path)
+                  "config": cfg_dict} | ({} if env_steps is None else {"env_steps": env_steps}),
+                 path)
 
 
 __all__ = ["TrainConfig", "make_agent", "save_policy", "snapshot_path", "snapshots", "train"]

@@ -179,13 +179,24 @@ def training_episode(robot: str, seed: int, cluttered: bool, config: SceneConfig
                                scene_config(robot, config, version, "train"))[1]
 
 
-def training_seed_limit(robot: str, cluttered: bool) -> int:
-    """Training seeds the environments draw from, [0, limit): the pinned training pool when
-    the set file has one (a reset then loads a pinned draw), else all training seeds (a reset
-    then runs the solvability test, up to a minute for B1Z1 in clutter, where most draws are
-    rejected)."""
-    pool = training_pool_size(robot, "cluttered" if cluttered else "noncluttered")
-    return pool or TRAIN_SEED_LIMIT
+def training_seed_limit(robot: str, cluttered: bool, pool: int | None = None) -> int:
+    """Training seeds the environments draw from, [0, limit): the first ``pool`` seeds of the
+    pinned training pool, or (None) all of it when the set file has one (a reset then loads
+    a pinned draw), else all training seeds (a reset then runs the solvability test, up to a
+    minute for B1Z1 in clutter, where most draws are rejected).
+
+    Raises:
+        ValueError: ``pool`` below 1 or above the pinned pool (or TRAIN_SEED_LIMIT without
+            one).
+    """
+    size = training_pool_size(robot, "cluttered" if cluttered else "noncluttered")
+    if pool is None:
+        return size or TRAIN_SEED_LIMIT
+    if not 1 <= pool <= (size or TRAIN_SEED_LIMIT):
+        kind = "cluttered" if cluttered else "noncluttered"
+        raise ValueError(f"pool: the {robot}/{kind} training pool holds "
+                         f"{size or TRAIN_SEED_LIMIT} seeds, asked for the first {pool}")
+    return int(pool)
 
 
 def training_pool_size(robot: str, kind: str, version: str = DEFAULT_VERSION,

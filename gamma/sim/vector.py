@@ -113,7 +113,8 @@ class _Worker:
     """The environments [lo, hi) and their writers into the shared arrays."""
 
     def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views,
-                 extension=None, curriculum=None, num_envs=None):
+                 extension=None, curriculum=None, num_envs=None, seed_limit=None):
+        # seed_limit: the episodes' seeds lie in [0, seed_limit) (None: the pinned pool's)
         self.lo, self.hi, self.v = lo, hi, views
         # a start curriculum reads the steps taken by all E environments: E x this worker's
         self.curriculum, self.num_envs, self.steps = curriculum, num_envs or hi, 0
@@ -124,7 +125,7 @@ class _Worker:
                      for i in range(lo, hi)]
         self.draws = [None] * (hi - lo)  # the training-pool seed of each current episode
         self.starts = [None] * (hi - lo)  # its robot start where a curriculum moved it
-        self.seed_limit = training_seed_limit(robot_name, cluttered)
+        self.seed_limit = seed_limit or training_seed_limit(robot_name, cluttered)
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
         self._convert = getattr(self.ext, "before_step", None)
@@ -219,12 +220,12 @@ class _Worker:
 
 
 def _worker_main(conn, shm_name, layout, args, extension=None, curriculum=None,
-                 num_envs=None):
+                 num_envs=None, seed_limit=None):
     shm = shared_memory.SharedMemory(name=shm_name)
     worker = None
     try:
         worker = _Worker(*args, views=_views(shm.buf, layout), extension=extension,
-                         curriculum=curriculum, num_envs=num_envs)
+                         curriculum=curriculum, num_envs=num_envs, seed_limit=seed_limit)
         conn.send("ready")
         while True:
             cmd, arg = conn.recv()
@@ -262,6 +263,8 @@ class BatchedPickEnv:
         start_curriculum: an optional gamma.sim.curriculum.StartCurriculum: episodes begun
             after t steps of every environment (E t env steps) start as near the target as
             it says for E t.
+        training_pool: draw the episodes from the first this many seeds of the pinned
+            training pool (None: all of it; gamma.sim.episodes.training_seed_limit).
 
     Attributes:
         action_dim: A = 3 + n_arm + 1.
@@ -272,9 +275,10 @@ class BatchedPickEnv:
     def __init__(self, num_envs: int, robot: str = "fetch", cluttered: bool = False,
                  config: PickConfig | None = None, num_workers: int | None = None,
                  seed: int = 0, grasp_source=mesh_annotation_source, extension=None,
-                 start_curriculum=None):
+                 start_curriculum=None, training_pool: int | None = None):
         if num_envs <= 0:
             raise ValueError(f"num_envs: must be positive, got {num_envs}")
+        self.seed_limit = training_seed_limit(robot, cluttered, training_pool)
         config = config or PickConfig()
         workers = os.cpu_count() if num_workers is None else num_workers
         if workers < 0:
@@ -293,7 +297,8 @@ class BatchedPickEnv:
         bounds = np.linspace(0, num_envs, min(workers, num_envs) + 1).astype(int)
         if workers == 0:
             self._local = _Worker(0, num_envs, robot, cluttered, config, seed, grasp_source,
-                                  self._v, extension, start_curriculum, num_envs)
+                                  self._v, extension, start_curriculum, num_envs,
+                                  self.seed_limit)
         else:
             ctx = mp.get_context("forkserver")
             self._bounds = list(itertools.pairwise(int(b) for b in bounds))
@@ -302,7 +307,7 @@ class BatchedPickEnv:
                 p = ctx.Process(target=_worker_main, daemon=True, args=(
                     child, self._shm.name, self._layout,
                     (lo, hi, robot, cluttered, config, seed, grasp_source), extension,
-                    start_curriculum, num_envs))
+                    start_curriculum, num_envs, self.seed_limit))
                 p.start()
                 child.close()  # the worker's end: once it dies, our end reads end-of-file
                 self._procs.append(p)
