@@ -107,7 +107,7 @@ def test_the_policy_ppo_started_from_is_a_candidate_first(tmp_path):
 
     cfg = _tiny_run(tmp_path / "source", updates=1)
     tuned = replace(cfg, out=str(tmp_path / "tuned"),
-                    init_policy=str(tmp_path / "source" / "policy.pt"))
+                    init_policy=str(tmp_path / "source" / "policy.pt"), init_critic_steps=0)
     train(tuned, progress=False, max_updates=2)
     found = select.candidates(tmp_path / "tuned")
     assert [(s, p.name) for s, p in found] == [

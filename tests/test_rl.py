@@ -392,29 +392,50 @@ def test_a_run_records_its_training_pool_and_resumes_only_on_it(tmp_path):
 
 def test_a_run_started_from_a_policy_file_starts_from_its_weights(tmp_path):
     """init_policy: the new run's network and scaler before its first update (kept as its
-    warm-start policy) are the file's, no DAgger runs, the file's digest is recorded; a file
-    of another network is refused."""
+    warm-start policy) are the file's (no critic fit asked for), no DAgger runs, the file's
+    digest is recorded; a file of another network is refused."""
     import hashlib
     import json
 
-    from gamma.rl.train import POLICY, WARM_START_POLICY, train
+    from gamma.rl.train import WARM_START_LOG, WARM_START_POLICY, train
 
     train(_tiny(tmp_path / "a"), progress=False, max_updates=2)
-    source = tmp_path / "a" / POLICY
-    train(replace(_tiny(tmp_path / "b"), init_policy=str(source)), progress=False,
-          max_updates=0)
+    source = tmp_path / "a" / "policy.pt"
+    cfg = replace(_tiny(tmp_path / "b"), init_policy=str(source), init_critic_steps=0)
+    train(cfg, progress=False, max_updates=0)
     a, b = (torch.load(p, weights_only=True) for p in (source, tmp_path / "b" / WARM_START_POLICY))
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
-    for k in a["observation_scaler"]:
-        torch.testing.assert_close(a["observation_scaler"][k], b["observation_scaler"][k])
-    assert not (tmp_path / "b" / "warm_start_log.jsonl").exists()
+    assert b["env_steps"] == 0 and not (tmp_path / "b" / WARM_START_LOG).exists()
+    for part in ("model", "observation_scaler"):
+        for k in a[part]:
+            torch.testing.assert_close(a[part][k], b[part][k], rtol=0, atol=0)
     train_cfg = json.loads((tmp_path / "b" / "config.json").read_text())["train"]
     assert train_cfg["init_policy_sha256"] == hashlib.sha256(source.read_bytes()).hexdigest()
-    other = replace(_tiny(tmp_path / "c"), init_policy=str(source))
+    other = replace(_tiny(tmp_path / "d"), init_policy=str(source), init_critic_steps=0)
     other = replace(other, preset=replace(other.preset, policy=replace(
         other.preset.policy, pointnet=(8, 8, 16))))
     with pytest.raises(ValueError, match="another network"):
         train(other, progress=False, max_updates=0)
     with pytest.raises(ValueError, match="init_policy"):
-        replace(_tiny(tmp_path / "d"), init_policy=str(tmp_path / "missing.pt"))
+        replace(_tiny(tmp_path / "e"), init_policy=str(tmp_path / "missing.pt"))
+
+
+def test_the_critic_fit_moves_only_the_value_head_towards_the_returns(tmp_path):
+    """fit_critic on 3-step episodes: the value head alone changes, fitted to the rollout's
+    discounted returns with R^2 > 0 (a constant would give 0), on every ended episode."""
+    from gamma.rl.bc import fit_critic
+    from gamma.rl.train import make_agent
+
+    env = _env(pick=PickConfig(max_steps=3))
+    try:
+        preset = _tiny(tmp_path).preset
+        agent, model = make_agent(env, preset, "cpu", 64, tmp_path)
+        before = {k: v.clone() for k, v in model.state_dict().items()}
+        row = fit_critic(env, agent, model, 60, seed=1, progress=False,
+                         log_path=tmp_path / "log.jsonl")
+        after = model.state_dict()
+        for k in before:
+            assert torch.equal(before[k], after[k]) != k.startswith("value_head"), k
+        assert row["episodes"] >= 18 and row["critic_fit_steps"] == 60
+        assert row["value_fit_r2"] is not None and row["value_fit_r2"] > 0
+    finally:
+        env.close()

@@ -170,6 +170,54 @@ def warm_start(env, agent, model, config: WarmStartConfig, seed: int = 0,
     return row | {"value_fit_r2": r2, "episodes_in_flight": in_flight}
 
 
+def fit_critic(env, agent, model, steps: int, seed: int = 0, log_path: Path | None = None,
+               progress: bool = True, fit_threads: int | None = None) -> dict:
+    """Fit the value head to the policy as it acts in ``env``: roll it out (sampled actions,
+    as PPO's rollouts) for ``steps`` env steps and fit the value head by least squares to
+    the discounted returns of the episodes that ended (``_fit_value``, the warm start's last
+    step), so that a fine-tune's first advantages are those of its own perception and
+    reward, not of the run its policy came from. The policy and the observation scaler are
+    left as they are.
+
+    Returns:
+        ``{"critic_fit_steps", "episodes", "grasp_sr", "called", "value_fit_r2",
+        "episodes_in_flight"}`` (also appended to ``log_path``).
+    """
+    from tqdm import tqdm
+
+    scaler = agent.checkpoint_modules.get("observation_preprocessor")
+    E = env.num_envs
+    T = math.ceil(steps / E)
+    gen = torch.Generator().manual_seed(seed)
+    xs, rewards, dones = [], [], []
+    rollout = Rollout(env)
+    rollout.reset(seed=seed)
+    bar = tqdm(total=T * E, unit="step", disable=not progress, desc="critic fit")
+    try:
+        for _ in range(T):
+            flat = flatten_tensorized_space(rollout.obs)
+            with torch.no_grad():
+                action = model.sample(scaler(flat) if scaler is not None else flat, gen)
+            xs.append(flat.clone())
+            step = rollout.step(action.clamp(-1.0, 1.0))
+            rewards.append(step.reward.cpu().numpy().astype(np.float64))
+            dones.append(step.done)
+            bar.update(E)
+    finally:
+        bar.close()
+    episodes = rollout.stats.row()
+    with _threads(fit_threads):
+        r2 = _fit_value(agent, model, scaler, torch.cat(xs), np.array(rewards), np.array(dones),
+                        T)
+    row = {"critic_fit_steps": T * E, "episodes": episodes["episodes"],
+           "grasp_sr": episodes["grasp_sr"], "called": episodes["called"],
+           "value_fit_r2": r2, "episodes_in_flight": int(np.count_nonzero(rollout.stats.length))}
+    if log_path is not None:
+        with open(log_path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+    return row
+
+
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> tuple[np.ndarray,
                                                                              np.ndarray]:
     """Discounted returns (T, E) of reward / done sequences (T, E), and where they are known
@@ -216,4 +264,4 @@ def _fit_value(agent, model, scaler, x: torch.Tensor, rewards: np.ndarray, dones
         return float(1.0 - resid.pow(2).mean() / target.double().var())
 
 
-__all__ = ["WarmStartConfig", "warm_start"]
+__all__ = ["WarmStartConfig", "fit_critic", "warm_start"]

@@ -46,7 +46,7 @@ from skrl.utils.spaces.torch import flatten_tensorized_space
 
 from gamma.pipeline import PipelineConfig
 from gamma.rewards import RewardConfig
-from gamma.rl.bc import warm_start
+from gamma.rl.bc import fit_critic, warm_start
 from gamma.rl.config import PolicyConfig
 from gamma.rl.env import GammaVecEnv, LearningEnvConfig
 from gamma.rl.policy import ActorCritic
@@ -134,6 +134,10 @@ class TrainConfig:
     """A policy file (``policy.pt`` of an earlier run) whose network weights and observation
     scaler PPO starts from, in place of the preset's warm start (a fine-tune); its network
     must be the preset's. Recorded with the file's SHA-256."""
+    init_critic_steps: int = 16_384
+    """With ``init_policy``: env steps the policy is rolled out for before PPO to fit its
+    value head to this run's perception and reward (gamma.rl.bc.fit_critic; one DAgger
+    round's worth); 0: none (the file's value head as it is)."""
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -152,6 +156,8 @@ class TrainConfig:
                                  "defined (gamma-nofusion does not); drop --no-use-fusion")
         if self.init_policy is not None and not Path(self.init_policy).is_file():
             raise ValueError(f"init_policy: no file {self.init_policy}")
+        if self.init_critic_steps < 0:
+            raise ValueError(f"init_critic_steps: must be >= 0, got {self.init_critic_steps}")
         if self.training_pool is not None:
             try:
                 training_seed_limit(self.robot, self.cluttered, self.training_pool)
@@ -455,14 +461,21 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     updates = env_steps = 0
     wall = 0.0
     warm = preset.warm_start if config.init_policy is None else None
-    warm_steps = warm.env_steps(E) if warm is not None else 0
+    warm_steps = (warm.env_steps(E) if warm is not None
+                  else math.ceil(config.init_critic_steps / E) * E if config.init_policy else 0)
     if ckpt is not None:
         _load_state(agent, ckpt["modules"])
         updates, env_steps, wall = ckpt["updates"], ckpt["env_steps"], ckpt["wall_seconds"]
         torch.set_rng_state(ckpt["torch_rng"])
     elif warm is not None or config.init_policy is not None:
         if config.init_policy is not None:  # a fine-tune: the file's network is the start
+            t0 = time.perf_counter()
             _load_policy_file(agent, model, config.init_policy, config.device)
+            if config.init_critic_steps > 0:
+                fit_critic(env, agent, model, config.init_critic_steps, seed=config.seed,
+                           log_path=out / WARM_START_LOG, progress=progress,
+                           fit_threads=preset.update_threads)
+            env_steps, wall = warm_steps, time.perf_counter() - t0
         else:
             t0 = time.perf_counter()
             warm_start(env, agent, model, warm, seed=config.seed,
