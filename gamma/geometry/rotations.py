@@ -293,12 +293,15 @@ def rotation_log(R) -> np.ndarray:
         raise ValueError(f"R: expected shape (..., 3, 3), got {R.shape}")
     shape = R.shape[:-2]
     R = R.reshape(-1, 3, 3)
-    cos = np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]],
-                 axis=-1)
+    angle = np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+    v = np.empty((len(R), 3))
+    np.subtract(R[:, 2, 1], R[:, 1, 2], out=v[:, 0])
+    np.subtract(R[:, 0, 2], R[:, 2, 0], out=v[:, 1])
+    np.subtract(R[:, 1, 0], R[:, 0, 1], out=v[:, 2])
     s = np.linalg.norm(v, axis=-1)
     small = s < 1e-9
+    if not small.any():
+        return (v / s[:, None] * angle[:, None]).reshape(*shape, 3)
     out = v / np.where(small, 1.0, s)[:, None] * angle[:, None]
     for i in np.flatnonzero(small):
         if angle[i] < 1e-6:

@@ -171,34 +171,49 @@ class ArmKinematics:
         if not len(bases) == len(T_targets) == len(q):
             raise ValueError(f"bases, T_targets, q0: expected one of each per solve, got "
                              f"{len(bases)}, {len(T_targets)}, {len(q)}")
-        site, dof = ix.ee_site, ix.arm_dof
+        site, dof, B = ix.ee_site, ix.arm_dof, len(q)
+        T_pos = np.ascontiguousarray(T_targets[:, :3, 3])
+        T_rot = np.ascontiguousarray(T_targets[:, :3, :3])
+        jacp, jacr = np.zeros((2, B, 3, m.nv))
+        xpos, R_now = np.empty((B, 3)), np.empty((B, 3, 3))
+        # each (3, n) Jacobian column-major, as MuJoCo's (3, nv) rows indexed by dof give
+        # them: the products of dls_twists then round as a single solve's always did
+        Jp = np.empty((B, len(dof), 3)).swapaxes(1, 2)
+        Jr = np.empty((B, len(dof), 3)).swapaxes(1, 2)
         d.qpos[:] = self._qpos
-        active = np.arange(len(q))
+        active = np.arange(B)
         for _ in range(self.config.ik_iters if iters is None else iters):
             if len(active) == 0:
                 break
-            jacp, jacr = np.empty((2, len(active), 3, m.nv))
-            xpos, R_now = np.empty((len(active), 3)), np.empty((len(active), 9))
-            for j, i in enumerate(active):
+            for i in active.tolist():
                 d.qpos[ix.base_qpos] = bases[i]
                 d.qpos[ix.arm_qpos] = q[i]
                 mujoco.mj_kinematics(m, d)
                 mujoco.mj_comPos(m, d)
-                mujoco.mj_jacSite(m, d, jacp[j], jacr[j], site)
-                xpos[j], R_now[j] = d.site_xpos[site], d.site_xmat[site]
-            # each (3, n) Jacobian column-major, as MuJoCo's (3, nv) rows indexed by dof
-            # give them: the products below then round as a single solve's always did
-            Jp = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
-            Jr = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
-            Jp[:], Jr[:] = jacp[:, :, dof], jacr[:, :, dof]
-            dp = T_targets[active, :3, 3] - xpos
-            R_now = R_now.reshape(-1, 3, 3)
-            drot = rotation_error(T_targets[active, :3, :3], R_now)
-            dq = dls_twists(Jp, Jr, dp, drot, damping=0.05, rot_weight=0.3)
+                mujoco.mj_jacSite(m, d, jacp[i], jacr[i], site)
+                xpos[i] = d.site_xpos[site]
+                R_now[i] = d.site_xmat[site].reshape(3, 3)
+            if len(active) == B:  # every solve still moving: whole arrays, no copies
+                np.take(jacp, dof, axis=2, out=Jp)
+                np.take(jacr, dof, axis=2, out=Jr)
+                Ja, Jb, dp = Jp, Jr, T_pos - xpos
+                drot = rotation_error(T_rot, R_now)
+            else:
+                Ja = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
+                Jb = np.empty((len(active), len(dof), 3)).swapaxes(1, 2)
+                Ja[:], Jb[:] = jacp[active][:, :, dof], jacr[active][:, :, dof]
+                dp = T_pos[active] - xpos[active]
+                drot = rotation_error(T_rot[active], R_now[active])
+            dq = dls_twists(Ja, Jb, dp, drot, damping=0.05, rot_weight=0.3)
             moving = np.abs(dq).max(axis=1) >= 1e-5
-            active, dq = active[moving], dq[moving]
-            q[active] = np.minimum(np.maximum(q[active] + np.minimum(np.maximum(dq, -0.3), 0.3),
-                                              self._lo), self._hi)
+            if not moving.all():
+                active, dq = active[moving], dq[moving]
+            np.clip(dq, -0.3, 0.3, out=dq)
+            if len(active) == B:
+                q += dq
+                np.clip(q, self._lo, self._hi, out=q)
+            else:
+                q[active] = np.clip(q[active] + dq, self._lo, self._hi)
         pos_err, rot_err = np.empty(len(q)), np.empty(len(q))
         for i in range(len(q)):
             d.qpos[ix.base_qpos] = bases[i]
