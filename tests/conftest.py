@@ -3,6 +3,9 @@ scene's GraspSR and every oracle detector reads) are computed first, on every co
 cache lacks some (a fresh machine); tests would otherwise compute them one at a time, on one
 core, as their episodes first draw each object.
 
+The user's built set files (``$GAMMA_SETS``, else the cache's ``sets/``) are set aside: the
+suite reads the package's pinned sets and pools only.
+
 ``GAMMA_TEST_ANNOTATE`` picks what is annotated first: ``suite`` (default) the instances of
 tests/data/suite_instances.json, ``all`` every instance of the training pool and of v2's
 evaluation sets (what `gamma demo` and training read), ``none`` nothing."""
@@ -16,6 +19,11 @@ SUITE_INSTANCES = Path(__file__).parent / "data" / "suite_instances.json"
 
 
 def pytest_sessionstart(session):
+    # the suite checks the package's pinned sets and pools: sets a user built on this
+    # machine (gamma sets build, in the cache's sets/) are not read
+    import tempfile
+
+    os.environ["GAMMA_SETS"] = tempfile.mkdtemp(prefix="gamma-test-sets-")
     from gamma.sim.episodes import V2_INSTANCES
     from gamma.sim.tasks.grasps import annotate_pool, pool_instances
 

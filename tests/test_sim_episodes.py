@@ -200,6 +200,8 @@ def test_sets_build_writes_the_user_file_extending_the_pinned_set(tmp_path, monk
     # a build never touches the package; its entry begins with the pinned episodes and
     # loading takes it; an entry that disagrees with the pinned one is refused
     monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    monkeypatch.delenv("GAMMA_SETS", raising=False)  # the cache's sets/ folder
+    assert episodes.user_set_file("v1") == tmp_path / "sets" / "v1.json"
     package = episodes.set_file("v1").read_bytes()
     pinned = json.loads(package)["sets"]["b1z1/noncluttered"]
     n = len(pinned["draws"])
@@ -305,6 +307,7 @@ def _without_v2_sets(tmp_path, monkeypatch):
     monkeypatch.setattr(episodes, "set_file", lambda version: tmp_path / "none.json"
                         if version == "v2" else pinned(version))
     monkeypatch.setenv("GAMMA_CACHE", str(tmp_path))
+    monkeypatch.setenv("GAMMA_SETS", str(tmp_path / "sets"))
     episodes._load_set_file.cache_clear()
 
 
@@ -358,3 +361,13 @@ def test_v2_training_pools_extend_v1_s_and_their_last_seeds_are_first_solvable_d
                                           scene_config("fetch", version="v2", split="train"))
     assert k == pinned["draws"][seed] and len(rejected) == k
     assert episode_digest(training_episode("fetch", seed, True)) == episode_digest(ep)
+
+
+def test_user_set_files_live_in_gamma_sets_else_the_cache(tmp_path, monkeypatch):
+    """$GAMMA_SETS names the folder of the user's set files (the suite points it at an empty
+    folder, so no set built on this machine enters a test); without it, the cache's sets/."""
+    monkeypatch.setenv("GAMMA_SETS", str(tmp_path / "mine"))
+    assert episodes.user_set_file("v2") == tmp_path / "mine" / "v2.json"
+    monkeypatch.delenv("GAMMA_SETS")
+    monkeypatch.setenv("GAMMA_CACHE", str(tmp_path / "cache"))
+    assert episodes.user_set_file("v2") == tmp_path / "cache" / "sets" / "v2.json"

@@ -233,12 +233,16 @@ def set_file(version: str) -> Path:
 
 
 def user_set_file(version: str) -> Path:
-    """Where ``gamma sets build`` writes a version's sets: ``<cache_root>/sets/<version>.json``
-    (gamma.outputs.cache_root: ``$GAMMA_CACHE`` or ``~/.cache/gamma``), never the installed
-    package. Its entries extend the pinned ones (``_load_set_file``)."""
+    """Where ``gamma sets build`` writes a version's sets: ``<folder>/<version>.json``, the
+    folder ``$GAMMA_SETS`` or else ``<cache_root>/sets`` (gamma.outputs.cache_root:
+    ``$GAMMA_CACHE`` or ``~/.cache/gamma``), never the installed package. Its entries extend
+    the pinned ones (``_load_set_file``)."""
+    import os
+
     from gamma.outputs import cache_root
 
-    return cache_root() / "sets" / f"{version}.json"
+    folder = os.environ.get("GAMMA_SETS")
+    return (Path(folder) if folder else cache_root() / "sets") / f"{version}.json"
 
 
 def _extends(entry: dict, pinned: dict) -> bool:
