@@ -210,3 +210,29 @@ def test_grasps_approaching_along_the_camera_ray_are_preferred_at_the_same_recal
     assert np.mean(n_u) == pytest.approx(40, rel=0.1)
     assert np.mean(n_a) == pytest.approx(40, rel=0.1)   # the same expected count ...
     assert np.mean(down_share) > 0.99                    # ... all of them along the ray
+
+
+def test_each_robot_has_its_stand_in_settings_fetch_the_defaults():
+    """B1Z1's stand-in reports by its own distance profile (silent most often 0.3-0.4 m away,
+    as the built-in detector there); Fetch and unknown names take the defaults."""
+    from gamma.perception.standin import ROBOT_CONFIGS, StandInConfig, standin_config
+
+    assert standin_config("fetch") == StandInConfig() == standin_config("another")
+    b1z1 = standin_config("b1z1")
+    assert b1z1 is ROBOT_CONFIGS["b1z1"]
+    assert len(b1z1.report_probability) == len(b1z1.report_distance_edges) + 1
+    band = b1z1.report_distance_edges.index(0.3) + 1  # the 0.3-0.4 m bin
+    assert b1z1.report_probability[band] == min(b1z1.report_probability)
+
+
+def test_the_privileged_stand_in_of_a_b1z1_episode_uses_b1z1_s_settings():
+    from gamma.perception.standin import standin_config
+    from gamma.sim.episodes import eval_episode
+    from gamma.sim.robots import get_robot
+    from gamma.sim.tasks.grasps import privileged_detector
+    from gamma.sim.tasks.pick import PickSim
+
+    for robot in ("b1z1", "fetch"):
+        sim = PickSim(get_robot(robot))
+        sim.reset(eval_episode(robot, "noncluttered", 0))
+        assert privileged_detector("standin", sim, seed=1).config == standin_config(robot)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from gamma.sim.robot_model import build_robot_model, robot_qpos
 from gamma.sim.motion import ArmKinematics, pregrasp_pose
+from gamma.sim.robot_model import build_robot_model, robot_qpos
 from gamma.sim.robots import get_robot
 
 

@@ -106,6 +106,27 @@ class StandInConfig:
                              f"{self.max_grasps!r}")
 
 
+#: Stand-in settings of the robots whose views differ from Fetch's (the defaults'), each from
+#: ``benchmarks/detector_in_loop.py`` on that robot's validation episodes. B1Z1 (the servo
+#: row, v2 episodes 0-59 of both sets, 3,718 calls, docs/data/perception/in_loop_b1z1_servo.json):
+#: the built-in detector's share of calls with any output by camera distance (0.74 / 0.83 /
+#: 0.41 / 0.77 / 0.55 within 0.2 / 0.3 / 0.4 / 0.6 m / beyond) over the 0.95 of reporting
+#: calls a draw leaves non-empty; the recall, infeasible and off amounts scaled by the
+#: built-in / stand-in ratios of that benchmark's calls with any output (true 7.0 / 6.33,
+#: infeasible 1.47 / 0.75, off 0.67 / 0.92 per call).
+ROBOT_CONFIGS: dict[str, StandInConfig] = {
+    "b1z1": StandInConfig(report_probability=(0.78, 0.87, 0.43, 0.81, 0.58),
+                          report_distance_edges=(0.2, 0.3, 0.4, 0.6), recall=0.0105,
+                          infeasible_per_call=1.73, off_per_call=0.65),
+}
+
+
+def standin_config(robot: str) -> StandInConfig:
+    """The stand-in's settings for a robot (by name): ``ROBOT_CONFIGS``' entry, else the
+    defaults (calibrated on Fetch)."""
+    return ROBOT_CONFIGS.get(robot, StandInConfig())
+
+
 def _unit(v: np.ndarray) -> np.ndarray:
     """(N, 3) rows scaled to unit length (a zero row stays zero)."""
     return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
@@ -213,4 +234,5 @@ class StandInDetector:
         return out.sorted_by_score()[: cfg.max_grasps]
 
 
-__all__ = ["StandInConfig", "StandInDetector", "approach_to_ray_deg"]
+__all__ = ["ROBOT_CONFIGS", "StandInConfig", "StandInDetector", "approach_to_ray_deg",
+           "standin_config"]

@@ -64,8 +64,9 @@ def privileged_detector(name: str, sim, seed: int):
     reads the target's annotation (GraspSR's feasible grasps, none without annotations).
 
     ``"oracle"``: the in-loop oracle (gamma.perception.oracle.in_loop_oracle); ``"standin"``:
-    the stand-in calibrated to the built-in detector (gamma.perception.standin), which also
-    reports the target's infeasible grasps. ``seed``: its generator's. ValueError otherwise."""
+    the stand-in calibrated to the built-in detector (gamma.perception.standin, with the
+    robot's settings: ``standin_config``), which also reports the target's infeasible
+    grasps. ``seed``: its generator's. ValueError otherwise."""
     feasible = sim.feasible_grasps()
     feasible = GraspSet.empty() if feasible is None else feasible
     if name == "oracle":
@@ -73,9 +74,10 @@ def privileged_detector(name: str, sim, seed: int):
 
         return in_loop_oracle(feasible, seed)
     if name == "standin":
-        from gamma.perception.standin import StandInDetector
+        from gamma.perception.standin import StandInDetector, standin_config
 
-        return StandInDetector(feasible, sim.infeasible_grasps(), seed=seed)
+        return StandInDetector(feasible, sim.infeasible_grasps(),
+                               standin_config(sim.robot.name), seed=seed)
     raise ValueError(f"name: expected 'oracle' or 'standin', got {name!r}")
 
 
