@@ -113,7 +113,9 @@ class StandInConfig:
 #: 0.41 / 0.77 / 0.55 within 0.2 / 0.3 / 0.4 / 0.6 m / beyond) over the 0.95 of reporting
 #: calls a draw leaves non-empty; the recall, infeasible and off amounts scaled by the
 #: built-in / stand-in ratios of that benchmark's calls with any output (true 7.0 / 6.33,
-#: infeasible 1.47 / 0.75, off 0.67 / 0.92 per call).
+#: infeasible 1.47 / 0.75, off 0.67 / 0.92 per call). It does not pass the GraspSR
+#: validation on held-out B1Z1 episodes (docs/perception.md): B1Z1 has no validated
+#: stand-in yet.
 ROBOT_CONFIGS: dict[str, StandInConfig] = {
     "b1z1": StandInConfig(report_probability=(0.78, 0.87, 0.43, 0.81, 0.58),
                           report_distance_edges=(0.2, 0.3, 0.4, 0.6), recall=0.0105,
