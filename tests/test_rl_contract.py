@@ -30,7 +30,8 @@ def _env_config(grasp_state: str, arm_control: str, use_depth: bool,
         pipeline=replace(p, state=replace(p.state, n_grasps=8)), grasp_state=grasp_state,
         reward="observe_to_grasp" if grasp_state in ("fused", "latest") else "goal_distance",
         arm_control=arm_control, nearest_grasp_state=arm_control == "ee",
-        pick=PickConfig(head_camera=use_depth, max_steps=60))
+        pick=PickConfig(head_camera=use_depth, max_steps=60),
+        training_pool=2000)  # the episodes it was written on: v1's pool, the first 2,000
 
 
 def _as_recorded(config: LearningEnvConfig) -> dict:

@@ -19,7 +19,8 @@ def _teacher_rollout(num_workers: int, steps: int = 95):
     env = GammaVecEnv(LearningEnvConfig(
         robot="fetch", num_envs=3, num_workers=num_workers, seed=3, use_depth=False,
         pipeline=replace(p, state=replace(p.state, n_grasps=8)), arm_control="ee",
-        nearest_grasp_state=True, pick=PickConfig(head_camera=False, max_steps=45)))
+        nearest_grasp_state=True, pick=PickConfig(head_camera=False, max_steps=45),
+        training_pool=2000))  # the episodes it was written on: v1's pool
     teacher, out = ServoTeacher("fetch"), []
     try:
         obs, _ = env.reset(seed=2)
@@ -81,7 +82,8 @@ def test_a_saved_state_continues_the_episodes_in_flight_exactly(num_workers):
         return GammaVecEnv(LearningEnvConfig(
             robot="fetch", num_envs=3, num_workers=num_workers, seed=3, use_depth=False,
             pipeline=replace(p, state=replace(p.state, n_grasps=8)), arm_control="ee",
-            nearest_grasp_state=True, pick=PickConfig(head_camera=False, max_steps=45)))
+            nearest_grasp_state=True, pick=PickConfig(head_camera=False, max_steps=45),
+            training_pool=2000))  # the episodes it was written on: v1's pool
 
     teacher = ServoTeacher("fetch")
     env = make()
