@@ -300,8 +300,6 @@ def rotation_log(R) -> np.ndarray:
     np.subtract(R[:, 1, 0], R[:, 0, 1], out=v[:, 2])
     s = np.linalg.norm(v, axis=-1)
     small = s < 1e-9
-    if not small.any():
-        return (v / s[:, None] * angle[:, None]).reshape(*shape, 3)
     out = v / np.where(small, 1.0, s)[:, None] * angle[:, None]
     for i in np.flatnonzero(small):
         if angle[i] < 1e-6:

@@ -461,27 +461,27 @@ def train(config: TrainConfig, resume: bool = False, progress: bool = True,
     updates = env_steps = 0
     wall = 0.0
     warm = preset.warm_start if config.init_policy is None else None
-    warm_steps = (warm.env_steps(E) if warm is not None
-                  else math.ceil(config.init_critic_steps / E) * E if config.init_policy else 0)
+    if config.init_policy is not None:  # a fine-tune: its critic fit's steps
+        warm_steps = math.ceil(config.init_critic_steps / E) * E
+    else:
+        warm_steps = warm.env_steps(E) if warm is not None else 0
     if ckpt is not None:
         _load_state(agent, ckpt["modules"])
         updates, env_steps, wall = ckpt["updates"], ckpt["env_steps"], ckpt["wall_seconds"]
         torch.set_rng_state(ckpt["torch_rng"])
     elif warm is not None or config.init_policy is not None:
+        t0 = time.perf_counter()
         if config.init_policy is not None:  # a fine-tune: the file's network is the start
-            t0 = time.perf_counter()
             _load_policy_file(agent, model, config.init_policy, config.device)
             if config.init_critic_steps > 0:
                 fit_critic(env, agent, model, config.init_critic_steps, seed=config.seed,
                            log_path=out / WARM_START_LOG, progress=progress,
                            fit_threads=preset.update_threads)
-            env_steps, wall = warm_steps, time.perf_counter() - t0
         else:
-            t0 = time.perf_counter()
             warm_start(env, agent, model, warm, seed=config.seed,
                        log_path=out / WARM_START_LOG, progress=progress,
                        fit_threads=preset.update_threads)
-            env_steps, wall = warm_steps, time.perf_counter() - t0
+        env_steps, wall = warm_steps, time.perf_counter() - t0
         _atomic_save({"modules": _state(agent), "updates": 0, "env_steps": env_steps,
                       "wall_seconds": wall, "torch_rng": torch.get_rng_state(),
                       "config": cfg_dict}, ckpt_path)

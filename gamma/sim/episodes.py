@@ -189,13 +189,13 @@ def training_seed_limit(robot: str, cluttered: bool, pool: int | None = None) ->
         ValueError: ``pool`` below 1 or above the pinned pool (or TRAIN_SEED_LIMIT without
             one).
     """
-    size = training_pool_size(robot, "cluttered" if cluttered else "noncluttered")
+    kind = "cluttered" if cluttered else "noncluttered"
+    limit = training_pool_size(robot, kind) or TRAIN_SEED_LIMIT
     if pool is None:
-        return size or TRAIN_SEED_LIMIT
-    if not 1 <= pool <= (size or TRAIN_SEED_LIMIT):
-        kind = "cluttered" if cluttered else "noncluttered"
-        raise ValueError(f"pool: the {robot}/{kind} training pool holds "
-                         f"{size or TRAIN_SEED_LIMIT} seeds, asked for the first {pool}")
+        return limit
+    if not 1 <= pool <= limit:
+        raise ValueError(f"pool: the {robot}/{kind} training pool holds {limit} seeds, asked "
+                         f"for the first {pool}")
     return int(pool)
 
 

@@ -216,9 +216,7 @@ class ArmKinematics:
                 q[active] = np.clip(q[active] + dq, self._lo, self._hi)
         pos_err, rot_err = np.empty(len(q)), np.empty(len(q))
         for i in range(len(q)):
-            d.qpos[ix.base_qpos] = bases[i]
-            d.qpos[ix.arm_qpos] = q[i]
-            mujoco.mj_kinematics(m, d)
+            self.scratch(bases[i], q[i])
             pos_err[i] = np.linalg.norm(T_targets[i, :3, 3] - d.site_xpos[site])
             rot_err[i] = np.linalg.norm(rotation_error(T_targets[i, :3, :3],
                                                         d.site_xmat[site].reshape(3, 3)))

@@ -113,8 +113,8 @@ class _Worker:
     """The environments [lo, hi) and their writers into the shared arrays."""
 
     def __init__(self, lo, hi, robot_name, cluttered, config, seed, grasp_source, views,
-                 extension=None, curriculum=None, num_envs=None, seed_limit=None):
-        # seed_limit: the episodes' seeds lie in [0, seed_limit) (None: the pinned pool's)
+                 extension, curriculum, num_envs, seed_limit):
+        # seed_limit: the episodes' seeds lie in [0, seed_limit) (BatchedPickEnv's)
         self.lo, self.hi, self.v = lo, hi, views
         # a start curriculum reads the steps taken by all E environments: E x this worker's
         self.curriculum, self.num_envs, self.steps = curriculum, num_envs or hi, 0
@@ -125,7 +125,7 @@ class _Worker:
                      for i in range(lo, hi)]
         self.draws = [None] * (hi - lo)  # the training-pool seed of each current episode
         self.starts = [None] * (hi - lo)  # its robot start where a curriculum moved it
-        self.seed_limit = seed_limit or training_seed_limit(robot_name, cluttered)
+        self.seed_limit = seed_limit
         self.ext = None if extension is None else extension.start(lo, hi, self.sims, views,
                                                                    seed)
         self._convert = getattr(self.ext, "before_step", None)
@@ -219,8 +219,7 @@ class _Worker:
             self.ext.set_state(state["ext"])
 
 
-def _worker_main(conn, shm_name, layout, args, extension=None, curriculum=None,
-                 num_envs=None, seed_limit=None):
+def _worker_main(conn, shm_name, layout, args, extension, curriculum, num_envs, seed_limit):
     shm = shared_memory.SharedMemory(name=shm_name)
     worker = None
     try:
