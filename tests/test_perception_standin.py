@@ -8,7 +8,13 @@ from gamma.grasps import GraspSet
 from gamma.perception import GraspDetector
 from gamma.perception.oracle import OracleDetector
 from gamma.perception.standin import StandInConfig, StandInDetector
-from gamma.sim.tasks.detector_stats import score_call, summarize
+from gamma.sim.tasks.detector_stats import (
+    recurrence_share,
+    score_call,
+    score_fused,
+    summarize,
+    summarize_fused,
+)
 
 POSE = np.eye(4)
 QUIET = dict(position_std=0.0, rotation_std_deg=0.0, infeasible_per_call=0.0,
@@ -236,3 +242,86 @@ def test_the_privileged_stand_in_of_a_b1z1_episode_uses_b1z1_s_settings():
         sim = PickSim(get_robot(robot))
         sim.reset(eval_episode(robot, "noncluttered", 0))
         assert privileged_detector("standin", sim, seed=1).config == standin_config(robot)
+
+
+def test_recurrence_counts_wrong_grasps_reported_again_near_an_earlier_one():
+    feasible = _grasps(3)
+    target = GraspSet.concatenate([feasible, _grasps(3, x0=5.0, z=-0.01)])
+    camera = np.eye(4)
+    camera[:3, 3] = [0.0, 0.0, 0.5]
+
+    def off_at(x, turn_deg=0.0):
+        from gamma.geometry.rotations import quat_from_axis_angle, quat_multiply
+        q = quat_multiply(quat_from_axis_angle(np.array([[1.0, 0, 0]]),
+                                               np.radians([turn_deg])), feasible.quaternions[:1])
+        return GraspSet(q, np.array([[x, 1.0, 0.0]]), np.array([0.5]),
+                        widths=feasible.widths[:1], depths=feasible.depths[:1])
+
+    calls = [score_call(g, feasible, target, camera, np.zeros(3), 0) for g in (
+        off_at(0.0),                                    # new
+        GraspSet.concatenate([off_at(0.015, 15.0),      # within 2 cm and 20 deg of call 1's
+                              feasible[:1]]),           # a true grasp: not counted
+        off_at(0.0, -25.0),                             # turned too far: new
+        off_at(0.5))]                                   # far away: new
+    assert recurrence_share(calls) == (1, 4)
+    assert recurrence_share(calls, ("true",)) == (0, 1)
+    assert recurrence_share(calls[:1]) == (0, 1)
+
+
+def test_wrong_repeat_brings_the_episodes_earlier_wrong_grasps_back():
+    rng = np.random.default_rng(3)
+    feasible = _grasps(5)
+    infeasible = _grasps(40, x0=1.0, z=-0.01)
+    target = GraspSet.concatenate([feasible, infeasible])
+    pts = np.concatenate([_seen(infeasible), rng.uniform(-0.05, 0.05, (400, 3)) + [0, 0, 0.4]])
+    camera = np.eye(4)
+    shares = {}
+    for repeat in (0.0, 1.0):
+        cfg = StandInConfig(recall=0.0, **{**QUIET, "infeasible_per_call": 2.0,
+                                           "off_per_call": 2.0, "wrong_repeat": repeat,
+                                           "position_std": 0.002, "rotation_std_deg": 3.0})
+        det = StandInDetector(feasible, infeasible, cfg, seed=5)
+        calls = [score_call(det.detect(pts, camera), feasible, target, camera, np.zeros(3), 0)
+                 for _ in range(30)]
+        per_call = summarize(calls)["per_call"]
+        assert per_call["infeasible"] == pytest.approx(2.0, rel=0.35)   # amounts unchanged
+        assert per_call["off"] == pytest.approx(2.0, rel=0.35)
+        again, total = recurrence_share(calls)
+        shares[repeat] = again / total
+    # afresh: off grasps at random points of 400 and 2 of 40 infeasible ones rarely recur;
+    # with wrong_repeat 1 every wrong grasp after the first call is an earlier one
+    assert shares[0.0] < 0.4 and shares[1.0] > 0.9
+    # an earlier off grasp no longer seen (its points gone) is not reported again
+    cfg = StandInConfig(recall=0.0, **{**QUIET, "off_per_call": 3.0, "wrong_repeat": 1.0})
+    det = StandInDetector(feasible, None, cfg, seed=6)
+    first = det.detect(pts[-400:], camera)
+    moved = det.detect(pts[-400:] + [1.0, 0, 0], camera)
+    assert len(first) and len(moved)
+    assert np.all(moved.positions[:, 0] > 0.9)
+    with pytest.raises(ValueError, match="wrong_repeat"):
+        StandInConfig(wrong_repeat=1.5)
+
+
+def test_the_fused_map_is_scored_with_its_grasp_nearest_the_gripper():
+    feasible = _grasps(3)
+    infeasible = _grasps(3, x0=5.0, z=-0.01)
+    target = GraspSet.concatenate([feasible, infeasible])
+    gripper = np.eye(4)
+    gripper[:3, :3] = feasible.rotations[0]
+    gripper[:3, 3] = infeasible.positions[1] + [0.0, 0.0, 0.03]   # 3 cm above an infeasible
+    valid = GraspSet.concatenate([feasible, infeasible[1:2]])
+    f = score_fused(valid, feasible, target, gripper)
+    assert f.n_valid == 4 and f.classes.tolist() == ["true"] * 3 + ["infeasible"]
+    assert f.nearest_class == "infeasible"
+    gripper[:3, 3] = feasible.positions[2]
+    g = score_fused(valid, feasible, target, gripper)
+    assert g.nearest_class == "true"
+    empty = score_fused(GraspSet.empty(), feasible, target, gripper)
+    assert empty.n_valid == 0 and empty.nearest_class is None
+    s = summarize_fused([f, g, empty])
+    assert s["valid_per_call"] == pytest.approx(8 / 3)
+    assert s["calls_with_valid"] == pytest.approx(2 / 3)
+    assert s["valid_share"]["infeasible"] == pytest.approx(2 / 8)
+    assert s["nearest_share"] == {"true": 0.5, "infeasible": 0.5, "off": 0.0}
+    with pytest.raises(ValueError, match="at least one"):
+        summarize_fused([])

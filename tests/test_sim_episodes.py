@@ -343,24 +343,27 @@ def test_cached_instances_are_those_whose_annotation_is_on_disk(tmp_path, monkey
 
 
 def test_v2_training_pools_extend_v1_s_and_their_last_seeds_are_first_solvable_draws():
-    """The v2 pools hold >= 10,000 seeds for Fetch, their first seeds v1's pool exactly; the
-    last seed's pinned draw is what the solvability test finds again (each draw before it
-    rejected), and it loads with its digest checked."""
+    """The v2 pools hold >= 10,000 seeds (Fetch both kinds, B1Z1 non-cluttered), their first
+    seeds v1's pool exactly; the last seed's pinned draw is what the solvability test finds
+    again (each draw before it rejected), and it loads with its digest checked."""
     from gamma.sim.episodes import first_solvable_draw, training_pool_size
 
-    for kind in ("noncluttered", "cluttered"):
-        v1 = json.loads(episodes.set_file("v1").read_text())["sets"][f"fetch/{kind}/train"]
-        v2 = json.loads(episodes.set_file("v2").read_text())["sets"][f"fetch/{kind}/train"]
+    grown = [("fetch", "noncluttered"), ("fetch", "cluttered"), ("b1z1", "noncluttered")]
+    for robot, kind in grown:
+        v1 = json.loads(episodes.set_file("v1").read_text())["sets"][f"{robot}/{kind}/train"]
+        v2 = json.loads(episodes.set_file("v2").read_text())["sets"][f"{robot}/{kind}/train"]
         n = len(v1["draws"])
-        assert len(v2["draws"]) == len(v2["digests"]) == training_pool_size("fetch", kind) \
+        assert len(v2["draws"]) == len(v2["digests"]) == training_pool_size(robot, kind) \
             >= 10_000
         assert v2["draws"][:n] == v1["draws"] and v2["digests"][:n] == v1["digests"]
-    pinned = json.loads(episodes.set_file("v2").read_text())["sets"]["fetch/cluttered/train"]
-    seed = len(pinned["draws"]) - 1
-    k, ep, rejected = first_solvable_draw("fetch", seed, True,
-                                          scene_config("fetch", version="v2", split="train"))
-    assert k == pinned["draws"][seed] and len(rejected) == k
-    assert episode_digest(training_episode("fetch", seed, True)) == episode_digest(ep)
+    for robot, cluttered in (("fetch", True), ("b1z1", False)):
+        kind = "cluttered" if cluttered else "noncluttered"
+        pinned = json.loads(episodes.set_file("v2").read_text())["sets"][f"{robot}/{kind}/train"]
+        seed = len(pinned["draws"]) - 1
+        k, ep, rejected = first_solvable_draw(robot, seed, cluttered,
+                                              scene_config(robot, version="v2", split="train"))
+        assert k == pinned["draws"][seed] and len(rejected) == k
+        assert episode_digest(training_episode(robot, seed, cluttered)) == episode_digest(ep)
 
 
 def test_user_set_files_live_in_gamma_sets_else_the_cache(tmp_path, monkeypatch):

@@ -14,6 +14,9 @@ nothing with probability 1 - ``report_probability`` (by the camera's distance), 
 - **off grasps**: ``off_per_call`` (Poisson mean) grasps at random RoI points (the support,
   neighbours, the target at no annotated pose), approaching along the camera's ray to the
   point turned by a Gaussian angle, closing about it at random;
+- with ``wrong_repeat``, each infeasible or off grasp of a call is, with that probability,
+  one of the episode's earlier wrong grasps still in view, reported again (a real
+  detector's mistakes recur from view to view, and so gather the fusion's support);
 - scores Gaussian per class, clipped to [0, 1]; at most ``max_grasps``, best first.
 
 ``StandInConfig``'s defaults are measured by ``benchmarks/detector_in_loop.py`` (the built-in
@@ -27,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from gamma.geometry.rotations import matrix_to_quat
 from gamma.geometry.transforms import check_pose
@@ -67,6 +71,14 @@ class StandInConfig:
     """Mean number of grasps at random RoI points per call (Poisson)."""
     off_approach_std_deg: float = 50.0
     """Std of the angle between an off grasp's approach and the camera ray, degrees."""
+    wrong_repeat: float = 0.0
+    """Probability that each infeasible or off grasp of a call is one of the episode's
+    earlier wrong grasps that is still seen (an infeasible annotated grasp whose contacts
+    are seen; an off grasp within ``visibility_radius`` of an observed point), reported
+    again with fresh position and rotation noise, rather than a new one: a real detector's
+    wrong grasps come back from view to view and gather the fusion's support. 0: every
+    wrong grasp drawn afresh."""
+    """Std of the angle between an off grasp's approach and the camera ray, degrees."""
     score_true: tuple[float, float] = (0.81, 0.06)
     """(mean, std) of the true grasps' scores."""
     score_infeasible: tuple[float, float] = (0.77, 0.045)
@@ -88,6 +100,9 @@ class StandInConfig:
         if not 0 <= self.recall <= self.detectable:
             raise ValueError(f"StandInConfig.recall: must be in [0, detectable = "
                              f"{self.detectable}], got {self.recall}")
+        if not 0 <= self.wrong_repeat <= 1:
+            raise ValueError(f"StandInConfig.wrong_repeat: must be in [0, 1], got "
+                             f"{self.wrong_repeat}")
         for name in ("position_std", "rotation_std_deg", "infeasible_per_call",
                      "off_per_call", "off_approach_std_deg", "visibility_radius"):
             if not getattr(self, name) >= 0:
@@ -172,6 +187,10 @@ class StandInDetector:
         first = feasible if len(feasible) else infeasible
         self._extra = {name: None if getattr(first, name) is None or len(first) == 0
                        else float(getattr(first, name)[0]) for name in ("heights", "depths")}
+        # the episode's wrong grasps so far (``wrong_repeat``): infeasible annotated indices,
+        # and the off grasps' poses as first drawn
+        self._infeasible_reported = np.zeros(len(infeasible), dtype=bool)
+        self._off_reported = GraspSet.empty()
 
     def _noisy(self, g: GraspSet, score: tuple[float, float]) -> GraspSet:
         cfg = self.config
@@ -182,11 +201,51 @@ class StandInDetector:
     def _scores(self, n: int, score: tuple[float, float]) -> np.ndarray:
         return np.clip(self.rng.normal(score[0], score[1], size=n), 0.0, 1.0)
 
-    def _off(self, pts: np.ndarray, camera_pose: np.ndarray) -> GraspSet:
+    def _infeasible_grasps(self, pts: np.ndarray) -> GraspSet:
+        """This call's infeasible grasps: a Poisson number of the visible infeasible
+        annotated grasps (with ``wrong_repeat``, each an earlier one again when one is
+        seen), noisy."""
+        cfg, rng = self.config, self.rng
+        seen = np.flatnonzero(self._infeasible.visible(pts))
+        k = min(int(rng.poisson(cfg.infeasible_per_call)), len(seen))
+        if k == 0:
+            return GraspSet.empty()
+        if cfg.wrong_repeat > 0:
+            earlier = seen[self._infeasible_reported[seen]]
+            m = min(int(rng.binomial(k, cfg.wrong_repeat)), len(earlier))
+            again = rng.choice(earlier, size=m, replace=False)
+            rest = np.setdiff1d(seen, again)
+            pick = np.concatenate([again, rng.choice(rest, size=k - m, replace=False)])
+            self._infeasible_reported[pick] = True
+        else:
+            pick = rng.choice(seen, size=k, replace=False)
+        return self._noisy(self._infeasible.annotated[pick], cfg.score_infeasible)
+
+    def _off_grasps(self, pts: np.ndarray, camera_pose: np.ndarray) -> GraspSet:
+        """This call's off grasps: a Poisson number (with ``wrong_repeat``, each an earlier
+        one again, noisy, when one is seen)."""
         cfg, rng = self.config, self.rng
         n = int(rng.poisson(cfg.off_per_call))
         if n == 0 or len(pts) == 0:
             return GraspSet.empty()
+        if cfg.wrong_repeat <= 0:
+            return self._off(pts, camera_pose, n)
+        earlier = self._off_reported
+        if len(earlier):
+            d, _ = cKDTree(pts).query(earlier.positions)
+            earlier = earlier[d <= cfg.visibility_radius]
+        m = min(int(rng.binomial(n, cfg.wrong_repeat)), len(earlier))
+        again = earlier[rng.choice(len(earlier), size=m, replace=False)] if m else \
+            GraspSet.empty()
+        fresh = self._off(pts, camera_pose, n - m) if n > m else GraspSet.empty()
+        self._off_reported = GraspSet.concatenate([self._off_reported, fresh])
+        if m:
+            again = self._noisy(again, cfg.score_off)
+        return GraspSet.concatenate([again, fresh])
+
+    def _off(self, pts: np.ndarray, camera_pose: np.ndarray, n: int) -> GraspSet:
+        """``n`` new off grasps at random points of ``pts`` (N, 3), world frame."""
+        cfg, rng = self.config, self.rng
         pos = pts[rng.integers(len(pts), size=n)]
         ray = _unit(pos - camera_pose[:3, 3])
         # the approach: the ray turned by a Gaussian angle about a random perpendicular axis
@@ -223,12 +282,8 @@ class StandInDetector:
         keep = seen[rng.random(len(seen)) < chance]
         if len(keep):
             parts.append(self._noisy(self._true.annotated[keep], cfg.score_true))
-        seen = np.flatnonzero(self._infeasible.visible(pts))
-        k = min(int(rng.poisson(cfg.infeasible_per_call)), len(seen))
-        if k:
-            pick = rng.choice(seen, size=k, replace=False)
-            parts.append(self._noisy(self._infeasible.annotated[pick], cfg.score_infeasible))
-        parts.append(self._off(pts, camera_pose))
+        parts.append(self._infeasible_grasps(pts))
+        parts.append(self._off_grasps(pts, camera_pose))
         parts = [p for p in parts if len(p)]
         if not parts:
             return GraspSet.empty()

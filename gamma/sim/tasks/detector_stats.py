@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gamma.geometry.rotations import matrix_to_quat
 from gamma.grasps.grasp_set import GraspSet
 from gamma.perception.standin import approach_to_ray_deg
 from gamma.sim.tasks import success
@@ -34,6 +35,9 @@ MATCH_DISTANCE = 0.02
 #: axis, 6.5-7.5 degrees RMS, benchmarks/detector.py).
 MATCH_ANGLE_DEG = 20.0
 CLASSES = ("true", "infeasible", "off")
+#: Weights (per m, per rad) of distance and angle in "nearest to the gripper"
+#: (``gamma.rl.state.nearest_grasps``' defaults).
+NEAREST_BETA = (0.3, 0.2)
 #: Edges of the camera-to-goal distance bins of ``summarize``, metres.
 DISTANCE_BINS = (0.0, 0.2, 0.3, 0.4, 0.6, np.inf)
 
@@ -55,6 +59,8 @@ class CallStats:
             the camera to the reported position, degrees.
         n_true_unique: distinct feasible annotated grasps matched by a ``true`` grasp.
         matched: their indices in the feasible grasps, sorted.
+        positions: (D, 3) the reported grasp points, world frame, m.
+        quaternions: (D, 4) the reported orientations (w, x, y, z), world frame.
     """
 
     camera_distance: float
@@ -67,6 +73,8 @@ class CallStats:
     approach_to_ray_deg: np.ndarray
     n_true_unique: int
     matched: np.ndarray
+    positions: np.ndarray
+    quaternions: np.ndarray
 
 
 def _nearest_match(grasps: GraspSet, annotated: GraspSet | None):
@@ -107,7 +115,9 @@ def score_call(reported: GraspSet, feasible: GraspSet | None, target: GraspSet |
         angle_error_deg=np.where(true, ang, np.nan),
         goal_distance=np.linalg.norm(reported.positions - goal, axis=1),
         approach_to_ray_deg=approach_to_ray_deg(reported, camera_pose[:3, 3]),
-        n_true_unique=len(np.unique(idx[true])), matched=np.unique(idx[true]))
+        n_true_unique=len(np.unique(idx[true])), matched=np.unique(idx[true]),
+        positions=np.asarray(reported.positions, float).reshape(d, 3),
+        quaternions=np.asarray(reported.quaternions, float).reshape(d, 4))
 
 
 def repeat_share(episode_calls: list[CallStats]) -> tuple[int, int]:
@@ -123,6 +133,65 @@ def repeat_share(episode_calls: list[CallStats]) -> tuple[int, int]:
         total += len(m)
         seen |= m
     return again, total
+
+
+def recurrence_share(episode_calls: list[CallStats],
+                     classes: tuple[str, ...] = ("infeasible", "off")) -> tuple[int, int]:
+    """(reported grasps of ``classes`` within ``MATCH_DISTANCE`` and ``MATCH_ANGLE_DEG``
+    (symmetric) of a grasp of those classes reported in an earlier call of the same episode,
+    all reported grasps of ``classes``) over one episode's calls, in order: whether a
+    detector's wrong grasps come back from view to view (and so gather the fusion's
+    support), measured on the reported poses (no annotation needed)."""
+    again = total = 0
+    earlier_p, earlier_q = np.zeros((0, 3)), np.zeros((0, 4))
+    for c in episode_calls:
+        mine = np.isin(c.classes, classes)
+        p, q = c.positions[mine], c.quaternions[mine]
+        total += len(p)
+        if len(p) and len(earlier_p):
+            n = len(earlier_p)
+            idx, _, _ = success.grasp_match_index(
+                p, q, np.broadcast_to(earlier_p, (len(p), n, 3)),
+                np.broadcast_to(earlier_q, (len(p), n, 4)), max_distance=MATCH_DISTANCE,
+                max_angle_deg=MATCH_ANGLE_DEG, symmetric=True)
+            again += int(np.sum(idx >= 0))
+        earlier_p, earlier_q = np.concatenate([earlier_p, p]), np.concatenate([earlier_q, q])
+    return again, total
+
+
+@dataclass(frozen=True)
+class FusedStats:
+    """The fused map after one detector call, scored as ``score_call`` scores a call.
+
+    Attributes:
+        n_valid: valid fused grasps.
+        classes: (V,) str, each valid fused grasp's class (CLASSES).
+        nearest_class: the class of the valid fused grasp nearest to the gripper (0.3 per m
+            + 0.2 per rad, symmetric: the servo's and the state's ``nearest_grasp``), or None
+            without a valid grasp.
+    """
+
+    n_valid: int
+    classes: np.ndarray
+    nearest_class: str | None
+
+
+def score_fused(valid: GraspSet, feasible: GraspSet | None, target: GraspSet | None,
+                gripper_pose: np.ndarray) -> FusedStats:
+    """Score the valid fused grasps ``valid`` (world frame) against the annotation, and the
+    one nearest to ``gripper_pose`` ((4, 4) world-frame grasp-point pose, GraspNet axes)."""
+    n = len(valid)
+    if n == 0:
+        return FusedStats(0, np.zeros(0, dtype=str), None)
+    idx, _, _ = _nearest_match(valid, feasible)
+    other, _, _ = _nearest_match(valid, target)
+    classes = np.where(idx >= 0, "true", np.where(other >= 0, "infeasible", "off")).astype(str)
+    gripper_pose = np.asarray(gripper_pose, float)
+    dist, angle = success.grasp_errors(gripper_pose[None, :3, 3],
+                                       matrix_to_quat(gripper_pose[:3, :3])[None],
+                                       valid.positions[None], valid.quaternions[None], True)
+    nearest = int(np.argmin(NEAREST_BETA[0] * dist[0] + NEAREST_BETA[1] * angle[0]))
+    return FusedStats(n, classes, str(classes[nearest]))
 
 
 def summarize(calls: list[CallStats]) -> dict:
@@ -188,5 +257,23 @@ def summarize(calls: list[CallStats]) -> dict:
     return out
 
 
-__all__ = ["CLASSES", "MATCH_ANGLE_DEG", "MATCH_DISTANCE", "CallStats", "repeat_share",
-           "score_call", "summarize"]
+def summarize_fused(fused: list[FusedStats]) -> dict:
+    """Per-call figures of the fused maps after each call: valid grasps per call, the share
+    of them of each class, and the share of calls (with a valid grasp) whose nearest valid
+    grasp is of each class (what the servo and the state's nearest grasp point at)."""
+    if not fused:
+        raise ValueError("fused: expected at least one scored map")
+    cls = np.concatenate([f.classes for f in fused])
+    near = [f.nearest_class for f in fused if f.nearest_class is not None]
+    return {
+        "valid_per_call": float(np.mean([f.n_valid for f in fused])),
+        "calls_with_valid": float(len(near) / len(fused)),
+        "valid_share": {k: (float(np.mean(cls == k)) if len(cls) else None) for k in CLASSES},
+        "nearest_share": {k: (float(np.mean([c == k for c in near])) if near else None)
+                          for k in CLASSES},
+    }
+
+
+__all__ = ["CLASSES", "MATCH_ANGLE_DEG", "MATCH_DISTANCE", "NEAREST_BETA", "CallStats",
+           "FusedStats", "recurrence_share", "repeat_share", "score_call", "score_fused",
+           "summarize", "summarize_fused"]
