@@ -65,7 +65,7 @@ class _Recorder:
                                            c["goal"], n_visible))
         self.maps[name].update(grasps)
         self.fused[name].append(score_fused(self.maps[name].valid(), c["feasible"],
-                                            c["target"], gripper_pose))
+                                            c["target"], gripper_pose, len(self.maps[name])))
 
     def call(self, out, detector_camera, roi, camera, gripper_pose) -> None:
         """Score one call: the built-in detector's ``out`` (read from ``detector_camera``'s
@@ -107,12 +107,14 @@ def _others(robot, context, index, variants) -> dict:
     from gamma.perception.standin import StandInDetector, standin_config
 
     seed = 1000 + index
+    kind = context["target_kind"]
     others = {"oracle": in_loop_oracle(context["feasible"], seed),
               "stand-in": StandInDetector(context["feasible"], context["infeasible"],
-                                          standin_config(robot), seed=seed)}
+                                          standin_config(robot), seed=seed, target_kind=kind)}
     for name, overrides in variants.items():
         others[name] = StandInDetector(context["feasible"], context["infeasible"],
-                                       standin_config(robot), seed=seed, **overrides)
+                                       standin_config(robot), seed=seed, target_kind=kind,
+                                       **overrides)
     return others
 
 
@@ -141,6 +143,11 @@ def _episode(job):
             saved = pickle.load(f)
         if saved is None:
             return None
+        if "target_kind" not in saved["context"]:
+            from gamma.sim.episodes import eval_episode
+
+            saved["context"]["target_kind"] = eval_episode(robot, kind, index,
+                                                           "v2").target_object.kind
         rec = _Recorder(None, config.pipeline)
         rec.start(saved["context"], _others(robot, saved["context"], index, variants))
         for view in saved["views"]:
@@ -156,7 +163,8 @@ def _episode(job):
     if feasible is not None and len(feasible):
         infeasible = run.sim.infeasible_grasps()
         context = {"feasible": feasible, "infeasible": infeasible,
-                   "target": run.sim.target_grasps(), "goal": np.asarray(run.sim.goal())}
+                   "target": run.sim.target_grasps(), "goal": np.asarray(run.sim.goal()),
+                   "target_kind": run.sim.episode.target_object.kind}
         rec.start(context, _others(robot, context, index, variants))
         while not run.done:
             run.step()
@@ -235,6 +243,14 @@ def main() -> None:
         total = sum(t for _, t in pairs)
         summary[n]["wrong_again"] = sum(a for a, _ in pairs) / total if total else None
         summary[n]["fused"] = summarize_fused([f for r in results for f in r[3][n]])
+        # per episode: the share of its calls that report anything (a detector blind to
+        # some targets has many episodes near 0)
+        share = np.array([np.mean([len(c.classes) > 0 for c in r[0][n]]) for r in results
+                          if r[0][n]])
+        summary[n]["episodes_calls_with_any"] = {
+            "quantiles_10_25_50_75_90": [float(v) for v in
+                                         np.quantile(share, [0.1, 0.25, 0.5, 0.75, 0.9])],
+            "below_20_percent": float(np.mean(share < 0.2))}
     for n in names:
         summary[n]["ms_per_call"] = 1e3 * seconds[n] / max(len(calls[n]), 1)
     report = {"robot": args.robot, "kinds": args.kinds, "episodes": args.episodes,
@@ -248,7 +264,7 @@ def main() -> None:
             "off_goal_distance", "off_approach_to_ray_deg", "true_approach_to_ray_deg",
             "camera_distance", "given_any",
             "calls_with_any_by_distance", "matched_again", "wrong_again", "fused",
-            "ms_per_call"]
+            "episodes_calls_with_any", "ms_per_call"]
     print(f"{args.robot} {args.kinds} v2[{args.episodes}], {len(results)} episodes of "
           f"{args.method} with the built-in detector, {wall:.0f} s")
     for k in keys:

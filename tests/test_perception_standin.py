@@ -1,6 +1,8 @@
 """The stand-in detector: what it reports of the annotation, its off-target grasps, and the
 scoring of detector calls against the annotation (gamma.sim.tasks.detector_stats)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -219,16 +221,19 @@ def test_grasps_approaching_along_the_camera_ray_are_preferred_at_the_same_recal
 
 
 def test_each_robot_has_its_stand_in_settings_fetch_the_defaults():
-    """B1Z1's stand-in reports by its own distance profile (silent most often 0.3-0.4 m away,
-    as the built-in detector there); Fetch and unknown names take the defaults."""
+    """B1Z1's stand-in reports by its own distance profile and is blind in some episodes,
+    more often on packages than on cans (as the built-in detector there); Fetch and unknown
+    names take the defaults, never blind, their wrong grasps drawn afresh."""
     from gamma.perception.standin import ROBOT_CONFIGS, StandInConfig, standin_config
 
     assert standin_config("fetch") == StandInConfig() == standin_config("another")
     b1z1 = standin_config("b1z1")
     assert b1z1 is ROBOT_CONFIGS["b1z1"]
     assert len(b1z1.report_probability) == len(b1z1.report_distance_edges) + 1
-    band = b1z1.report_distance_edges.index(0.3) + 1  # the 0.3-0.4 m bin
-    assert b1z1.report_probability[band] == min(b1z1.report_probability)
+    shares = dict(b1z1.blind_share_by_kind)
+    assert 0 < b1z1.blind_share < 1 and shares["package"] > b1z1.blind_share > shares["can"]
+    fetch = standin_config("fetch")
+    assert fetch.blind_share == fetch.wrong_repeat == fetch.persistent_position_std == 0
 
 
 def test_the_privileged_stand_in_of_a_b1z1_episode_uses_b1z1_s_settings():
@@ -310,8 +315,8 @@ def test_the_fused_map_is_scored_with_its_grasp_nearest_the_gripper():
     gripper[:3, :3] = feasible.rotations[0]
     gripper[:3, 3] = infeasible.positions[1] + [0.0, 0.0, 0.03]   # 3 cm above an infeasible
     valid = GraspSet.concatenate([feasible, infeasible[1:2]])
-    f = score_fused(valid, feasible, target, gripper)
-    assert f.n_valid == 4 and f.classes.tolist() == ["true"] * 3 + ["infeasible"]
+    f = score_fused(valid, feasible, target, gripper, n_fused=9)
+    assert f.n_valid == 4 and f.n_fused == 9 and f.classes.tolist() == ["true"] * 3 + ["infeasible"]
     assert f.nearest_class == "infeasible"
     gripper[:3, 3] = feasible.positions[2]
     g = score_fused(valid, feasible, target, gripper)
@@ -320,8 +325,49 @@ def test_the_fused_map_is_scored_with_its_grasp_nearest_the_gripper():
     assert empty.n_valid == 0 and empty.nearest_class is None
     s = summarize_fused([f, g, empty])
     assert s["valid_per_call"] == pytest.approx(8 / 3)
+    assert s["fused_per_call"] == pytest.approx(3.0)
     assert s["calls_with_valid"] == pytest.approx(2 / 3)
     assert s["valid_share"]["infeasible"] == pytest.approx(2 / 8)
     assert s["nearest_share"] == {"true": 0.5, "infeasible": 0.5, "off": 0.0}
     with pytest.raises(ValueError, match="at least one"):
         summarize_fused([])
+
+
+def test_a_blind_episode_reports_almost_nothing_and_its_share_is_by_kind():
+    feasible = _grasps(20)
+    pts = _seen(feasible)
+    cfg = StandInConfig(recall=1.0, **{**QUIET, "blind_share": 0.3,
+                                       "blind_report_probability": 0.0,
+                                       "blind_share_by_kind": (("box", 1.0), ("can", 0.0))})
+    blind = [StandInDetector(feasible, None, cfg, seed=s).blind for s in range(1000)]
+    assert np.mean(blind) == pytest.approx(0.3, abs=0.045)   # 3.1 binomial sigmas
+    for seed in range(20):
+        box = StandInDetector(feasible, None, cfg, seed=seed, target_kind="box")
+        can = StandInDetector(feasible, None, cfg, seed=seed, target_kind="can")
+        assert box.blind and not can.blind
+        assert all(len(box.detect(pts, POSE)) == 0 for _ in range(5))
+        assert all(len(can.detect(pts, POSE)) == 20 for _ in range(5))
+    half = StandInDetector(feasible, None, replace(cfg, blind_report_probability=0.5),
+                           target_kind="box")
+    assert np.mean([len(half.detect(pts, POSE)) > 0 for _ in range(400)]) == \
+        pytest.approx(0.5, abs=0.08)
+    for bad in ({"blind_share": 1.2}, {"blind_report_probability": -0.1},
+                {"blind_share_by_kind": (("box", 2.0),)}):
+        with pytest.raises(ValueError, match="blind"):
+            StandInConfig(**bad)
+
+
+def test_a_persistent_error_stays_with_its_grasp_for_the_episode():
+    feasible = _grasps(400)
+    pts = _seen(feasible)
+    cfg = StandInConfig(recall=1.0, **{**QUIET, "persistent_position_std": 0.004,
+                                       "persistent_rotation_std_deg": 8.0})
+    det = StandInDetector(feasible, None, cfg, seed=7)
+    a, b = det.detect(pts, POSE), det.detect(pts, POSE)
+    order_a, order_b = np.lexsort(a.positions.T), np.lexsort(b.positions.T)
+    # no per-call noise: every call reports each grasp with the same error
+    np.testing.assert_array_equal(a.positions[order_a], b.positions[order_b])
+    err = a.positions[np.argsort(a.positions[:, 0])] - feasible.positions
+    assert np.std(err, axis=0) == pytest.approx([0.004] * 3, rel=0.15)
+    other = StandInDetector(feasible, None, cfg, seed=8).detect(pts, POSE)
+    assert not np.allclose(np.sort(other.positions[:, 0]), np.sort(a.positions[:, 0]))

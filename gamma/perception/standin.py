@@ -2,12 +2,14 @@
 in the simulator's loop (privileged: it reads the target's annotation, as the oracle).
 
 Per call, on the RoI points of the policy's own gripper image (as the in-loop oracle),
-nothing with probability 1 - ``report_probability`` (by the camera's distance), else:
+nothing with probability 1 - ``report_probability`` (by the camera's distance; in the
+``blind_share`` of episodes drawn blind, 1 - ``blind_report_probability``), else:
 
 - **true grasps**: each feasible annotated grasp whose contacts are seen (the oracle's
   visibility test) and that belongs to the episode's detectable share (``detectable``, drawn
   once) is reported with probability ``recall / detectable``, with Gaussian position noise
-  and a random-axis rotation;
+  and a random-axis rotation (drawn per call, over an error drawn once per episode for
+  each grasp: ``persistent_*``);
 - **infeasible grasps**: ``infeasible_per_call`` (Poisson mean) of the target's other
   annotated grasps whose contacts are seen (fingers through the support, approach from
   below), with the same noise;
@@ -49,6 +51,15 @@ class StandInConfig:
     report_distance_edges: tuple[float, ...] = (0.2,)
     """Edges of those distance bins, metres, increasing (one fewer than the
     probabilities)."""
+    blind_share: float = 0.0
+    """Share of episodes in which the detector is all but blind to the target (drawn once
+    per detector, i.e. per episode): then a call reports anything with probability
+    ``blind_report_probability`` only, at any distance. The built-in detector finds
+    nothing on some targets in almost every view and on others in almost none."""
+    blind_share_by_kind: tuple[tuple[str, float], ...] = ()
+    """(object kind, share) pairs replacing ``blind_share`` for targets of those kinds."""
+    blind_report_probability: float = 0.0
+    """Probability that a call of a blind episode reports anything."""
     detectable: float = 1.0
     """Share of the feasible annotated grasps the detector can report at all in an episode
     (drawn once per detector, i.e. per episode): a real detector reports the same few grasps
@@ -62,9 +73,19 @@ class StandInConfig:
     reports anything (over all feasible grasps: a detectable one is reported with
     probability ``recall / detectable``)."""
     position_std: float = 0.0045
-    """Per-axis Gaussian position noise of reported annotated grasps, metres."""
+    """Per-axis Gaussian position noise of reported annotated grasps, metres, drawn afresh
+    in every call."""
     rotation_std_deg: float = 9.0
-    """Angle of their random-axis rotation noise, Gaussian std, degrees."""
+    """Angle of their random-axis rotation noise, Gaussian std, degrees, drawn afresh in
+    every call."""
+    persistent_position_std: float = 0.0
+    """Per-axis Gaussian position error of each annotated grasp (feasible or infeasible),
+    metres, drawn once per episode and kept in every report of it, under the per-call
+    ``position_std``: a real detector reports a grasp with much the same error from one
+    view to the next."""
+    persistent_rotation_std_deg: float = 0.0
+    """Angle of each annotated grasp's random-axis rotation error, Gaussian std, degrees,
+    drawn once per episode likewise (under the per-call ``rotation_std_deg``)."""
     infeasible_per_call: float = 0.88
     """Mean number of visible infeasible annotated grasps reported per call (Poisson)."""
     off_per_call: float = 0.89
@@ -100,10 +121,17 @@ class StandInConfig:
         if not 0 <= self.recall <= self.detectable:
             raise ValueError(f"StandInConfig.recall: must be in [0, detectable = "
                              f"{self.detectable}], got {self.recall}")
+        for name, v in [("blind_share", self.blind_share),
+                        ("blind_report_probability", self.blind_report_probability),
+                        *((f"blind_share_by_kind[{k!r}]", x)
+                          for k, x in self.blind_share_by_kind)]:
+            if not 0 <= v <= 1:
+                raise ValueError(f"StandInConfig.{name}: must be in [0, 1], got {v}")
         if not 0 <= self.wrong_repeat <= 1:
             raise ValueError(f"StandInConfig.wrong_repeat: must be in [0, 1], got "
                              f"{self.wrong_repeat}")
-        for name in ("position_std", "rotation_std_deg", "infeasible_per_call",
+        for name in ("position_std", "rotation_std_deg", "persistent_position_std",
+                     "persistent_rotation_std_deg", "infeasible_per_call",
                      "off_per_call", "off_approach_std_deg", "visibility_radius"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"StandInConfig.{name}: must be >= 0, got "
@@ -123,18 +151,31 @@ class StandInConfig:
 
 #: Stand-in settings of the robots whose views differ from Fetch's (the defaults'), each from
 #: ``benchmarks/detector_in_loop.py`` on that robot's validation episodes. B1Z1 (the servo
-#: row, v2 episodes 0-59 of both sets, 3,718 calls, docs/data/perception/in_loop_b1z1_servo.json):
-#: the built-in detector's share of calls with any output by camera distance (0.74 / 0.83 /
-#: 0.41 / 0.77 / 0.55 within 0.2 / 0.3 / 0.4 / 0.6 m / beyond) over the 0.95 of reporting
-#: calls a draw leaves non-empty; the recall, infeasible and off amounts scaled by the
-#: built-in / stand-in ratios of that benchmark's calls with any output (true 7.0 / 6.33,
-#: infeasible 1.47 / 0.75, off 0.67 / 0.92 per call). It does not pass the GraspSR
-#: validation on held-out B1Z1 episodes (docs/perception.md): B1Z1 has no validated
-#: stand-in yet.
+#: row, v2 episodes 0-59 of both sets, 3,718 calls, docs/data/perception/in_loop_b1z1_servo.json
+#: and docs/perception.md): the built-in detector reports in fewer than 20% of the calls of
+#: 26% of the episodes (blind: 2.4% of their calls), most of them on packages, hulls, capsules
+#: and boxes; ``blind_share_by_kind`` is each kind's blind share over those episodes, drawn
+#: towards the 26% with the weight of four episodes; in the other episodes it reports in 71 /
+#: 80 / 95 / 94 / 71% of the calls within 0.2 / 0.3 / 0.4 / 0.6 m / beyond (over the 0.95 of
+#: reporting calls a draw leaves non-empty); its grasps come back from view to view with
+#: much the same error (repeated reports of one annotated grasp 5.5 degrees apart, median,
+#: against 15.8 degrees to the annotation; position spread within such repeats 2.0-2.6 mm
+#: per axis against 3.6-4.1 mm in all), and 85% of its wrong grasps near an earlier one;
+#: the recall, infeasible and off amounts are the built-in / stand-in ratios of the calls
+#: with any output (true 7.0 / 6.33, infeasible 1.47 / 0.75, off 0.67 / 0.92 per call).
+#: Its GraspSR validation misses the 5-point margin (+5.5 on 400 held-out episodes): B1Z1
+#: has no validated stand-in yet.
 ROBOT_CONFIGS: dict[str, StandInConfig] = {
-    "b1z1": StandInConfig(report_probability=(0.78, 0.87, 0.43, 0.81, 0.58),
-                          report_distance_edges=(0.2, 0.3, 0.4, 0.6), recall=0.0105,
-                          infeasible_per_call=1.73, off_per_call=0.65),
+    "b1z1": StandInConfig(
+        report_probability=(0.745, 0.844, 0.995, 0.985, 0.748),
+        report_distance_edges=(0.2, 0.3, 0.4, 0.6), recall=0.0105,
+        infeasible_per_call=1.73, off_per_call=0.65,
+        blind_share=0.258, blind_report_probability=0.025,
+        blind_share_by_kind=(("package", 0.60), ("hull", 0.54), ("capsule", 0.31),
+                             ("box", 0.26), ("sphere", 0.17), ("cylinder", 0.18),
+                             ("can", 0.045), ("bottle", 0.069), ("mug", 0.17)),
+        position_std=0.0026, persistent_position_std=0.0028, rotation_std_deg=5.8,
+        persistent_rotation_std_deg=7.5, wrong_repeat=1.0),
 }
 
 
@@ -167,11 +208,14 @@ class StandInDetector:
             (``PickSim.infeasible_grasps()``); None: none reported.
         config: the error model.
         seed: seed of its generator.
+        target_kind: the target's object kind (``SceneObject.kind``), for
+            ``blind_share_by_kind``; None: ``blind_share``.
         **overrides: fields of ``StandInConfig`` replacing ``config``'s.
     """
 
     def __init__(self, feasible: GraspSet, infeasible: GraspSet | None = None,
-                 config: StandInConfig = StandInConfig(), seed: int = 0, **overrides):
+                 config: StandInConfig = StandInConfig(), seed: int = 0,
+                 target_kind: str | None = None, **overrides):
         if not isinstance(feasible, GraspSet):
             raise ValueError("feasible: expected a GraspSet")
         unknown = set(overrides) - {f.name for f in fields(StandInConfig)}
@@ -181,6 +225,9 @@ class StandInDetector:
         self.rng = np.random.default_rng(seed)
         self._true = OracleDetector(feasible, visibility_radius=cfg.visibility_radius)
         self._detectable = self.rng.random(len(feasible)) < cfg.detectable
+        # whether this episode's detector is all but blind to its target
+        blind = dict(cfg.blind_share_by_kind).get(target_kind, cfg.blind_share)
+        self.blind = bool(self.rng.random() < blind) if blind > 0 else False
         infeasible = GraspSet.empty() if infeasible is None else infeasible
         self._infeasible = OracleDetector(infeasible, visibility_radius=cfg.visibility_radius)
         # the off grasps carry the fields the annotated ones do (so that the sets concatenate)
@@ -191,6 +238,19 @@ class StandInDetector:
         # and the off grasps' poses as first drawn
         self._infeasible_reported = np.zeros(len(infeasible), dtype=bool)
         self._off_reported = GraspSet.empty()
+        # what each annotated grasp is reported as before the per-call noise: the
+        # annotation, or with the episode's persistent error
+        self._true_as = self._persistent(self._true.annotated)
+        self._infeasible_as = self._persistent(self._infeasible.annotated)
+
+    def _persistent(self, g: GraspSet) -> GraspSet:
+        cfg = self.config
+        if len(g) == 0 or (cfg.persistent_position_std == 0
+                           and cfg.persistent_rotation_std_deg == 0):
+            return g
+        q, pos = perturbed_poses(g, self.rng, cfg.persistent_position_std,
+                                 cfg.persistent_rotation_std_deg)
+        return replace(g, quaternions=q, positions=pos)
 
     def _noisy(self, g: GraspSet, score: tuple[float, float]) -> GraspSet:
         cfg = self.config
@@ -219,7 +279,7 @@ class StandInDetector:
             self._infeasible_reported[pick] = True
         else:
             pick = rng.choice(seen, size=k, replace=False)
-        return self._noisy(self._infeasible.annotated[pick], cfg.score_infeasible)
+        return self._noisy(self._infeasible_as[pick], cfg.score_infeasible)
 
     def _off_grasps(self, pts: np.ndarray, camera_pose: np.ndarray) -> GraspSet:
         """This call's off grasps: a Poisson number (with ``wrong_repeat``, each an earlier
@@ -267,8 +327,8 @@ class StandInDetector:
         if len(pts) == 0:
             return GraspSet.empty()
         distance = float(np.linalg.norm(pts.mean(axis=0) - camera_pose[:3, 3]))
-        p_any = cfg.report_probability[int(np.searchsorted(cfg.report_distance_edges,
-                                                            distance, side="right"))]
+        p_any = cfg.blind_report_probability if self.blind else cfg.report_probability[
+            int(np.searchsorted(cfg.report_distance_edges, distance, side="right"))]
         if rng.random() >= p_any:
             return GraspSet.empty()
         parts = []
@@ -281,7 +341,7 @@ class StandInDetector:
                 chance = np.minimum(1.0, chance * len(seen) * w / w.sum())
         keep = seen[rng.random(len(seen)) < chance]
         if len(keep):
-            parts.append(self._noisy(self._true.annotated[keep], cfg.score_true))
+            parts.append(self._noisy(self._true_as[keep], cfg.score_true))
         parts.append(self._infeasible_grasps(pts))
         parts.append(self._off_grasps(pts, camera_pose))
         parts = [p for p in parts if len(p)]

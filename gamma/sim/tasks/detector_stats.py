@@ -169,20 +169,24 @@ class FusedStats:
         nearest_class: the class of the valid fused grasp nearest to the gripper (0.3 per m
             + 0.2 per rad, symmetric: the servo's and the state's ``nearest_grasp``), or None
             without a valid grasp.
+        n_fused: fused grasps, valid or not (how many distinct grasps the detector has
+            reported so far in the episode).
     """
 
     n_valid: int
     classes: np.ndarray
     nearest_class: str | None
+    n_fused: int = 0
 
 
 def score_fused(valid: GraspSet, feasible: GraspSet | None, target: GraspSet | None,
-                gripper_pose: np.ndarray) -> FusedStats:
+                gripper_pose: np.ndarray, n_fused: int = 0) -> FusedStats:
     """Score the valid fused grasps ``valid`` (world frame) against the annotation, and the
-    one nearest to ``gripper_pose`` ((4, 4) world-frame grasp-point pose, GraspNet axes)."""
+    one nearest to ``gripper_pose`` ((4, 4) world-frame grasp-point pose, GraspNet axes);
+    ``n_fused``: the map's fused grasps, valid or not."""
     n = len(valid)
     if n == 0:
-        return FusedStats(0, np.zeros(0, dtype=str), None)
+        return FusedStats(0, np.zeros(0, dtype=str), None, n_fused)
     idx, _, _ = _nearest_match(valid, feasible)
     other, _, _ = _nearest_match(valid, target)
     classes = np.where(idx >= 0, "true", np.where(other >= 0, "infeasible", "off")).astype(str)
@@ -191,7 +195,7 @@ def score_fused(valid: GraspSet, feasible: GraspSet | None, target: GraspSet | N
                                        matrix_to_quat(gripper_pose[:3, :3])[None],
                                        valid.positions[None], valid.quaternions[None], True)
     nearest = int(np.argmin(NEAREST_BETA[0] * dist[0] + NEAREST_BETA[1] * angle[0]))
-    return FusedStats(n, classes, str(classes[nearest]))
+    return FusedStats(n, classes, str(classes[nearest]), n_fused)
 
 
 def summarize(calls: list[CallStats]) -> dict:
@@ -258,15 +262,17 @@ def summarize(calls: list[CallStats]) -> dict:
 
 
 def summarize_fused(fused: list[FusedStats]) -> dict:
-    """Per-call figures of the fused maps after each call: valid grasps per call, the share
-    of them of each class, and the share of calls (with a valid grasp) whose nearest valid
-    grasp is of each class (what the servo and the state's nearest grasp point at)."""
+    """Per-call figures of the fused maps after each call: valid and all fused grasps per
+    call, the share of the valid ones of each class, and the share of calls (with a valid
+    grasp) whose nearest valid grasp is of each class (what the servo and the state's nearest
+    grasp point at)."""
     if not fused:
         raise ValueError("fused: expected at least one scored map")
     cls = np.concatenate([f.classes for f in fused])
     near = [f.nearest_class for f in fused if f.nearest_class is not None]
     return {
         "valid_per_call": float(np.mean([f.n_valid for f in fused])),
+        "fused_per_call": float(np.mean([f.n_fused for f in fused])),
         "calls_with_valid": float(len(near) / len(fused)),
         "valid_share": {k: (float(np.mean(cls == k)) if len(cls) else None) for k in CLASSES},
         "nearest_share": {k: (float(np.mean([c == k for c in near])) if near else None)

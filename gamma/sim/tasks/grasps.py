@@ -77,7 +77,8 @@ def privileged_detector(name: str, sim, seed: int):
         from gamma.perception.standin import StandInDetector, standin_config
 
         return StandInDetector(feasible, sim.infeasible_grasps(),
-                               standin_config(sim.robot.name), seed=seed)
+                               standin_config(sim.robot.name), seed=seed,
+                               target_kind=sim.episode.target_object.kind)
     raise ValueError(f"name: expected 'oracle' or 'standin', got {name!r}")
 
 
