@@ -343,12 +343,12 @@ def test_cached_instances_are_those_whose_annotation_is_on_disk(tmp_path, monkey
 
 
 def test_v2_training_pools_extend_v1_s_and_their_last_seeds_are_first_solvable_draws():
-    """The v2 pools hold >= 10,000 seeds (Fetch both kinds, B1Z1 non-cluttered), their first
-    seeds v1's pool exactly; the last seed's pinned draw is what the solvability test finds
+    """The v2 pools hold >= 10,000 seeds per robot and kind, their first seeds v1's pool
+    exactly; the last seed's pinned draw is what the solvability test finds
     again (each draw before it rejected), and it loads with its digest checked."""
     from gamma.sim.episodes import first_solvable_draw, training_pool_size
 
-    grown = [("fetch", "noncluttered"), ("fetch", "cluttered"), ("b1z1", "noncluttered")]
+    grown = [(r, k) for r in ("fetch", "b1z1") for k in ("noncluttered", "cluttered")]
     for robot, kind in grown:
         v1 = json.loads(episodes.set_file("v1").read_text())["sets"][f"{robot}/{kind}/train"]
         v2 = json.loads(episodes.set_file("v2").read_text())["sets"][f"{robot}/{kind}/train"]
