@@ -316,11 +316,20 @@ def test_the_fused_map_is_scored_with_its_grasp_nearest_the_gripper():
     gripper[:3, 3] = infeasible.positions[1] + [0.0, 0.0, 0.03]   # 3 cm above an infeasible
     valid = GraspSet.concatenate([feasible, infeasible[1:2]])
     f = score_fused(valid, feasible, target, gripper, n_fused=9)
-    assert f.n_valid == 4 and f.n_fused == 9 and f.classes.tolist() == ["true"] * 3 + ["infeasible"]
+    assert f.n_valid == 4 and f.n_fused == 9 and f.nearest_graspsr is False
+    assert f.classes.tolist() == ["true"] * 3 + ["infeasible"]
     assert f.nearest_class == "infeasible"
     gripper[:3, 3] = feasible.positions[2]
     g = score_fused(valid, feasible, target, gripper)
-    assert g.nearest_class == "true"
+    assert g.nearest_class == "true" and g.nearest_graspsr is True
+    # a true grasp turned 15 degrees about its closing axis: within the 20 degrees of "true",
+    # beyond GraspSR's 10
+    from gamma.geometry.rotations import quat_from_axis_angle, quat_multiply
+    turned = GraspSet(quat_multiply(feasible.quaternions[2:3], quat_from_axis_angle(
+        np.array([[0.0, 1.0, 0.0]]), np.radians([15.0]))), feasible.positions[2:3],
+        np.array([0.9]))
+    h = score_fused(turned, feasible, target, gripper)
+    assert h.nearest_class == "true" and h.nearest_graspsr is False
     empty = score_fused(GraspSet.empty(), feasible, target, gripper)
     assert empty.n_valid == 0 and empty.nearest_class is None
     s = summarize_fused([f, g, empty])
@@ -329,6 +338,7 @@ def test_the_fused_map_is_scored_with_its_grasp_nearest_the_gripper():
     assert s["calls_with_valid"] == pytest.approx(2 / 3)
     assert s["valid_share"]["infeasible"] == pytest.approx(2 / 8)
     assert s["nearest_share"] == {"true": 0.5, "infeasible": 0.5, "off": 0.0}
+    assert s["nearest_graspsr"] == 0.5
     with pytest.raises(ValueError, match="at least one"):
         summarize_fused([])
 

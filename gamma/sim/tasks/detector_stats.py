@@ -171,12 +171,16 @@ class FusedStats:
             without a valid grasp.
         n_fused: fused grasps, valid or not (how many distinct grasps the detector has
             reported so far in the episode).
+        nearest_graspsr: whether a gripper at that nearest grasp would pass GraspSR
+            (``success.grasp_success`` against the feasible grasps: 10 cm, 10 degrees), None
+            without a valid grasp.
     """
 
     n_valid: int
     classes: np.ndarray
     nearest_class: str | None
     n_fused: int = 0
+    nearest_graspsr: bool | None = None
 
 
 def score_fused(valid: GraspSet, feasible: GraspSet | None, target: GraspSet | None,
@@ -195,7 +199,13 @@ def score_fused(valid: GraspSet, feasible: GraspSet | None, target: GraspSet | N
                                        matrix_to_quat(gripper_pose[:3, :3])[None],
                                        valid.positions[None], valid.quaternions[None], True)
     nearest = int(np.argmin(NEAREST_BETA[0] * dist[0] + NEAREST_BETA[1] * angle[0]))
-    return FusedStats(n, classes, str(classes[nearest]), n_fused)
+    passes = False
+    if feasible is not None and len(feasible):
+        passes = bool(success.grasp_success(valid.positions[nearest:nearest + 1],
+                                            valid.quaternions[nearest:nearest + 1],
+                                            feasible.positions[None],
+                                            feasible.quaternions[None])[0])
+    return FusedStats(n, classes, str(classes[nearest]), n_fused, passes)
 
 
 def summarize(calls: list[CallStats]) -> dict:
@@ -265,7 +275,7 @@ def summarize_fused(fused: list[FusedStats]) -> dict:
     """Per-call figures of the fused maps after each call: valid and all fused grasps per
     call, the share of the valid ones of each class, and the share of calls (with a valid
     grasp) whose nearest valid grasp is of each class (what the servo and the state's nearest
-    grasp point at)."""
+    grasp point at) and would pass GraspSR."""
     if not fused:
         raise ValueError("fused: expected at least one scored map")
     cls = np.concatenate([f.classes for f in fused])
@@ -277,6 +287,10 @@ def summarize_fused(fused: list[FusedStats]) -> dict:
         "valid_share": {k: (float(np.mean(cls == k)) if len(cls) else None) for k in CLASSES},
         "nearest_share": {k: (float(np.mean([c == k for c in near])) if near else None)
                           for k in CLASSES},
+        # what a call at the nearest valid grasp would score
+        "nearest_graspsr": (float(np.mean([f.nearest_graspsr for f in fused
+                                           if f.nearest_graspsr is not None]))
+                            if near else None),
     }
 
 
