@@ -107,14 +107,11 @@ def _others(robot, context, index, variants) -> dict:
     from gamma.perception.standin import StandInDetector, standin_config
 
     seed = 1000 + index
-    kind = context["target_kind"]
-    others = {"oracle": in_loop_oracle(context["feasible"], seed),
-              "stand-in": StandInDetector(context["feasible"], context["infeasible"],
-                                          standin_config(robot), seed=seed, target_kind=kind)}
-    for name, overrides in variants.items():
+    others = {"oracle": in_loop_oracle(context["feasible"], seed)}
+    for name, overrides in {"stand-in": {}, **variants}.items():
         others[name] = StandInDetector(context["feasible"], context["infeasible"],
-                                       standin_config(robot), seed=seed, target_kind=kind,
-                                       **overrides)
+                                       standin_config(robot), seed=seed,
+                                       target_kind=context["target_kind"], **overrides)
     return others
 
 
@@ -143,11 +140,6 @@ def _episode(job):
             saved = pickle.load(f)
         if saved is None:
             return None
-        if "target_kind" not in saved["context"]:
-            from gamma.sim.episodes import eval_episode
-
-            saved["context"]["target_kind"] = eval_episode(robot, kind, index,
-                                                           "v2").target_object.kind
         rec = _Recorder(None, config.pipeline)
         rec.start(saved["context"], _others(robot, saved["context"], index, variants))
         for view in saved["views"]:

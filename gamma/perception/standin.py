@@ -99,7 +99,6 @@ class StandInConfig:
     again with fresh position and rotation noise, rather than a new one: a real detector's
     wrong grasps come back from view to view and gather the fusion's support. 0: every
     wrong grasp drawn afresh."""
-    """Std of the angle between an off grasp's approach and the camera ray, degrees."""
     score_true: tuple[float, float] = (0.81, 0.06)
     """(mean, std) of the true grasps' scores."""
     score_infeasible: tuple[float, float] = (0.77, 0.045)
